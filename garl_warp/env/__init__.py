@@ -1,0 +1,37 @@
+"""The batched air-ground world: config, NumPy reference, Warp backend, adapters."""
+
+from __future__ import annotations
+
+from .base import METRIC_KEYS, BatchedEnvBase
+from .config import EnvConfig
+
+BACKENDS = ("warp", "numpy")
+
+
+def make_env(map="kaist-like", num_worlds: int = 1, num_ugvs: int = 4, uavs_per_ugv: int = 2,
+             device: str = "cpu", seed: int = 0, backend: str = "warp", **config) -> BatchedEnvBase:
+    """Build a batched env.
+
+    Args:
+        map: a ``Map`` or anything ``load_map`` accepts (built-in name, file, folder).
+        num_worlds: W, worlds stepped together.
+        num_ugvs, uavs_per_ugv: U and V'.
+        device: ``"cpu"`` or ``"cuda"`` (``"cuda:N"``).
+        seed: run seed.
+        backend: ``"warp"`` (default) or ``"numpy"`` (the reference, same interface).
+        **config: ``EnvConfig`` fields, map options, ``validate``, ``use_graph`` (warp).
+    """
+    config = dict(config, num_ugvs=num_ugvs, uavs_per_ugv=uavs_per_ugv)
+    if backend == "warp":
+        from .warp_env import WarpEnv
+
+        return WarpEnv(map, num_worlds=num_worlds, device=device, seed=seed, **config)
+    if backend == "numpy":
+        from .numpy_env import NumpyEnv
+
+        config.pop("use_graph", None)
+        return NumpyEnv(map, num_worlds=num_worlds, device=device, seed=seed, **config)
+    raise ValueError(f"unknown backend {backend!r}; choose from {BACKENDS}")
+
+
+__all__ = ["BACKENDS", "METRIC_KEYS", "EnvConfig", "make_env"]

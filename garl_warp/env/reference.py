@@ -1,0 +1,346 @@
+"""The NumPy reference of one world: the oracle the Warp kernels are tested against.
+
+Written for clarity, not speed: one world, plain loops over UGVs, UAVs and sensors, in the
+order of SPEC §1. Arithmetic is float32, in the same order as the kernels, so the two agree
+to rounding. :class:`ReferenceWorld` steps one world; the batched ``backend="numpy"`` env
+(``garl_warp.env.numpy_env``) holds one per world.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import CROP_CHANNELS, UAV_VEC, EnvConfig
+from .static import StaticWorld
+
+F = np.float32
+MASK32 = 0xFFFFFFFF
+
+
+def mix32(x: int) -> int:
+    """A 32-bit integer hash (lowbias32); the kernels use the same one."""
+    x &= MASK32
+    x ^= x >> 16
+    x = (x * 0x7FEB352D) & MASK32
+    x ^= x >> 15
+    x = (x * 0x846CA68B) & MASK32
+    x ^= x >> 16
+    return x
+
+
+def uniform01(seed: int, world: int, episode: int, index: int) -> np.float32:
+    """Counter-based uniform draw in [0, 1) from (seed, world, episode, index)."""
+    h = mix32((seed & MASK32) ^ 0x9E3779B9)
+    h = mix32(h ^ (world & MASK32))
+    h = mix32(h ^ ((episode * 0x85EBCA6B) & MASK32))
+    h = mix32(h ^ ((index * 0xC2B2AE35 + 0x27D4EB2F) & MASK32))
+    return F(h >> 8) * F(1.0 / 16777216.0)
+
+
+def jain(d0: np.ndarray, d: np.ndarray, eps: float) -> np.float32:
+    """Jain's fairness over per-sensor collected fractions (eq. 4 / 13b)."""
+    s1 = F(0.0)
+    s2 = F(0.0)
+    for p in range(len(d0)):
+        f = (d0[p] - d[p]) / d0[p]
+        s1 = F(s1 + f)
+        s2 = F(s2 + f * f)
+    return F(s1 * s1 / (F(len(d0)) * s2 + F(eps)))
+
+
+class ReferenceWorld:
+    """One world, stepped in plain Python/NumPy.
+
+    Args:
+        st: the flattened map.
+        cfg: the world parameters.
+        seed: the run seed (the same for every world of a batch).
+        world: this world's index in its batch (drives its random draws).
+    """
+
+    def __init__(self, st: StaticWorld, cfg: EnvConfig, seed: int, world: int = 0):
+        self.st, self.cfg, self.seed, self.world = st, cfg, int(seed), int(world)
+        self.U, self.Vp, self.N = cfg.num_ugvs, cfg.uavs_per_ugv, cfg.num_uavs
+        self.P, self.B = st.num_sensors, st.num_stops
+        self.episode = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ reset
+    def reset(self) -> None:
+        """Start an episode: new d0 draw, every agent back at the start stop."""
+        cfg, st = self.cfg, self.st
+        self.t = 0
+        span = F(cfg.data_max) - F(cfg.data_min)
+        self.d0 = np.array([F(cfg.data_min) + span * uniform01(self.seed, self.world,
+                                                               self.episode, p)
+                            for p in range(self.P)], dtype=F)
+        self.d = self.d0.copy()
+        self.ugv_stop = np.full(self.U, st.start_stop, dtype=np.int32)
+        self.ugv_waiting = np.zeros(self.U, dtype=bool)
+        self.ugv_acc = np.zeros(self.U, dtype=F)
+        self.memory = np.full((self.U, self.B), cfg.memory_unknown, dtype=F)
+        self.uav_pos = np.tile(st.stop_pos[st.start_stop], (self.N, 1)).astype(F)
+        self.uav_energy = np.full(self.N, cfg.uav_battery, dtype=F)
+        self.uav_released = np.zeros(self.N, dtype=bool)
+        self.uav_window = np.zeros(self.N, dtype=np.int32)
+        self.uav_hit = np.zeros(self.N, dtype=bool)
+        self.uav_rls = np.zeros(self.N, dtype=np.int32)
+        self.uav_eff = np.zeros(self.N, dtype=np.int32)
+        self.uav_used = np.zeros(self.N, dtype=F)
+        self.uav_recharged = np.zeros(self.N, dtype=F)
+        self.ret_ugv = F(0.0)
+        self.ret_uav = F(0.0)
+
+    @property
+    def ugv_pos(self) -> np.ndarray:
+        return self.st.stop_pos[self.ugv_stop]
+
+    # ------------------------------------------------------------- geometry
+    def blocked(self, p: np.ndarray, q: np.ndarray) -> bool:
+        """A move p -> q is blocked if q leaves the workzone, the segment touches any
+        obstacle edge, or q lies inside an obstacle."""
+        st = self.st
+        if q[0] < 0 or q[0] > F(st.width) or q[1] < 0 or q[1] > F(st.height):
+            return True
+        for a, b in zip(st.edge_a, st.edge_b, strict=True):
+            d1 = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+            d2 = (b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0])
+            d3 = (q[0] - p[0]) * (a[1] - p[1]) - (q[1] - p[1]) * (a[0] - p[0])
+            d4 = (q[0] - p[0]) * (b[1] - p[1]) - (q[1] - p[1]) * (b[0] - p[0])
+            if d1 * d2 <= 0 and d3 * d4 <= 0:
+                return True
+        return self.inside(q)
+
+    def inside(self, q: np.ndarray) -> bool:
+        """Even-odd test of q against every obstacle polygon."""
+        st = self.st
+        for k in range(len(st.poly_lo)):
+            lo, hi = st.poly_lo[k], st.poly_hi[k]
+            if q[0] < lo[0] or q[0] > hi[0] or q[1] < lo[1] or q[1] > hi[1]:
+                continue
+            crossings = 0
+            for e in range(st.poly_start[k], st.poly_start[k + 1]):
+                a, b = st.edge_a[e], st.edge_b[e]
+                if (a[1] > q[1]) != (b[1] > q[1]):
+                    xc = a[0] + (q[1] - a[1]) * (b[0] - a[0]) / (b[1] - a[1])
+                    if q[0] < xc:
+                        crossings += 1
+            if crossings % 2 == 1:
+                return True
+        return False
+
+    def stop_data(self, b: int) -> np.float32:
+        """d_b: remaining data of the sensors within reach of stop b."""
+        s = F(0.0)
+        for i in range(self.st.reach_start[b], self.st.reach_start[b + 1]):
+            s = F(s + self.d[self.st.reach_sensor[i]])
+        return s
+
+    # ------------------------------------------------------------------ step
+    def step(self, release: np.ndarray, target: np.ndarray, move: np.ndarray) -> dict:
+        """One slot. Shapes: release (U,) int, target (U,) int, move (N, 2) float.
+
+        Returns a dict with rewards ``ugv`` (U,), ``uav`` (N,), flags ``ugv_acted`` (U,),
+        ``uav_acted`` (N,), ``done`` and, when done, ``episode`` metrics and ``final_obs``
+        (both taken before the automatic reset).
+        """
+        cfg, st = self.cfg, self.st
+        move = np.asarray(move, dtype=F)
+        ugv_reward = np.zeros(self.U, dtype=F)
+        uav_reward = np.zeros(self.N, dtype=F)
+        ugv_acted = ~self.ugv_waiting.copy()
+
+        # 1. UGVs: an idle UGV releases its UAVs (at a stop outside obstacles) or drives.
+        for u in range(self.U):
+            if self.ugv_waiting[u]:
+                continue
+            b = self.ugv_stop[u]
+            if release[u]:
+                if st.stop_free[b]:
+                    self.ugv_waiting[u] = True
+                    self.ugv_acc[u] = 0.0
+                    for v in range(u * self.Vp, (u + 1) * self.Vp):
+                        self.uav_released[v] = True
+                        self.uav_window[v] = cfg.release_slots
+                        self.uav_hit[v] = False
+                        self.uav_rls[v] += 1
+                continue
+            cur, tar, travelled = b, int(target[u]), F(0.0)
+            while cur != tar:
+                nxt = st.next_hop[cur, tar]
+                leg = st.sp_dist[cur, nxt]
+                if F(travelled + leg) > F(cfg.ugv_max_travel):
+                    break
+                travelled = F(travelled + leg)
+                cur = nxt
+            self.ugv_stop[u] = cur
+            for v in range(u * self.Vp, (u + 1) * self.Vp):
+                self.uav_pos[v] = st.stop_pos[cur]
+        uav_acted = self.uav_released.copy()
+
+        # 2. UAV motion: clip to the unit disc, scale, cut at an empty battery, collide.
+        moved = np.zeros(self.N, dtype=F)
+        crashed = np.zeros(self.N, dtype=bool)
+        eta = F(cfg.uav_energy_per_m)
+        for v in range(self.N):
+            if not self.uav_released[v]:
+                continue
+            ax, ay = move[v]
+            n2 = ax * ax + ay * ay
+            if n2 > F(1.0):
+                n = np.sqrt(n2, dtype=F)
+                ax, ay = ax / n, ay / n
+            dx, dy = ax * F(cfg.uav_max_travel), ay * F(cfg.uav_max_travel)
+            length = np.sqrt(dx * dx + dy * dy, dtype=F)
+            reach = self.uav_energy[v] / eta
+            if length > reach:
+                s = reach / length
+                dx, dy, length = dx * s, dy * s, reach
+            p = self.uav_pos[v]
+            q = np.array([p[0] + dx, p[1] + dy], dtype=F)
+            if self.blocked(p, q):
+                crashed[v] = True
+            else:
+                self.uav_pos[v] = q
+                moved[v] = length
+                self.uav_energy[v] = self.uav_energy[v] - eta * length
+                self.uav_used[v] = self.uav_used[v] + eta * length
+
+        # 3. Collection: k UAVs over one sensor share min(k * dd, d_p) equally.
+        r2 = F(cfg.sensing_range) * F(cfg.sensing_range)
+        cover = np.zeros((self.N, self.P), dtype=bool)
+        for v in range(self.N):
+            if self.uav_released[v]:
+                diff = st.sensor_pos - self.uav_pos[v]
+                cover[v] = diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] <= r2
+        share = np.zeros(self.P, dtype=F)
+        for p in range(self.P):
+            k = int(cover[:, p].sum())
+            if k > 0:
+                given = min(F(k) * F(cfg.collect_per_slot), self.d[p])
+                share[p] = given / F(k)
+                self.d[p] = self.d[p] - given
+        got = np.zeros(self.N, dtype=F)
+        for v in range(self.N):
+            if not self.uav_released[v]:
+                continue
+            for p in range(self.P):
+                if cover[v, p]:
+                    got[v] = got[v] + share[p]
+            if got[v] > 0 and not self.uav_hit[v]:
+                self.uav_hit[v] = True
+                self.uav_eff[v] += 1
+            u = v // self.Vp
+            self.ugv_acc[u] = self.ugv_acc[u] + got[v]
+
+        # 4. UAV reward (eq. 13) with the fairness after this slot's collection.
+        xi = jain(self.d0, self.d, cfg.metric_eps)
+        for v in range(self.N):
+            if uav_acted[v]:
+                r = xi * got[v] / (eta * moved[v] + F(cfg.reward_eps))
+                r = min(max(r, F(0.0)), F(cfg.uav_reward_clip))
+                if crashed[v]:
+                    r = r - F(cfg.crash_penalty)
+                uav_reward[v] = r * F(cfg.uav_reward_scale)
+
+        # 5. Return after t_rls slots or on an empty battery; recharge; UGV memory, reward.
+        empty = F(cfg.uav_battery) * F(1e-6)
+        for v in range(self.N):
+            if not self.uav_released[v]:
+                continue
+            self.uav_window[v] -= 1
+            if self.uav_window[v] <= 0 or self.uav_energy[v] <= empty:
+                u = v // self.Vp
+                self.uav_released[v] = False
+                self.uav_window[v] = 0
+                self.uav_recharged[v] = self.uav_recharged[v] + (F(cfg.uav_battery)
+                                                                 - self.uav_energy[v])
+                self.uav_energy[v] = F(cfg.uav_battery)
+                self.uav_pos[v] = st.stop_pos[self.ugv_stop[u]]
+        for u in range(self.U):
+            if not self.ugv_waiting[u]:
+                continue
+            self.memory[u, self.ugv_stop[u]] = self.stop_data(self.ugv_stop[u])
+            if not self.uav_released[u * self.Vp:(u + 1) * self.Vp].any():
+                self.ugv_waiting[u] = False
+                ugv_reward[u] = self.ugv_acc[u] * F(cfg.ugv_reward_scale)
+                self.ugv_acc[u] = 0.0
+
+        # 6. Episode end at T: a release still under way is credited with what it got.
+        self.t += 1
+        out = {"ugv_acted": ugv_acted, "uav_acted": uav_acted, "done": False}
+        if self.t >= cfg.episode_slots:
+            for u in range(self.U):
+                if self.ugv_waiting[u]:
+                    ugv_reward[u] = self.ugv_acc[u] * F(cfg.ugv_reward_scale)
+        self.ret_ugv = F(self.ret_ugv + ugv_reward.sum(dtype=F) / F(self.U))
+        self.ret_uav = F(self.ret_uav + uav_reward.sum(dtype=F) / F(self.N))
+        out["ugv"], out["uav"] = ugv_reward, uav_reward
+        if self.t >= cfg.episode_slots:
+            out["done"] = True
+            out["episode"] = self.metrics()
+            out["final_obs"] = self.observe()
+            self.episode += 1
+            self.reset()
+        return out
+
+    def metrics(self) -> dict[str, np.float32]:
+        """Eq. 3-7 of the episode so far, plus the mean return per agent type."""
+        cfg = self.cfg
+        psi = F(1.0) - self.d.sum(dtype=F) / self.d0.sum(dtype=F)
+        xi = jain(self.d0, self.d, cfg.metric_eps)
+        rls, eff = int(self.uav_rls.sum()), int(self.uav_eff.sum())
+        zeta = F(eff) / F(rls) if rls > 0 else F(0.0)
+        used = self.uav_used.sum(dtype=F)
+        beta = used / (F(self.N) * F(cfg.uav_battery) + self.uav_recharged.sum(dtype=F))
+        lam = psi * xi * zeta / (beta + F(cfg.metric_eps))
+        return {"collection_ratio": F(psi), "fairness": xi, "cooperation": F(zeta),
+                "energy_ratio": F(beta), "efficiency": F(lam),
+                "return_ugv": self.ret_ugv, "return_uav": self.ret_uav}
+
+    # ----------------------------------------------------------- observation
+    def observe(self) -> dict[str, np.ndarray]:
+        """Observations of eq. 9-11 (see ``config.CROP_CHANNELS`` and ``UAV_VEC``).
+
+        Shapes: ugv_memory (U, B), ugv_stop (U,), ugv_pos (U, 2), uav_crop (N, 3, S, S)
+        with S cells a side (row index along +y), uav_vec (N, 6).
+        """
+        cfg, st = self.cfg, self.st
+        S = cfg.crop_cells
+        cell, half = F(cfg.obs_cell), F(cfg.obs_half_width)
+        crop = np.zeros((self.N, CROP_CHANNELS, S, S), dtype=F)
+        vec = np.zeros((self.N, UAV_VEC), dtype=F)
+        ry, rx = st.raster.shape
+        for v in range(self.N):
+            ox, oy = self.uav_pos[v][0] - half, self.uav_pos[v][1] - half
+            for j in range(S):
+                for i in range(S):
+                    cx = ox + (F(i) + F(0.5)) * cell
+                    cy = oy + (F(j) + F(0.5)) * cell
+                    if cx < 0 or cy < 0 or cx >= F(st.width) or cy >= F(st.height):
+                        crop[v, 0, j, i] = 1.0
+                    else:
+                        gi = min(int(np.floor(cx / cell)), rx - 1)
+                        gj = min(int(np.floor(cy / cell)), ry - 1)
+                        crop[v, 0, j, i] = st.raster[gj, gi]
+            for p in range(self.P):
+                i = int(np.floor((st.sensor_pos[p][0] - ox) / cell))
+                j = int(np.floor((st.sensor_pos[p][1] - oy) / cell))
+                if 0 <= i < S and 0 <= j < S:
+                    crop[v, 1, j, i] += self.d[p]
+            for w in range(self.N):
+                if w == v or not self.uav_released[w]:
+                    continue
+                i = int(np.floor((self.uav_pos[w][0] - ox) / cell))
+                j = int(np.floor((self.uav_pos[w][1] - oy) / cell))
+                if 0 <= i < S and 0 <= j < S:
+                    crop[v, 2, j, i] += 1.0
+            home = st.stop_pos[self.ugv_stop[v // self.Vp]]
+            vec[v] = [self.uav_energy[v] / F(cfg.uav_battery),
+                      F(self.uav_window[v]) / F(cfg.release_slots),
+                      (home[0] - self.uav_pos[v][0]) / half,
+                      (home[1] - self.uav_pos[v][1]) / half,
+                      F(1.0) if self.uav_released[v] else F(0.0),
+                      F(cfg.episode_slots - self.t) / F(cfg.episode_slots)]
+        return {"ugv_memory": self.memory.copy(), "ugv_stop": self.ugv_stop.copy(),
+                "ugv_pos": self.ugv_pos.copy(), "uav_crop": crop, "uav_vec": vec}

@@ -1,0 +1,126 @@
+"""The Warp backend: every world's state in device arrays, stepped by the kernel pipeline,
+seen by torch zero-copy. On CUDA the step is one captured graph by default."""
+
+from __future__ import annotations
+
+import torch
+import warp as wp
+
+from garl_warp.kernels import pipeline
+from garl_warp.kernels.types import Data, Model
+
+from .base import BatchedEnvBase
+
+wp.config.quiet = True
+
+
+def _warp_device(device: torch.device) -> str:
+    if device.type == "cuda":
+        return f"cuda:{device.index if device.index is not None else torch.cuda.current_device()}"
+    return "cpu"
+
+
+class WarpEnv(BatchedEnvBase):
+    """Batched worlds in Warp kernels (see :mod:`garl_warp.env.base` for the API).
+
+    Args:
+        use_graph: capture the step in a CUDA graph (default: on for CUDA; ignored on CPU).
+    """
+
+    backend = "warp"
+
+    def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
+                 validate: bool | None = None, use_graph: bool | None = None, **options):
+        super().__init__(map, num_worlds, device, seed, validate, **options)
+        wp.init()
+        self.wp_device = wp.get_device(_warp_device(self.device))
+        self.use_graph = (self.device.type == "cuda") if use_graph is None else bool(use_graph)
+        if self.device.type != "cuda":
+            self.use_graph = False
+        self._stream = (wp.stream_from_torch(torch.cuda.current_stream(self.device))
+                        if self.device.type == "cuda" else None)
+        self.model = Model(self.static, self.cfg, self.seed, self.wp_device)
+        self.data = Data(num_worlds, self.static, self.cfg, self.wp_device)
+        self._make_views()
+        self._graph = None
+        if self.use_graph:
+            wp.force_load(device=self.wp_device)
+            with wp.ScopedStream(self._stream):
+                with wp.ScopedCapture(device=self.wp_device, stream=self._stream) as cap:
+                    pipeline.step(self.model, self.data)
+            self._graph = cap.graph
+
+    # ------------------------------------------------------------------ views
+    def _make_views(self) -> None:
+        d, W, N, S = self.data, self.num_worlds, self.num_uavs, self.cfg.crop_cells
+        t = wp.to_torch
+        self._act_release, self._act_target = t(d.act_release), t(d.act_target)
+        self._act_move = t(d.act_move)
+        self.obs = {
+            "ugv_memory": t(d.memory), "ugv_stop": t(d.ugv_stop), "ugv_pos": t(d.ugv_pos),
+            "uav_crop": t(d.uav_crop).view(W, N, 3, S, S), "uav_vec": t(d.uav_vec),
+        }
+        self.reward = {"ugv": t(d.ugv_reward), "uav": t(d.uav_reward)}
+        self._done_i = t(d.done)
+        dev = self.device
+        self.terminated = torch.zeros(W, dtype=torch.bool, device=dev)
+        self.truncated = torch.zeros(W, dtype=torch.bool, device=dev)
+        self._flags_i = {"ugv_acted": t(d.ugv_acted), "uav_acted": t(d.uav_acted),
+                         "ugv_can_act": t(d.ugv_can_act),
+                         "ugv_can_release": t(d.ugv_can_release)}
+        self._flags = {k: torch.zeros(v.shape, dtype=torch.bool, device=dev)
+                       for k, v in self._flags_i.items()}
+        episode = {"collection_ratio": t(d.ep_psi), "fairness": t(d.ep_xi),
+                   "cooperation": t(d.ep_zeta), "energy_ratio": t(d.ep_beta),
+                   "efficiency": t(d.ep_lambda), "return_ugv": t(d.ep_ret_ugv),
+                   "return_uav": t(d.ep_ret_uav)}
+        final = {"ugv_memory": t(d.final_memory), "ugv_stop": t(d.final_ugv_stop),
+                 "uav_crop": t(d.final_uav_crop).view(W, N, 3, S, S),
+                 "uav_vec": t(d.final_uav_vec)}
+        self.info = {**self._flags, "done": self.terminated, "episode": episode,
+                     "final_obs": final}
+        self.state = _ReadOnly({
+            "ugv_pos": t(d.ugv_pos), "ugv_stop": t(d.ugv_stop),
+            "ugv_waiting": t(d.ugv_waiting), "uav_pos": t(d.uav_pos),
+            "uav_energy": t(d.uav_energy), "uav_released": t(d.uav_released),
+            "uav_window": t(d.uav_window), "sensor_pos": t(self.model.sensor_pos),
+            "sensor_data": t(d.d), "sensor_data0": t(d.d0), "memory": t(d.memory),
+            "t": t(d.t), "episode": t(d.episode),
+        })
+
+    def _refresh_flags(self) -> None:
+        torch.ne(self._done_i, 0, out=self.terminated)
+        for k, v in self._flags_i.items():
+            torch.ne(v, 0, out=self._flags[k])
+
+    # ------------------------------------------------------------------- API
+    def reset(self) -> dict:
+        """Reset every world; returns the observation dict (views, overwritten by step)."""
+        with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            pipeline.reset(self.model, self.data)
+        self._done_i.zero_()
+        self._refresh_flags()
+        return self.obs
+
+    def step(self, action: dict):
+        """One slot for every world. Returns (obs, reward, terminated, truncated, info),
+        all views of device memory that the next step overwrites."""
+        if self.validate:
+            self.check_action(action)
+        self._act_release.copy_(action["ugv_release"])
+        self._act_target.copy_(action["ugv_target"])
+        self._act_move.copy_(action["uav_move"])
+        with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            if self._graph is not None:
+                wp.capture_launch(self._graph)
+            else:
+                pipeline.step(self.model, self.data)
+        self._refresh_flags()
+        return self.obs, self.reward, self.terminated, self.truncated, self.info
+
+
+class _ReadOnly(dict):
+    """A dict of tensors that refuses item assignment (the tensors are live state)."""
+
+    def __setitem__(self, key, value):
+        raise TypeError("env.state is read-only; it views the live world state")

@@ -1,0 +1,97 @@
+"""Matplotlib pictures: the map with its stop graph, and trajectories (paper Fig. 7 style)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .io import atomic_write
+from .maps import Map
+
+_COLOURS = {"building": "#8c8c8c", "mountain": "#7a9a5a", "lake": "#6fa8dc", "boundary": "#c9b27c"}
+
+
+def _draw_map(ax, m: Map, stops: bool = True) -> None:
+    from matplotlib.patches import Polygon
+
+    for o in m.obstacles:
+        ax.add_patch(Polygon(o.ring, closed=True, fc=_COLOURS[o.kind], ec="none", alpha=0.8))
+    for r in m.roads:
+        ax.plot(r[:, 0], r[:, 1], color="#d9d9d9", lw=2.0, zorder=1)
+    if stops:
+        e = m.stops.edges
+        for a, b in e:
+            pa, pb = m.stops.pos[a], m.stops.pos[b]
+            ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color="#555555", lw=0.6, zorder=2)
+        ax.scatter(*m.stops.pos.T, s=6, c="#222222", zorder=3, label="UGV stops")
+        ax.scatter(*m.stops.pos[m.start_stop], s=60, marker="*", c="gold", ec="k", zorder=5,
+                   label="start")
+    ax.scatter(*m.sensors.T, s=8, c="#e06666", zorder=4, label="sensors")
+    ax.set_xlim(0, m.width)
+    ax.set_ylim(0, m.height)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+def _save(fig, path: str | Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    suffix = Path(path).suffix.lstrip(".") or "png"
+    out = atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=130, bbox_inches="tight",
+                                                     format=suffix))
+    plt.close(fig)
+    return out
+
+
+def plot_map(m: Map, path: str | Path) -> Path:
+    """Draw obstacles, roads, stops and sensors of ``m`` to an image file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 8 * m.height / m.width))
+    _draw_map(ax, m)
+    s = m.summary()
+    ax.set_title(f"{m.name}: {s['stops']} stops, {s['sensors']} sensors, "
+                 f"{s['obstacles']} obstacles")
+    ax.legend(loc="upper right", fontsize=7)
+    return _save(fig, path)
+
+
+def plot_trajectories(
+    m: Map, ugv_xy: np.ndarray, uav_xy: np.ndarray, uav_out: np.ndarray,
+    sensor_left: np.ndarray, path: str | Path, title: str = "",
+) -> Path:
+    """Trajectories of one world.
+
+    Shapes:
+        ugv_xy: (T+1, U, 2); uav_xy: (T+1, N, 2) with N = U*V'; uav_out: (T+1, N) bool
+        (segments are drawn where the UAV is airborne); sensor_left: (P,) remaining
+        fraction of each sensor's data at the end (marker shade).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 8 * m.height / m.width))
+    _draw_map(ax, m, stops=False)
+    ax.scatter(*m.sensors.T, s=14, c=sensor_left, cmap="Reds", vmin=0, vmax=1, ec="k",
+               lw=0.3, zorder=4)
+    cmap = plt.get_cmap("tab10")
+    num_ugvs = ugv_xy.shape[1]
+    per = uav_xy.shape[1] // num_ugvs
+    for u in range(num_ugvs):
+        ax.plot(ugv_xy[:, u, 0], ugv_xy[:, u, 1], color=cmap(u), lw=2.5, zorder=6,
+                label=f"UGV {u}")
+        for k in range(per):
+            v = u * per + k
+            xy = uav_xy[:, v].copy()
+            xy[~uav_out[:, v]] = np.nan
+            ax.plot(xy[:, 0], xy[:, 1], color=cmap(u), lw=0.8, ls="--", zorder=7)
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(title)
+    return _save(fig, path)

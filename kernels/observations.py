@@ -1,0 +1,156 @@
+"""Stage 7: observations. UGVs read their memory, stops and positions straight from the
+state (eq. 9-10); this stage builds each UAV's local raster crop and vector (eq. 11),
+and keeps the final observation of worlds whose episode just ended."""
+
+from typing import Any
+
+import warp as wp
+
+from .types import Data, Model, Params
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def _crop_obstacles(
+    # Model:
+    params: Params,
+    raster: wp.array2d(dtype=wp.float32),
+    # Data in:
+    only_done: int,
+    done_in: wp.array(dtype=wp.int32),
+    uav_pos_in: wp.array2d(dtype=wp.vec2),
+    # Data out:
+    uav_crop_out: wp.array4d(dtype=wp.float32),
+):
+    worldid, uavid, cellid = wp.tid()
+    if only_done != 0 and done_in[worldid] == 0:
+        return
+    S = params.crop_cells
+    i = cellid % S
+    j = cellid / S
+    x = uav_pos_in[worldid, uavid]
+    cx = (x[0] - params.half_width) + (float(i) + 0.5) * params.obs_cell
+    cy = (x[1] - params.half_width) + (float(j) + 0.5) * params.obs_cell
+    occ = float(1.0)  # outside the workzone counts as an obstacle
+    if cx >= 0.0 and cy >= 0.0 and cx < params.width and cy < params.height:
+        gi = wp.min(int(wp.floor(cx / params.obs_cell)), params.raster_nx - 1)
+        gj = wp.min(int(wp.floor(cy / params.obs_cell)), params.raster_ny - 1)
+        occ = raster[gj, gi]
+    uav_crop_out[worldid, uavid, 0, cellid] = occ
+    uav_crop_out[worldid, uavid, 1, cellid] = 0.0
+    uav_crop_out[worldid, uavid, 2, cellid] = 0.0
+
+
+@wp.kernel
+def _crop_scatter(
+    # Model:
+    params: Params,
+    sensor_pos: wp.array(dtype=wp.vec2),
+    stop_pos: wp.array(dtype=wp.vec2),
+    # Data in:
+    only_done: int,
+    done_in: wp.array(dtype=wp.int32),
+    t_in: wp.array(dtype=wp.int32),
+    d_in: wp.array2d(dtype=wp.float32),
+    ugv_stop_in: wp.array2d(dtype=wp.int32),
+    uav_pos_in: wp.array2d(dtype=wp.vec2),
+    uav_energy_in: wp.array2d(dtype=wp.float32),
+    uav_released_in: wp.array2d(dtype=wp.int32),
+    uav_window_in: wp.array2d(dtype=wp.int32),
+    # Data out:
+    uav_crop_out: wp.array4d(dtype=wp.float32),
+    uav_vec_out: wp.array3d(dtype=wp.float32),
+):
+    # One thread owns one UAV's crop, so the sums need no atomics and keep sensor order.
+    worldid, uavid = wp.tid()
+    if only_done != 0 and done_in[worldid] == 0:
+        return
+    S = params.crop_cells
+    x = uav_pos_in[worldid, uavid]
+    ox = x[0] - params.half_width
+    oy = x[1] - params.half_width
+    for p in range(params.num_sensors):
+        s = sensor_pos[p]
+        i = int(wp.floor((s[0] - ox) / params.obs_cell))
+        j = int(wp.floor((s[1] - oy) / params.obs_cell))
+        if i >= 0 and i < S and j >= 0 and j < S:
+            c = j * S + i
+            uav_crop_out[worldid, uavid, 1, c] = uav_crop_out[worldid, uavid, 1, c] + d_in[
+                worldid, p]
+    for w in range(params.num_uavs):
+        if w != uavid and uav_released_in[worldid, w] != 0:
+            y = uav_pos_in[worldid, w]
+            i = int(wp.floor((y[0] - ox) / params.obs_cell))
+            j = int(wp.floor((y[1] - oy) / params.obs_cell))
+            if i >= 0 and i < S and j >= 0 and j < S:
+                c = j * S + i
+                uav_crop_out[worldid, uavid, 2, c] = uav_crop_out[worldid, uavid, 2, c] + 1.0
+    home = stop_pos[ugv_stop_in[worldid, uavid / params.uavs_per_ugv]]
+    uav_vec_out[worldid, uavid, 0] = uav_energy_in[worldid, uavid] / params.uav_battery
+    uav_vec_out[worldid, uavid, 1] = float(uav_window_in[worldid, uavid]) / float(
+        params.release_slots)
+    uav_vec_out[worldid, uavid, 2] = (home[0] - x[0]) / params.half_width
+    uav_vec_out[worldid, uavid, 3] = (home[1] - x[1]) / params.half_width
+    uav_vec_out[worldid, uavid, 4] = float(uav_released_in[worldid, uavid])
+    uav_vec_out[worldid, uavid, 5] = float(params.episode_slots - t_in[worldid]) / float(
+        params.episode_slots)
+
+
+@wp.kernel
+def _keep_where_done(
+    done_in: wp.array(dtype=wp.int32),
+    src: wp.array2d(dtype=Any),
+    dst: wp.array2d(dtype=Any),
+):
+    worldid, k = wp.tid()
+    if done_in[worldid] != 0:
+        dst[worldid, k] = src[worldid, k]
+
+
+@wp.kernel
+def _ugv_masks(
+    # Model:
+    stop_free: wp.array(dtype=wp.int32),
+    # Data in:
+    ugv_stop_in: wp.array2d(dtype=wp.int32),
+    ugv_waiting_in: wp.array2d(dtype=wp.int32),
+    # Data out:
+    ugv_can_act_out: wp.array2d(dtype=wp.int32),
+    ugv_can_release_out: wp.array2d(dtype=wp.int32),
+):
+    worldid, ugvid = wp.tid()
+    idle = int(0)
+    if ugv_waiting_in[worldid, ugvid] == 0:
+        idle = 1
+    ugv_can_act_out[worldid, ugvid] = idle
+    ugv_can_release_out[worldid, ugvid] = idle * stop_free[ugv_stop_in[worldid, ugvid]]
+
+
+def observe(m: Model, d: Data, only_done: bool = False) -> None:
+    """Build ``d.uav_crop`` (W, N, 3, S*S) and ``d.uav_vec`` (W, N, 6); with ``only_done``
+    just for the worlds whose ``d.done`` is set (after their reset)."""
+    dev = d.d.device
+    W, N = d.num_worlds, m.params.num_uavs
+    flag = 1 if only_done else 0
+    wp.launch(_crop_obstacles, dim=(W, N, m.params.crop_cells**2),
+              inputs=[m.params, m.raster, flag, d.done, d.uav_pos], outputs=[d.uav_crop],
+              device=dev)
+    wp.launch(_crop_scatter, dim=(W, N),
+              inputs=[m.params, m.sensor_pos, m.stop_pos, flag, d.done, d.t, d.d, d.ugv_stop,
+                      d.uav_pos, d.uav_energy, d.uav_released, d.uav_window],
+              outputs=[d.uav_crop, d.uav_vec], device=dev)
+    wp.launch(_ugv_masks, dim=(W, m.params.num_ugvs),
+              inputs=[m.stop_free, d.ugv_stop, d.ugv_waiting],
+              outputs=[d.ugv_can_act, d.ugv_can_release], device=dev)
+
+
+def keep_final(m: Model, d: Data) -> None:
+    """Copy the observations of worlds whose episode just ended into ``d.final_*``."""
+    W = d.num_worlds
+    pairs = [(d.memory, d.final_memory), (d.ugv_stop, d.final_ugv_stop),
+             (d.uav_crop, d.final_uav_crop), (d.uav_vec, d.final_uav_vec)]
+    for src, dst in pairs:
+        s2, d2 = src.reshape((W, -1)), dst.reshape((W, -1))
+        wp.launch(_keep_where_done, dim=s2.shape, inputs=[d.done, s2], outputs=[d2],
+                  device=d.d.device)
