@@ -68,7 +68,7 @@ def plot_trajectories(
     """Trajectories of one world.
 
     Shapes:
-        ugv_xy: (T+1, U, 2); uav_xy: (T+1, N, 2) with N = U*V'; uav_out: (T+1, N) bool
+        ugv_xy: (T, U, 2); uav_xy: (T, N, 2) with N = U*V'; uav_out: (T, N) bool
         (segments are drawn where the UAV is airborne); sensor_left: (P,) remaining
         fraction of each sensor's data at the end (marker shade).
     """

@@ -1,0 +1,156 @@
+"""The ``garl-warp`` command line: maps, rollouts, benchmarks, training, evaluation."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _maps(a: argparse.Namespace) -> None:
+    from .maps import list_builtin, load_map
+
+    if a.maps_cmd == "list":
+        for name in list_builtin():
+            s = load_map(name).summary()
+            print(f"{name:<12} {s['width_m']:.0f} x {s['height_m']:.0f} m, {s['stops']} stops, "
+                  f"{s['buildings']} buildings, {s['sensors']} sensors")
+        return
+    opts = {}
+    if a.stop_spacing is not None:
+        opts["stop_spacing"] = a.stop_spacing
+    if a.num_sensors is not None:
+        opts["num_sensors"] = a.num_sensors
+    if a.drop_highways:
+        opts["drop_highways"] = tuple(a.drop_highways.split(","))
+    if a.connect_gaps is not None:
+        opts["connect_gaps"] = a.connect_gaps
+    m = load_map(a.source, **opts)
+    s = m.summary()
+    print(", ".join(f"{k}={v}" for k, v in s.items()) + f", load_s={m.meta['load_seconds']:.2f}")
+    if a.maps_cmd == "show":
+        from .render import plot_map
+
+        print(f"wrote {plot_map(m, a.output)}")
+    elif a.maps_cmd == "build":
+        from .maps.export import write_geojson
+
+        print(f"wrote {write_geojson(m, a.output)}")
+
+
+def _rollout(a: argparse.Namespace) -> None:
+    from .env import make_env
+    from .policies.heuristics import POLICIES
+    from .rollout import metric_table, rollout
+
+    env = make_env(a.map, num_worlds=a.worlds, num_ugvs=a.ugvs, uavs_per_ugv=a.uavs_per_ugv,
+                   device=a.device, seed=a.seed, backend=a.backend)
+    policy = POLICIES[a.policy](env)
+    out = rollout(env, policy, episodes=a.episodes, record_world=0 if a.render else None)
+    print(f"{a.policy} policy on {env.map.name}: {a.worlds} worlds x {a.episodes} episode(s), "
+          f"U={a.ugvs}, V'={a.uavs_per_ugv}, backend={a.backend}, device={a.device}")
+    print(metric_table(out["metrics"]))
+    print(f"world-steps/s    {out['world_steps_per_s']:.4g}  (including the policy)")
+    if a.render:
+        from .render import plot_trajectories
+
+        tr = out["trajectory"]
+        lam = out["metrics"]["efficiency"][0]
+        path = plot_trajectories(env.map, tr["ugv_xy"], tr["uav_xy"], tr["uav_out"],
+                                 tr["sensor_left"], a.render,
+                                 title=f"{a.policy}: world 0, λ={lam:.3f}")
+        print(f"wrote {path}")
+
+
+def _bench(a: argparse.Namespace) -> None:
+    from .bench.env_bench import DEFAULT_WORLDS, run_env_bench
+
+    worlds = tuple(int(x) for x in a.worlds.split(",")) if a.worlds else DEFAULT_WORLDS
+    if a.quick and not a.worlds:
+        worlds = (1, 16, 256)
+    devices = tuple(a.devices.split(",")) if a.devices else None
+    if a.what == "env":
+        run_env_bench(a.map, worlds=worlds, devices=devices, quick=a.quick, out=a.out,
+                      budget_s=1.0 if a.quick else 5.0)
+        print(f"wrote {a.out}")
+    else:
+        from .bench.suite import run_suite
+
+        run_suite(a, worlds=worlds, devices=devices)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="garl-warp", description=__doc__)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    mp = sub.add_parser("maps", help="list, draw or convert campus maps")
+    msub = mp.add_subparsers(dest="maps_cmd", required=True)
+    msub.add_parser("list", help="the built-in campuses")
+    for name, helptext in (("show", "draw a map to an image"),
+                           ("build", "write a map in the native GeoJSON format")):
+        p = msub.add_parser(name, help=helptext)
+        p.add_argument("source", help="built-in name, .geojson/.json, .osm, or map folder")
+        p.add_argument("-o", "--output", required=True)
+        p.add_argument("--stop-spacing", type=float)
+        p.add_argument("--num-sensors", type=int)
+        p.add_argument("--drop-highways", help="comma-separated OSM highway values to drop")
+        p.add_argument("--connect-gaps", type=float,
+                       help="join road parts whose nearest nodes are this close (m)")
+
+    rp = sub.add_parser("rollout", help="run a heuristic policy and print the metrics")
+    rp.add_argument("--policy", choices=("random", "greedy"), default="greedy")
+    rp.add_argument("--map", default="kaist-like")
+    rp.add_argument("--worlds", type=int, default=16)
+    rp.add_argument("--episodes", type=int, default=1)
+    rp.add_argument("--ugvs", type=int, default=4)
+    rp.add_argument("--uavs-per-ugv", type=int, default=2)
+    rp.add_argument("--device", default="cpu")
+    rp.add_argument("--backend", choices=("warp", "numpy"), default="warp")
+    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--render", help="write world 0's trajectories to this image")
+
+    bp = sub.add_parser("bench", help="throughput benchmarks (tables + JSON)")
+    bp.add_argument("what", nargs="?", choices=("env", "all"), default="all")
+    bp.add_argument("--quick", action="store_true", help="a < 1 minute run on the CPU")
+    bp.add_argument("--map", default="kaist-like")
+    bp.add_argument("--worlds", help="comma-separated world counts")
+    bp.add_argument("--devices", help="comma-separated devices (default: cpu and cuda if any)")
+    bp.add_argument("--out", default="bench.json")
+
+    tp = sub.add_parser("train", help="train GARL or an ablation with IPPO", add_help=False)
+    tp.add_argument("rest", nargs=argparse.REMAINDER)
+    ep = sub.add_parser("eval", help="evaluate a checkpoint", add_help=False)
+    ep.add_argument("rest", nargs=argparse.REMAINDER)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    try:
+        if a.cmd == "maps":
+            _maps(a)
+        elif a.cmd == "rollout":
+            _rollout(a)
+        elif a.cmd == "bench":
+            _bench(a)
+        elif a.cmd == "train":
+            from .training_cli import train_main
+
+            train_main(a.rest)
+        elif a.cmd == "eval":
+            from .training_cli import eval_main
+
+            eval_main(a.rest)
+    except (ValueError, OSError) as e:
+        # One line, no traceback: the message names the file/field and the problem.
+        print(f"garl-warp {a.cmd}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"garl-warp {a.cmd}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""Two non-learning policies, batched in torch: random, and a greedy heuristic.
+
+Greedy UGV: head for the stop with the most remembered data (memory where known, else
+the prior ``sensors in reach x mean d0``) that no other UGV of the world holds or
+targets; release on arrival. Greedy UAV: fly toward the nearest sensor with data left
+whose straight path is not blocked (among the few nearest), stopping over it.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ..env.base import BatchedEnvBase
+
+
+class RandomPolicy:
+    """Uniform random actions."""
+
+    def __init__(self, env: BatchedEnvBase, seed: int = 0):
+        self.env = env
+        self.gen = torch.Generator(device=env.device).manual_seed(seed)
+
+    def __call__(self, obs: dict, info: dict | None = None) -> dict:
+        return self.env.random_action(self.gen)
+
+
+def _segments_blocked(p: torch.Tensor, q: torch.Tensor, a: torch.Tensor, b: torch.Tensor
+                      ) -> torch.Tensor:
+    """Whether segments p->q touch any edge a->b. Shapes: p, q (..., 2); a, b (E, 2) -> (...)."""
+    p, q = p.unsqueeze(-2), q.unsqueeze(-2)
+
+    def cross(o, u, v):
+        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
+            v[..., 0] - o[..., 0])
+
+    d1, d2 = cross(a, b, p), cross(a, b, q)
+    d3, d4 = cross(p, q, a), cross(p, q, b)
+    return ((d1 * d2 <= 0) & (d3 * d4 <= 0)).any(dim=-1)
+
+
+class GreedyPolicy:
+    """The greedy heuristic (module docstring). Keeps each UGV's target between steps."""
+
+    def __init__(self, env: BatchedEnvBase, candidates: int = 4):
+        self.env = env
+        cfg, st, dev = env.cfg, env.static, env.device
+        counts = torch.as_tensor(st.reach_start[1:] - st.reach_start[:-1], device=dev)
+        self.prior = counts.float() * (cfg.data_min + cfg.data_max) / 2
+        self.free = env.stop_free
+        self.target = torch.full((env.num_worlds, env.num_ugvs), -1, dtype=torch.long,
+                                 device=dev)
+        self.edge_a = torch.as_tensor(st.edge_a, device=dev)
+        self.edge_b = torch.as_tensor(st.edge_b, device=dev)
+        self.sensor_pos = torch.as_tensor(st.sensor_pos, device=dev)
+        self.k = min(candidates, st.num_sensors)
+
+    def _ugv(self, obs: dict, info: dict | None) -> tuple[torch.Tensor, torch.Tensor]:
+        mem, stop = obs["ugv_memory"], obs["ugv_stop"].long()
+        W, U, B = mem.shape
+        if info is not None and "done" in info:
+            self.target[info["done"]] = -1
+        value = torch.where(mem >= 0, mem, self.prior.expand_as(mem)).clone()
+        value[:, :, ~self.free] = -1.0
+        held = value.gather(-1, self.target.clamp(min=0)[..., None]).squeeze(-1)
+        need_new = (self.target < 0) | (held < 0)
+        # UGVs choose in turn, so no two of a world head for the same stop.
+        for u in range(U):
+            claimed = torch.where(self.target >= 0, self.target, stop)
+            mask = torch.nn.functional.one_hot(claimed, B).bool()  # (W, U, B)
+            mask[:, u] = False
+            v = value[:, u].masked_fill(mask.any(dim=1), -2.0)
+            self.target[:, u] = torch.where(need_new[:, u], v.argmax(dim=-1), self.target[:, u])
+        arrived = stop == self.target
+        release = (arrived & self.free[stop]).long()
+        # After a release the target is spent: pick a new one when the UAVs are back.
+        can_act = info["ugv_can_act"] if info is not None and "ugv_can_act" in info else \
+            torch.ones_like(arrived)
+        self.target = torch.where(arrived & can_act & (release > 0),
+                                  torch.full_like(self.target, -1), self.target)
+        return release, torch.where(self.target >= 0, self.target, stop)
+
+    def _uav(self) -> torch.Tensor:
+        env, cfg = self.env, self.env.cfg
+        pos = env.state["uav_pos"].float()  # (W, N, 2)
+        data = env.state["sensor_data"]  # (W, P)
+        d = torch.cdist(pos, self.sensor_pos.expand(pos.shape[0], -1, -1))  # (W, N, P)
+        d = d.masked_fill((data <= 1e-6).unsqueeze(1), float("inf"))
+        dist, idx = d.topk(self.k, dim=-1, largest=False)  # (W, N, K)
+        goal = self.sensor_pos[idx]  # (W, N, K, 2)
+        start = pos.unsqueeze(2).expand_as(goal)
+        direction = goal - start
+        length = direction.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+        stepv = direction / length * torch.clamp(length - cfg.sensing_range * 0.5, min=0.0,
+                                                 max=cfg.uav_max_travel)
+        blocked = _segments_blocked(start, start + stepv, self.edge_a, self.edge_b)
+        blocked |= ~torch.isfinite(dist)
+        choice = torch.where(blocked, torch.full_like(dist, float("inf")), dist).argmin(dim=-1)
+        move = stepv.gather(2, choice[..., None, None].expand(-1, -1, 1, 2)).squeeze(2)
+        ok = ~blocked.gather(2, choice[..., None]).squeeze(2)
+        move = torch.where(ok[..., None], move, torch.zeros_like(move))
+        return move / cfg.uav_max_travel
+
+    def __call__(self, obs: dict, info: dict | None = None) -> dict:
+        release, target = self._ugv(obs, info)
+        return {"ugv_release": release, "ugv_target": target, "uav_move": self._uav()}
+
+
+POLICIES = {"random": RandomPolicy, "greedy": GreedyPolicy}

@@ -1,0 +1,78 @@
+"""The Warp kernels against the NumPy reference: same seeds, same actions, same worlds."""
+
+import numpy as np
+import pytest
+import torch
+
+from garl_warp.env import make_env
+
+from .conftest import DEVICES, shared_map
+
+OBS_KEYS = ("ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec")
+STATE_KEYS = ("ugv_pos", "ugv_stop", "ugv_waiting", "uav_pos", "uav_energy", "uav_released",
+              "uav_window", "sensor_data", "sensor_data0", "memory", "t", "episode")
+# float32 on both sides in the same order of operations: CPU agrees bit for bit; CUDA may
+# fuse multiply-adds, so positions and data agree to a few ulps there.
+ATOL = {"cpu": 0.0, "cuda": 1e-3}
+
+
+def _biased_actions(env, g, release_p=0.35):
+    a = env.random_action(g)
+    a["ugv_release"] = (torch.rand(a["ugv_release"].shape, generator=g) < release_p).long()
+    return {k: v.to(env.device) for k, v in a.items()}
+
+
+def run_parity(map_src, device, steps, worlds=3, **cfg):
+    we = make_env(map_src, num_worlds=worlds, seed=7, backend="warp", device=device,
+                  validate=True, **cfg)
+    ne = make_env(we.map, num_worlds=worlds, seed=7, backend="numpy", **cfg)
+    tol = ATOL[torch.device(device).type]
+    o1, o2 = we.reset(), ne.reset()
+    for k in OBS_KEYS:
+        np.testing.assert_allclose(o1[k].cpu().float(), o2[k].float(), atol=tol, err_msg=k)
+    g = torch.Generator().manual_seed(3)
+    episodes = 0
+    for step in range(steps):
+        a = _biased_actions(we, g)
+        r1, r2 = we.step(a), ne.step({k: v.cpu() for k, v in a.items()})
+        for k in OBS_KEYS:
+            np.testing.assert_allclose(r1[0][k].cpu().float(), r2[0][k].float(), atol=tol,
+                                       err_msg=f"obs {k} at step {step}")
+        for k in ("ugv", "uav"):
+            np.testing.assert_allclose(r1[1][k].cpu(), r2[1][k], atol=max(tol, 1e-6),
+                                       err_msg=f"reward {k} at step {step}")
+        assert torch.equal(r1[2].cpu(), r2[2]), step
+        for k in ("ugv_acted", "uav_acted", "ugv_can_act", "ugv_can_release"):
+            assert torch.equal(r1[4][k].cpu(), r2[4][k]), (k, step)
+        s1, s2 = we.state, ne.state
+        for k in STATE_KEYS:
+            np.testing.assert_allclose(s1[k].cpu().float(), s2[k].float(), atol=tol,
+                                       err_msg=f"state {k} at step {step}")
+        if bool(r1[2].any()):
+            episodes += 1
+            for k, v in r1[4]["episode"].items():
+                np.testing.assert_allclose(v.cpu(), r2[4]["episode"][k], rtol=1e-4, atol=1e-5,
+                                           err_msg=f"metric {k}")
+            for k in OBS_KEYS[:2] + OBS_KEYS[3:]:
+                np.testing.assert_allclose(r1[4]["final_obs"][k].cpu().float(),
+                                           r2[4]["final_obs"][k].float(), atol=tol,
+                                           err_msg=f"final obs {k}")
+    return episodes
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_parity_builtin(device):
+    episodes = run_parity("kaist-like", device, steps=130, episode_slots=40)
+    assert episodes == 3
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_parity_ucla_like_more_agents(device):
+    run_parity("ucla-like", device, steps=60, worlds=2, num_ugvs=3, uavs_per_ugv=3,
+               episode_slots=25, release_slots=4)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_parity_real_kaist(device):
+    src = shared_map("kaist")
+    run_parity(str(src), device, steps=60, worlds=2, episode_slots=30, num_sensors=138)
