@@ -126,7 +126,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = build_parser()
-    a = ap.parse_args(argv)
+    if argv and argv[0] in ("train", "eval"):
+        # These parse their own options (tyro / argparse) from the rest of the line.
+        a = argparse.Namespace(cmd=argv[0], rest=argv[1:])
+    else:
+        a = ap.parse_args(argv)
     try:
         if a.cmd == "maps":
             _maps(a)

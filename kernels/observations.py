@@ -149,6 +149,7 @@ def keep_final(m: Model, d: Data) -> None:
     """Copy the observations of worlds whose episode just ended into ``d.final_*``."""
     W = d.num_worlds
     pairs = [(d.memory, d.final_memory), (d.ugv_stop, d.final_ugv_stop),
+             (d.ugv_pos, d.final_ugv_pos),
              (d.uav_crop, d.final_uav_crop), (d.uav_vec, d.final_uav_vec)]
     for src, dst in pairs:
         s2, d2 = src.reshape((W, -1)), dst.reshape((W, -1))

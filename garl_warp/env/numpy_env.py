@@ -52,10 +52,14 @@ class NumpyEnv(BatchedEnvBase):
         return {"ugv_can_act": torch.as_tensor(can_act, device=self.device),
                 "ugv_can_release": torch.as_tensor(can_rel, device=self.device)}
 
-    def reset(self) -> dict:
+    def reset(self, episode: int | None = None) -> dict:
         for w in self.worlds:
+            if episode is not None:
+                w.episode = int(episode)
             w.reset()
         self._last_obs = self._stack_obs([w.observe() for w in self.worlds])
+        W = self.num_worlds
+        self.info = {**self._masks(), "done": torch.zeros(W, dtype=torch.bool)}
         return self._last_obs
 
     def step(self, action: dict):
@@ -83,4 +87,5 @@ class NumpyEnv(BatchedEnvBase):
                 **self._masks(), "done": terminated, "episode": episode,
                 "final_obs": final_obs}
         self._last_obs = obs
+        self.info = info
         return obs, reward, terminated, torch.zeros(W, dtype=torch.bool, device=dev), info

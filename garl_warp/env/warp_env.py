@@ -75,6 +75,7 @@ class WarpEnv(BatchedEnvBase):
                    "efficiency": t(d.ep_lambda), "return_ugv": t(d.ep_ret_ugv),
                    "return_uav": t(d.ep_ret_uav)}
         final = {"ugv_memory": t(d.final_memory), "ugv_stop": t(d.final_ugv_stop),
+                 "ugv_pos": t(d.final_ugv_pos),
                  "uav_crop": t(d.final_uav_crop).view(W, N, 3, S, S),
                  "uav_vec": t(d.final_uav_vec)}
         self.info = {**self._flags, "done": self.terminated, "episode": episode,
@@ -94,8 +95,12 @@ class WarpEnv(BatchedEnvBase):
             torch.ne(v, 0, out=self._flags[k])
 
     # ------------------------------------------------------------------- API
-    def reset(self) -> dict:
-        """Reset every world; returns the observation dict (views, overwritten by step)."""
+    def reset(self, episode: int | None = None) -> dict:
+        """Reset every world (to episode number ``episode`` when given: it picks the d0
+        draw); returns the observation dict (views, overwritten by the next step)."""
+        if episode is not None:
+            t = wp.to_torch(self.data.episode)
+            t.fill_(int(episode))
         with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
             pipeline.reset(self.model, self.data)
         self._done_i.zero_()

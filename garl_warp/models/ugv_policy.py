@@ -1,0 +1,135 @@
+"""The UGV actor-critic (eq. 14): stop-graph encoder, optional E-Comm, three heads.
+
+Methods (paper Table III): ``garl`` (MC-GCN + E-Comm), ``garl-no-mc`` (plain GCN +
+E-Comm), ``garl-no-e`` (MC-GCN, no communication), ``garl-no-mc-e`` (plain GCN only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.distributions import Bernoulli, Categorical
+
+from .ecomm import EComm
+from .gcn import GCN, normalized_laplacian
+from .mcgcn import MCGCN, structure_features
+
+METHODS = ("garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e")
+
+
+@dataclass(frozen=True)
+class UGVGraph:
+    """The static stop graph the UGV policy sees (eq. 9 positions, eq. 1b, eq. 19).
+
+    Attributes:
+        stop_pos: (B, 2) metres. sp_dist: (B, B) metres. adjacency: (B, B) bool.
+        scale: metres per map unit (positions are divided by it).
+        data_norm: GB per unit of the memory feature.
+    """
+
+    stop_pos: torch.Tensor
+    sp_dist: torch.Tensor
+    adjacency: torch.Tensor
+    scale: float
+    data_norm: float
+
+    @classmethod
+    def from_env(cls, env) -> UGVGraph:
+        cfg, st = env.cfg, env.static
+        per_stop = max(1.0, float((st.reach_start[1:] - st.reach_start[:-1]).mean()))
+        return cls(env.stop_pos.float(), env.sp_dist.float(), env.adjacency,
+                   float(max(st.width, st.height)), cfg.data_max * per_stop)
+
+
+def _mlp(i: int, h: int, o: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(i, h), nn.ReLU(), nn.Linear(h, o))
+
+
+class UGVPolicy(nn.Module):
+    """Actor-critic for all UGVs of a batch of worlds (parameters shared by the UGVs).
+
+    Args:
+        graph: the static stop graph.
+        method: one of :data:`METHODS`.
+        hidden: feature size. mc_layers: L^MC. e_layers: L^E.
+        threshold: q of eq. 19, metres (ours: 500). dist_unit: metres per unit of the
+            distance in eq. 20 (ours: 100, one stop spacing).
+
+    Shapes (W worlds, U UGVs, B stops):
+        obs: ``ugv_memory`` (W, U, B), ``ugv_stop`` (W, U), ``ugv_pos`` (W, U, 2);
+        can_release: (W, U) bool. Actions: release (W, U) long, target (W, U) long.
+    """
+
+    def __init__(self, graph: UGVGraph, method: str = "garl", hidden: int = 64,
+                 mc_layers: int = 3, e_layers: int = 3, threshold: float = 500.0,
+                 dist_unit: float = 100.0):
+        super().__init__()
+        if method not in METHODS:
+            raise ValueError(f"UGVPolicy: unknown method {method!r}; choose from {METHODS}")
+        self.method, self.threshold, self.dist_unit = method, threshold, dist_unit
+        self.use_mc = "no-mc" not in method
+        self.use_e = not method.endswith("no-e") and not method.endswith("no-mc-e")
+        self.register_buffer("stop_pos", graph.stop_pos / graph.scale)
+        self.register_buffer("sp_dist", graph.sp_dist)
+        self.register_buffer("laplacian", normalized_laplacian(graph.adjacency))
+        self.scale, self.data_norm = graph.scale, graph.data_norm
+        enc = MCGCN if self.use_mc else GCN
+        self.encoder = enc(3, hidden, mc_layers)
+        self.readout = nn.Linear(2 * hidden, hidden)  # phi_H (eq. 23)
+        self.ecomm = EComm(hidden, e_layers) if self.use_e else None
+        self.release_head = _mlp(hidden, hidden, 1)
+        self.target_head = _mlp(2 * hidden + 1, hidden, 1)
+        self.value_head = _mlp(hidden, hidden, 1)
+
+    def features(self, obs: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Encode. Returns h (W, U, D), per-stop features (W, U, B, D), z (W, U, B)."""
+        mem, stops = obs["ugv_memory"].float(), obs["ugv_stop"].long()
+        W, U, B = mem.shape
+        known = torch.where(mem >= 0, mem / self.data_norm, mem)
+        x = torch.cat([self.stop_pos.expand(W * U, B, 2), known.reshape(W * U, B, 1)], -1)
+        stops_m = stops.repeat_interleave(U, dim=0)  # (W*U, U): every UGV's stop, per sample
+        own = torch.arange(U, device=mem.device).repeat(W)
+        structure = structure_features(self.sp_dist, stops_m, own, self.threshold,
+                                       self.dist_unit) if self.use_mc else None
+        H = self.encoder(x, self.laplacian, structure, stops_m, own)  # (W*U, B, D)
+        D = H.shape[-1]
+        at_own = H.gather(1, stops.reshape(-1, 1, 1).expand(-1, 1, D)).squeeze(1)
+        h = torch.relu(self.readout(torch.cat([at_own, H.mean(dim=1)], -1))).view(W, U, D)
+        if self.ecomm is not None:
+            h, z, _ = self.ecomm(h, obs["ugv_pos"].float() / self.scale, self.stop_pos)
+        else:
+            z = torch.zeros(W, U, B, device=mem.device)
+        return h, H.view(W, U, B, D), z
+
+    def heads(self, h: torch.Tensor, nodes: torch.Tensor, z: torch.Tensor,
+              can_release: torch.Tensor) -> tuple[Bernoulli, Categorical, torch.Tensor]:
+        release_logit = self.release_head(h).squeeze(-1)
+        release_logit = release_logit.masked_fill(~can_release, -1e9)
+        W, U, B, D = nodes.shape
+        per_stop = torch.cat([nodes, h.unsqueeze(2).expand(W, U, B, D), z.unsqueeze(-1)], -1)
+        target_logits = self.target_head(per_stop).squeeze(-1)
+        return (Bernoulli(logits=release_logit), Categorical(logits=target_logits),
+                self.value_head(h).squeeze(-1))
+
+    def act(self, obs: dict, can_release: torch.Tensor, deterministic: bool = False):
+        """Sample actions. Returns ({release, target}, logp (W, U), value (W, U))."""
+        rel_d, tgt_d, value = self.heads(*self.features(obs), can_release)
+        if deterministic:
+            release = (rel_d.probs > 0.5).float()
+            target = tgt_d.probs.argmax(-1)
+        else:
+            release, target = rel_d.sample(), tgt_d.sample()
+        logp = rel_d.log_prob(release) + (1 - release) * tgt_d.log_prob(target)
+        return {"release": release.long(), "target": target}, logp, value
+
+    def evaluate(self, obs: dict, can_release: torch.Tensor, release: torch.Tensor,
+                 target: torch.Tensor):
+        """Log-prob, entropy and value of given actions, each (W, U). The target only
+        matters when the UGV drives, so it enters the log-prob (and entropy) then."""
+        rel_d, tgt_d, value = self.heads(*self.features(obs), can_release)
+        r = release.float()
+        logp = rel_d.log_prob(r) + (1 - r) * tgt_d.log_prob(target)
+        entropy = rel_d.entropy() + (1 - rel_d.probs) * tgt_d.entropy()
+        return logp, entropy, value

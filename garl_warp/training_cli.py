@@ -1,0 +1,93 @@
+"""``garl-warp train`` (tyro over :class:`TrainConfig`) and ``garl-warp eval``."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def train_main(argv: list[str]) -> None:
+    import tyro
+
+    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.ippo import Trainer
+
+    cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
+    trainer = Trainer(cfg)
+    print(f"run folder: {trainer.run_dir}")
+    hist = trainer.train()
+    if hist:
+        last = hist[-1]
+        print(f"iteration {last['iteration']}: λ={last['efficiency']:.4f} "
+              f"ψ={last['collection_ratio']:.4f} ξ={last['fairness']:.4f} "
+              f"ζ={last['cooperation']:.4f} β={last['energy_ratio']:.4f} "
+              f"world-steps/s={last['world_steps_per_s']:.4g}")
+    print(f"checkpoint: {trainer.run_dir / 'checkpoint.pt'}")
+
+
+def evaluate(checkpoint: str, worlds: int = 64, device: str = "auto", seed: int = 1,
+             deterministic: bool = False, render: str | None = None) -> dict:
+    """Run a trained policy for one episode in ``worlds`` worlds; metrics per world."""
+    import torch
+
+    from garl_warp.env import make_env
+    from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
+    from garl_warp.rollout import rollout
+    from garl_warp.training.checkpoint import load_checkpoint
+    from garl_warp.training.config import TrainConfig
+
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    state = load_checkpoint(checkpoint, device)
+    c = state["config"]
+    env_cfg = c["env"]
+    env = make_env(c["map"], num_worlds=worlds, device=device, seed=seed, validate=False,
+                   **env_cfg)
+    tc = TrainConfig(**{k: v for k, v in c.items() if k in TrainConfig.__dataclass_fields__
+                        and k != "env"})
+    ugv = UGVPolicy(UGVGraph.from_env(env), tc.method, tc.hidden, tc.mc_layers, tc.e_layers,
+                    tc.threshold).to(device)
+    uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(device)
+    ugv.load_state_dict(state["ugv"])
+    uav.load_state_dict(state["uav"])
+    W, N = env.num_worlds, env.num_uavs
+
+    @torch.no_grad()
+    def policy(obs, info):
+        can = (info or env.info)["ugv_can_release"]
+        a, _, _ = ugv.act(obs, can, deterministic)
+        move, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1),
+                             deterministic)
+        return {"ugv_release": a["release"], "ugv_target": a["target"],
+                "uav_move": move.view(W, N, 2)}
+
+    out = rollout(env, policy, episodes=1, record_world=0 if render else None)
+    out["method"], out["map"] = tc.method, env.map.name
+    if render:
+        from garl_warp.render import plot_trajectories
+
+        tr = out["trajectory"]
+        lam = float(out["metrics"]["efficiency"][0])
+        plot_trajectories(env.map, tr["ugv_xy"], tr["uav_xy"], tr["uav_out"], tr["sensor_left"],
+                          render, title=f"{tc.method}: world 0, λ={lam:.3f}")
+    return out
+
+
+def eval_main(argv: list[str]) -> None:
+    from garl_warp.rollout import metric_table
+
+    ap = argparse.ArgumentParser(prog="garl-warp eval", description="evaluate a checkpoint")
+    ap.add_argument("checkpoint", help="a run folder or its checkpoint.pt")
+    ap.add_argument("--worlds", type=int, default=64)
+    ap.add_argument("--device", default="auto")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--deterministic", action="store_true")
+    ap.add_argument("--render", help="write world 0's trajectories to this image")
+    a = ap.parse_args(argv)
+    out = evaluate(a.checkpoint, a.worlds, a.device, a.seed, a.deterministic, a.render)
+    print(f"{out['method']} on {out['map']}: {a.worlds} worlds")
+    print(metric_table(out["metrics"]))
+    if a.render:
+        print(f"wrote {a.render}")
+    np.set_printoptions(precision=4)

@@ -1,0 +1,334 @@
+"""IPPO for UGVs and UAVs (paper eq. 2, 15, 16; Algorithm 1), everything on the device.
+
+One iteration = one T-slot episode in every world (the worlds reset together inside the
+last step): rollout, GAE, then J epochs of minibatch updates with separate optimisers
+for the UGV and UAV parameters (shared within each agent type). A UGV contributes a
+transition only where it decided (it was idle); the data its UAVs bring back (eq. 12)
+arrives when they return and is credited to that release decision by the masked GAE
+below. Likewise a UAV contributes only the slots it flew.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from garl_warp.env import make_env
+from garl_warp.env.base import METRIC_KEYS
+from garl_warp.io import write_json
+from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
+
+from .checkpoint import load_checkpoint, save_checkpoint
+from .config import TrainConfig
+
+
+def masked_gae(rewards: torch.Tensor, values: torch.Tensor, acted: torch.Tensor,
+               gamma: float, lam: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """GAE over each agent's own decisions, for one whole episode.
+
+    The reward an agent receives at slot t belongs to its latest decision at or before t,
+    so rewards are accumulated backwards until a decision is met; the episode's end is
+    terminal (the task has T slots).
+
+    Shapes: rewards, values, acted (T, ...) -> advantages, returns (T, ...), zero where
+    the agent did not act.
+    """
+    adv = torch.zeros_like(values)
+    acc = torch.zeros_like(values[0])
+    next_v = torch.zeros_like(values[0])
+    next_adv = torch.zeros_like(values[0])
+    for t in range(rewards.shape[0] - 1, -1, -1):
+        acc = acc + rewards[t]
+        m = acted[t]
+        delta = acc + gamma * next_v - values[t]
+        a = delta + gamma * lam * next_adv
+        adv[t] = torch.where(m, a, torch.zeros_like(a))
+        next_v = torch.where(m, values[t], next_v)
+        next_adv = torch.where(m, a, next_adv)
+        acc = torch.where(m, torch.zeros_like(acc), acc)
+    return adv, adv + values
+
+
+def ppo_loss(logp: torch.Tensor, old_logp: torch.Tensor, adv: torch.Tensor,
+             value: torch.Tensor, old_value: torch.Tensor, ret: torch.Tensor,
+             entropy: torch.Tensor, weight: torch.Tensor, cfg: TrainConfig) -> dict:
+    """Eq. 2 with the clipped ratio (eq. 15) and clipped value loss (eq. 16), averaged over
+    the entries where ``weight`` is 1."""
+    n = weight.sum().clamp(min=1.0)
+    ratio = (logp - old_logp).exp()
+    pg = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv)
+    v_clip = old_value + (value - old_value).clamp(-cfg.value_clip, cfg.value_clip)
+    vf = torch.max((value - ret) ** 2, (v_clip - ret) ** 2)
+    pol = (pg * weight).sum() / n
+    val = (vf * weight).sum() / n
+    ent = (entropy * weight).sum() / n
+    with torch.no_grad():
+        kl = (((ratio - 1) - (logp - old_logp)) * weight).sum() / n
+        clipfrac = (((ratio - 1).abs() > cfg.clip).float() * weight).sum() / n
+    return {"loss": pol + cfg.vf_coef * val - cfg.ent_coef * ent, "policy": pol, "value": val,
+            "entropy": ent, "kl": kl, "clipfrac": clipfrac}
+
+
+def _normalise(adv: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    n = weight.sum().clamp(min=1.0)
+    mean = (adv * weight).sum() / n
+    std = (((adv - mean) ** 2 * weight).sum() / n).sqrt()
+    return (adv - mean) / (std + 1e-8)
+
+
+class Trainer:
+    """Builds env, policies, optimisers and buffers once; ``train()`` runs the loop."""
+
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg = cfg.resolved()
+        self.device = torch.device(cfg.device)
+        resume_state = None
+        if cfg.resume:
+            resume_state = load_checkpoint(cfg.resume, cfg.device)
+            self.run_dir = Path(cfg.resume)
+            if self.run_dir.is_file():
+                self.run_dir = self.run_dir.parent
+        else:
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            name = Path(str(cfg.map)).name
+            self.run_dir = Path(cfg.run_dir) / f"{name}__{cfg.method}__{cfg.seed}__{stamp}"
+        torch.manual_seed(cfg.seed)
+        env_kw = {k: v for k, v in asdict(cfg.env).items()}
+        self.env = make_env(cfg.map, num_worlds=cfg.num_worlds, device=cfg.device,
+                            seed=cfg.seed, validate=False, **env_kw)
+        env = self.env
+        self.ugv = UGVPolicy(UGVGraph.from_env(env), cfg.method, cfg.hidden, cfg.mc_layers,
+                             cfg.e_layers, cfg.threshold).to(self.device)
+        self.uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(self.device)
+        self.opt_ugv = torch.optim.Adam(self.ugv.parameters(), lr=cfg.lr_ugv, eps=1e-5)
+        self.opt_uav = torch.optim.Adam(self.uav.parameters(), lr=cfg.lr_uav, eps=1e-5)
+        self.iteration = 0
+        self.history: list[dict] = []
+        if resume_state is not None:
+            self.ugv.load_state_dict(resume_state["ugv"])
+            self.uav.load_state_dict(resume_state["uav"])
+            self.opt_ugv.load_state_dict(resume_state["opt_ugv"])
+            self.opt_uav.load_state_dict(resume_state["opt_uav"])
+            self.iteration = int(resume_state["iteration"])
+            self.history = list(resume_state.get("history", []))
+        self._alloc()
+
+    def _alloc(self) -> None:
+        env, T = self.env, self.env.cfg.episode_slots
+        W, U, N, B, S = (env.num_worlds, env.num_ugvs, env.num_uavs, env.num_stops,
+                         env.cfg.crop_cells)
+        dev = self.device
+        crop_dtype = torch.float16 if dev.type == "cuda" else torch.float32
+
+        def z(*shape, dtype=torch.float32):
+            return torch.zeros(shape, dtype=dtype, device=dev)
+
+        self.buf = {
+            "ugv_memory": z(T, W, U, B), "ugv_stop": z(T, W, U, dtype=torch.int32),
+            "ugv_pos": z(T, W, U, 2), "ugv_can_release": z(T, W, U, dtype=torch.bool),
+            "ugv_release": z(T, W, U, dtype=torch.long), "ugv_target": z(T, W, U,
+                                                                         dtype=torch.long),
+            "ugv_logp": z(T, W, U), "ugv_value": z(T, W, U), "ugv_reward": z(T, W, U),
+            "ugv_acted": z(T, W, U, dtype=torch.bool),
+            "uav_crop": z(T, W, N, 3, S, S, dtype=crop_dtype), "uav_vec": z(T, W, N, 6),
+            "uav_move": z(T, W, N, 2), "uav_logp": z(T, W, N), "uav_value": z(T, W, N),
+            "uav_reward": z(T, W, N), "uav_acted": z(T, W, N, dtype=torch.bool),
+        }
+
+    def _autocast(self):
+        use = self.cfg.amp and self.device.type == "cuda"
+        return torch.autocast("cuda", dtype=torch.bfloat16, enabled=use)
+
+    # ------------------------------------------------------------------ rollout
+    @torch.no_grad()
+    def rollout(self) -> dict:
+        env, b, T = self.env, self.buf, self.env.cfg.episode_slots
+        W, N = env.num_worlds, env.num_uavs
+        obs = env.reset(episode=self.iteration)
+        for t in range(T):
+            can_release = env.info["ugv_can_release"]
+            for k in ("ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec"):
+                b[k][t].copy_(obs[k])
+            b["ugv_can_release"][t].copy_(can_release)
+            with self._autocast():
+                a_ugv, lp_ugv, v_ugv = self.ugv.act(obs, can_release)
+                move, lp_uav, v_uav = self.uav.act(obs["uav_crop"].flatten(0, 1),
+                                                   obs["uav_vec"].flatten(0, 1))
+            b["ugv_release"][t], b["ugv_target"][t] = a_ugv["release"], a_ugv["target"]
+            b["ugv_logp"][t], b["ugv_value"][t] = lp_ugv.float(), v_ugv.float()
+            move = move.float().view(W, N, 2)
+            b["uav_move"][t] = move
+            b["uav_logp"][t], b["uav_value"][t] = lp_uav.float().view(W, N), v_uav.float().view(
+                W, N)
+            obs, rew, term, _, info = env.step({"ugv_release": a_ugv["release"],
+                                                "ugv_target": a_ugv["target"],
+                                                "uav_move": move})
+            b["ugv_reward"][t].copy_(rew["ugv"])
+            b["uav_reward"][t].copy_(rew["uav"])
+            b["ugv_acted"][t].copy_(info["ugv_acted"])
+            b["uav_acted"][t].copy_(info["uav_acted"])
+        # The last step ended every world's episode: its metrics are in info["episode"].
+        return {k: v.clone() for k, v in info["episode"].items()}
+
+    # ------------------------------------------------------------------- update
+    def _minibatches(self, n: int, gen: torch.Generator):
+        perm = torch.randperm(n, generator=gen, device="cpu").to(self.device)
+        size = math.ceil(n / self.cfg.minibatches)
+        for i in range(self.cfg.minibatches):
+            idx = perm[i * size:(i + 1) * size]
+            if idx.numel():
+                yield idx
+
+    def _step(self, opt, params, loss) -> torch.Tensor:
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        return nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)
+
+    def update(self, gen: torch.Generator) -> dict:
+        cfg, b = self.cfg, self.buf
+        adv_u, ret_u = masked_gae(b["ugv_reward"], b["ugv_value"], b["ugv_acted"], cfg.gamma,
+                                  cfg.gae_lambda)
+        adv_v, ret_v = masked_gae(b["uav_reward"], b["uav_value"], b["uav_acted"], cfg.gamma,
+                                  cfg.gae_lambda)
+        # UGV samples are whole (slot, world) pairs, since E-Comm needs every UGV of the
+        # world; the loss is weighted by which UGVs decided. One host sync per iteration.
+        T, W = b["ugv_acted"].shape[:2]
+        flat = lambda x: x.flatten(0, 1)  # noqa: E731
+        ugv_rows = flat(b["ugv_acted"]).any(dim=1).nonzero().squeeze(1)
+        uav_rows = flat(b["uav_acted"]).flatten(0, 1).nonzero().squeeze(1)
+        ugv = {k: flat(b[k])[ugv_rows] for k in ("ugv_memory", "ugv_stop", "ugv_pos",
+                                                   "ugv_can_release", "ugv_release",
+                                                   "ugv_target", "ugv_logp", "ugv_value",
+                                                   "ugv_acted")}
+        ugv["adv"], ugv["ret"] = flat(adv_u)[ugv_rows], flat(ret_u)[ugv_rows]
+        fl2 = lambda x: x.flatten(0, 2)  # noqa: E731
+        uav = {k: fl2(b[k])[uav_rows] for k in ("uav_crop", "uav_vec", "uav_move", "uav_logp",
+                                                  "uav_value")}
+        uav["adv"], uav["ret"] = fl2(adv_v)[uav_rows], fl2(ret_v)[uav_rows]
+        logs: dict[str, list[torch.Tensor]] = {}
+
+        def log(prefix: str, d: dict, gn: torch.Tensor) -> None:
+            for k, v in d.items():
+                if k != "loss":
+                    logs.setdefault(f"{prefix}_{k}", []).append(v.detach())
+            logs.setdefault(f"{prefix}_grad_norm", []).append(gn.detach())
+
+        for _ in range(cfg.epochs):
+            if ugv_rows.numel():
+                for idx in self._minibatches(ugv_rows.numel(), gen):
+                    mb = {k: v[idx] for k, v in ugv.items()}
+                    weight = mb["ugv_acted"].float()
+                    obs = {"ugv_memory": mb["ugv_memory"], "ugv_stop": mb["ugv_stop"],
+                           "ugv_pos": mb["ugv_pos"]}
+                    with self._autocast():
+                        logp, ent, value = self.ugv.evaluate(obs, mb["ugv_can_release"],
+                                                             mb["ugv_release"], mb["ugv_target"])
+                    d = ppo_loss(logp.float(), mb["ugv_logp"], _normalise(mb["adv"], weight),
+                                 value.float(), mb["ugv_value"], mb["ret"], ent.float(), weight,
+                                 cfg)
+                    log("ugv", d, self._step(self.opt_ugv, self.ugv.parameters(), d["loss"]))
+            if uav_rows.numel():
+                for idx in self._minibatches(uav_rows.numel(), gen):
+                    mb = {k: v[idx] for k, v in uav.items()}
+                    weight = torch.ones_like(mb["uav_logp"])
+                    with self._autocast():
+                        logp, ent, value = self.uav.evaluate(mb["uav_crop"], mb["uav_vec"],
+                                                             mb["uav_move"])
+                    d = ppo_loss(logp.float(), mb["uav_logp"], _normalise(mb["adv"], weight),
+                                 value.float(), mb["uav_value"], mb["ret"], ent.float(), weight,
+                                 cfg)
+                    log("uav", d, self._step(self.opt_uav, self.uav.parameters(), d["loss"]))
+        out = {k: torch.stack(v).mean() for k, v in logs.items()}
+        out["ugv_samples"] = torch.tensor(float(b["ugv_acted"].sum()))
+        out["uav_samples"] = torch.tensor(float(uav_rows.numel()))
+        return out
+
+    # --------------------------------------------------------------------- loop
+    def state(self) -> dict:
+        return {"ugv": self.ugv.state_dict(), "uav": self.uav.state_dict(),
+                "opt_ugv": self.opt_ugv.state_dict(), "opt_uav": self.opt_uav.state_dict(),
+                "iteration": self.iteration, "config": _jsonable(self.cfg),
+                "history": self.history}
+
+    def save(self) -> Path:
+        return save_checkpoint(self.run_dir, self.state())
+
+    def train(self, progress: bool = True) -> list[dict]:
+        from torch.utils.tensorboard import SummaryWriter
+        from tqdm import tqdm
+
+        cfg, env = self.cfg, self.env
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        write_json(self.run_dir / "config.json", _jsonable(cfg))
+        writer = SummaryWriter(str(self.run_dir))
+        agents = env.num_ugvs + env.num_uavs
+        steps_per_iter = env.num_worlds * env.cfg.episode_slots
+        t_start = time.perf_counter()
+        bar = tqdm(total=cfg.iterations, initial=self.iteration, disable=not progress,
+                   desc=f"{cfg.method} on {env.map.name}", unit="it")
+        try:
+            while self.iteration < cfg.iterations:
+                it = self.iteration
+                # Seeds per iteration: a resumed run repeats exactly what it would have done.
+                torch.manual_seed(cfg.seed * 1_000_003 + it)
+                gen = torch.Generator().manual_seed(cfg.seed * 7_919 + it)
+                t0 = time.perf_counter()
+                metrics = self.rollout()
+                t1 = time.perf_counter()
+                losses = self.update(gen)
+                if self.device.type == "cuda":
+                    torch.cuda.synchronize(self.device)
+                t2 = time.perf_counter()
+                row = {"iteration": it + 1}
+                row.update({k: float(v.float().mean()) for k, v in metrics.items()})
+                row.update({f"loss_{k}": float(v) for k, v in losses.items()})
+                row["rollout_s"], row["update_s"] = t1 - t0, t2 - t1
+                row["world_steps_per_s"] = steps_per_iter / (t2 - t0)
+                self.history.append(row)
+                self._log(writer, row, agents)
+                self.iteration = it + 1
+                bar.update(1)
+                bar.set_postfix(lam=f"{row['efficiency']:.3f}", psi=f"{row['collection_ratio']:.3f}",
+                                sps=f"{row['world_steps_per_s']:.3g}")
+                if self.iteration % cfg.checkpoint_every == 0:
+                    self.save()
+                if cfg.max_minutes and (time.perf_counter() - t_start) > 60 * cfg.max_minutes:
+                    print(f"stopping after {self.iteration} iterations: max_minutes reached")
+                    break
+        except KeyboardInterrupt:
+            print(f"interrupted: saving the checkpoint of iteration {self.iteration}")
+            self.save()
+            writer.close()
+            raise
+        self.save()
+        writer.close()
+        bar.close()
+        write_json(self.run_dir / "history.json", self.history)
+        return self.history
+
+    def _log(self, writer, row: dict, agents: int) -> None:
+        it = row["iteration"]
+        names = {"efficiency": "lambda_efficiency", "collection_ratio": "psi_collection",
+                 "fairness": "xi_fairness", "cooperation": "zeta_cooperation",
+                 "energy_ratio": "beta_energy"}
+        for k in METRIC_KEYS:
+            writer.add_scalar(f"charts/{names[k]}", row[k], it)
+        writer.add_scalar("charts/episode_return_ugv", row["return_ugv"], it)
+        writer.add_scalar("charts/episode_return_uav", row["return_uav"], it)
+        for k, v in row.items():
+            if k.startswith("loss_"):
+                writer.add_scalar(f"losses/{k[5:]}", v, it)
+        writer.add_scalar("perf/world_steps_per_s", row["world_steps_per_s"], it)
+        writer.add_scalar("perf/agent_steps_per_s", row["world_steps_per_s"] * agents, it)
+        writer.add_scalar("perf/rollout_s", row["rollout_s"], it)
+        writer.add_scalar("perf/update_s", row["update_s"], it)
+
+
+def _jsonable(cfg: TrainConfig) -> dict:
+    return json.loads(json.dumps(asdict(cfg), default=str))
