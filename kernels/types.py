@@ -130,8 +130,9 @@ class Data:
     Scratch: share (W, P) f32, uav_moved, uav_got (W, N) f32, uav_crash (W, N) i32.
     Actions: act_release, act_target (W, U) i32, act_move (W, N) vec2.
     Outputs: ugv_reward (W, U), uav_reward (W, N) f32; ugv_acted (W, U), uav_acted (W, N),
-    done (W,) i32; action masks for the next step ugv_can_act, ugv_can_release (W, U) i32; episode metrics ep_psi, ep_xi, ep_zeta, ep_beta, ep_lambda, ep_ret_ugv,
-    ep_ret_uav (W,) f32 (valid where done).
+    done (W,) i32; action masks for the next step ugv_can_act, ugv_can_release (W, U) i32;
+    episode metrics ep_psi, ep_xi, ep_zeta, ep_beta, ep_lambda, ep_ret_ugv, ep_ret_uav (W,)
+    f32 (valid where done).
     Observations: uav_crop (W, N, 3, S*S) f32, uav_vec (W, N, 6) f32; final_* copies of
     the observations of worlds whose episode just ended.
     """

@@ -11,8 +11,12 @@ from scipy.sparse.csgraph import shortest_path
 import garl_warp
 from garl_warp.maps import MapError, build_stop_graph, load_map, project_lonlat
 from garl_warp.maps.export import write_geojson
-from garl_warp.maps.geometry import (clip_polyline, point_in_polygon, resample_arclengths,
-                                     segments_intersect)
+from garl_warp.maps.geometry import (
+    clip_polyline,
+    point_in_polygon,
+    resample_arclengths,
+    segments_intersect,
+)
 from garl_warp.maps.graph import finish_graph
 
 from .conftest import shared_map

@@ -1,0 +1,115 @@
+"""Models: shapes, masks, E-Comm equivariance, PPO loss sanity."""
+
+import math
+
+import pytest
+import torch
+from garl_warp.training.config import TrainConfig
+from garl_warp.training.ippo import masked_gae, ppo_loss
+
+from garl_warp.env import make_env
+from garl_warp.models import METHODS, EComm, UAVPolicy, UGVGraph, UGVPolicy, structure_features
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = make_env("kaist-like", num_worlds=3, seed=0)
+    e.reset()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(4):
+        e.step(e.random_action(g))
+    return e
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_ugv_policy_shapes_and_masks(env, method):
+    torch.manual_seed(0)
+    p = UGVPolicy(UGVGraph.from_env(env), method, hidden=16)
+    obs = {k: v.clone() for k, v in env.obs.items()}
+    can = torch.ones(3, 4, dtype=torch.bool)
+    can[0, 1] = False
+    a, logp, value = p.act(obs, can)
+    assert a["release"].shape == (3, 4) and a["target"].shape == (3, 4)
+    assert logp.shape == value.shape == (3, 4)
+    assert a["release"][0, 1] == 0  # masked release is never sampled
+    assert ((a["target"] >= 0) & (a["target"] < env.num_stops)).all()
+    lp2, ent, v2 = p.evaluate(obs, can, a["release"], a["target"])
+    torch.testing.assert_close(lp2, logp)
+    assert (ent >= 0).all()
+
+
+def test_uav_policy_shapes(env):
+    p = UAVPolicy(env.cfg.crop_cells)
+    crop, vec = env.obs["uav_crop"].flatten(0, 1), env.obs["uav_vec"].flatten(0, 1)
+    move, logp, value = p.act(crop, vec)
+    assert move.shape == (24, 2) and logp.shape == value.shape == (24,)
+    lp2, ent, _ = p.evaluate(crop, vec, move)
+    torch.testing.assert_close(lp2, logp)
+
+
+def test_structure_features_multi_centre():
+    d = torch.tensor([[0.0, 100.0, 900.0], [100.0, 0.0, 800.0], [900.0, 800.0, 0.0]])
+    s = structure_features(d, torch.tensor([[0, 2]]), torch.tensor([0]), 500.0, 100.0)
+    # own centre: 1/(0+1), 1/(1+1), 0 (beyond q); minus the other UGV's (at stop 2): 0, 0, 1.
+    torch.testing.assert_close(s, torch.tensor([[1.0, 0.5, -1.0]]))
+
+
+def _rotation(theta):
+    c, s = math.cos(theta), math.sin(theta)
+    return torch.tensor([[c, -s], [s, c]])
+
+
+def test_ecomm_equivariance():
+    torch.manual_seed(0)
+    m = EComm(8, layers=3, g_max=0.05)
+    h = torch.randn(2, 4, 8)
+    g = torch.rand(2, 4, 2)
+    stops = torch.rand(30, 2)
+    R, t = _rotation(0.7), torch.tensor([0.3, -1.2])
+    h1, z1, g1 = m(h, g, stops)
+    h2, z2, g2 = m(h, g @ R.T + t, stops @ R.T + t)
+    torch.testing.assert_close(h2, h1, atol=1e-5, rtol=1e-5)  # invariant features
+    torch.testing.assert_close(z2, z1, atol=1e-5, rtol=1e-5)  # invariant stop preference
+    torch.testing.assert_close(g2, g1 @ R.T + t, atol=1e-5, rtol=1e-5)  # equivariant target
+
+
+def test_ugv_action_distribution_invariant_given_encoder_features(env):
+    """The communication and heads leave the action distribution unchanged when every UGV
+    and stop position is rotated and translated together (MC-GCN features held fixed)."""
+    torch.manual_seed(1)
+    p = UGVPolicy(UGVGraph.from_env(env), "garl", hidden=16)
+    W, U, B = 3, 4, env.num_stops
+    h = torch.randn(W, U, 16)
+    nodes = torch.randn(W, U, B, 16)
+    g = torch.rand(W, U, 2)
+    R, t = _rotation(-1.1), torch.tensor([2.0, 0.5])
+    can = torch.ones(W, U, dtype=torch.bool)
+    ha, za, _ = p.ecomm(h, g, p.stop_pos)
+    hb, zb, _ = p.ecomm(h, g @ R.T + t, p.stop_pos @ R.T + t)
+    ra, ta, va = p.heads(ha, nodes, za, can)
+    rb, tb, vb = p.heads(hb, nodes, zb, can)
+    torch.testing.assert_close(ra.probs, rb.probs, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(ta.probs, tb.probs, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(va, vb, atol=1e-5, rtol=1e-5)
+
+
+def test_zero_advantage_gives_zero_policy_gradient():
+    torch.manual_seed(0)
+    logits = torch.randn(16, 5, requires_grad=True)
+    a = torch.randint(0, 5, (16,))
+    logp = torch.log_softmax(logits, -1).gather(1, a[:, None]).squeeze(1)
+    d = ppo_loss(logp, logp.detach() + 0.1, torch.zeros(16), torch.zeros(16), torch.zeros(16),
+                 torch.zeros(16), torch.zeros(16), torch.ones(16), TrainConfig())
+    d["policy"].backward()
+    assert torch.count_nonzero(logits.grad) == 0
+
+
+def test_masked_gae_credits_delayed_reward_to_the_decision():
+    # One agent decides at t=0 (release) and t=3; its release reward arrives at t=2.
+    r = torch.tensor([0.0, 0.0, 5.0, 0.0, 1.0])[:, None]
+    v = torch.zeros(5, 1)
+    acted = torch.tensor([True, False, False, True, False])[:, None]
+    adv, ret = masked_gae(r, v, acted, gamma=1.0, lam=1.0)
+    assert adv[:, 0].tolist() == [6.0, 0.0, 0.0, 1.0, 0.0]
+    adv, _ = masked_gae(r, v, acted, gamma=0.5, lam=1.0)
+    assert adv[0, 0].item() == pytest.approx(5.0 + 0.5 * 1.0)

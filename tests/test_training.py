@@ -1,0 +1,63 @@
+"""Short subprocess smoke runs of training, resume and evaluation."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+SMALL = ["--num-worlds", "2", "--hidden", "8", "--epochs", "1", "--minibatches", "2",
+         "--env.episode-slots", "8", "--checkpoint-every", "1", "--seed", "3"]
+
+
+def _train(run_dir: Path, *extra: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "garl_warp", "train", "--run-dir", str(run_dir), *SMALL, *extra]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r
+
+
+def _history(run: Path) -> list[dict]:
+    return json.loads((run / "history.json").read_text())
+
+
+def test_train_resume_and_eval(tmp_path):
+    full = tmp_path / "full"
+    _train(full, "--iterations", "3")
+    (run_full,) = full.iterdir()
+    assert (run_full / "config.json").exists() and (run_full / "checkpoint.pt").exists()
+    assert any(p.name.startswith("events.out.tfevents") for p in run_full.iterdir())
+    h_full = _history(run_full)
+    assert [r["iteration"] for r in h_full] == [1, 2, 3]
+
+    part = tmp_path / "part"
+    _train(part, "--iterations", "2")
+    (run_part,) = part.iterdir()
+    _train(part, "--iterations", "3", "--resume", str(run_part))
+    h_part = _history(run_part)
+    assert [r["iteration"] for r in h_part] == [1, 2, 3]
+    for key in ("efficiency", "collection_ratio", "return_uav", "loss_uav_policy"):
+        assert h_part[2][key] == h_full[2][key], key  # same seed -> same next iteration
+
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "eval", str(run_full), "--worlds",
+                        "2", "--render", str(tmp_path / "t.png")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "λ efficiency" in r.stdout and (tmp_path / "t.png").stat().st_size > 10_000
+
+
+def test_train_bad_input_is_one_line(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "train", "--method", "nope",
+                        "--run-dir", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "eval", str(tmp_path / "none")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0 and "no checkpoint" in r.stderr
+    assert r.stderr.strip().count("\n") == 0
+
+
+def test_rollout_cli(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "rollout", "--policy", "greedy",
+                        "--worlds", "2", "--render", str(tmp_path / "g.png")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "world-steps/s" in r.stdout and (tmp_path / "g.png").exists()
