@@ -27,7 +27,7 @@ def _collect_sensors(
 ):
     worldid, sensorid = wp.tid()
     s = sensor_pos[sensorid]
-    k = 0
+    k = int(0)
     for v in range(params.num_uavs):
         if uav_released_in[worldid, v] != 0:
             x = uav_pos_in[worldid, v]
@@ -35,7 +35,7 @@ def _collect_sensors(
             dy = s[1] - x[1]
             if dx * dx + dy * dy <= params.sensing_range2:
                 k += 1
-    share = 0.0
+    share = float(0.0)
     if k > 0:
         left = d[worldid, sensorid]
         given = wp.min(float(k) * params.collect_per_slot, left)
@@ -63,7 +63,7 @@ def _collect_uavs(
     if uav_released_in[worldid, uavid] == 0:
         return
     x = uav_pos_in[worldid, uavid]
-    got = 0.0
+    got = float(0.0)
     for p in range(params.num_sensors):
         s = sensor_pos[p]
         dx = s[0] - x[0]

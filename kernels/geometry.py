@@ -52,7 +52,7 @@ def inside_polygon(
     edge_b: wp.array(dtype=wp.vec2),
 ) -> bool:
     """Even-odd test of q against the polygon made of edges start:end."""
-    crossings = 0
+    crossings = int(0)
     for e in range(start, end):
         a = edge_a[e]
         b = edge_b[e]

@@ -41,13 +41,13 @@ def _episode_step(
     slot = t[worldid] + 1
     t[worldid] = slot
     last = slot >= params.episode_slots
-    su = 0.0
+    su = float(0.0)
     for u in range(params.num_ugvs):
         if last and ugv_waiting_in[worldid, u] != 0:
             # The task ends with a release under way: it earns what it collected so far.
             ugv_reward[worldid, u] = ugv_acc_in[worldid, u] * params.ugv_reward_scale
         su = su + ugv_reward[worldid, u]
-    sv = 0.0
+    sv = float(0.0)
     for v in range(params.num_uavs):
         sv = sv + uav_reward_in[worldid, v]
     r_ugv = ret_ugv[worldid] + su / float(params.num_ugvs)
@@ -58,23 +58,23 @@ def _episode_step(
         done_out[worldid] = 0
         return
     done_out[worldid] = 1
-    left = 0.0
-    total = 0.0
+    left = float(0.0)
+    total = float(0.0)
     for p in range(params.num_sensors):
         left = left + d_in[worldid, p]
         total = total + d0_in[worldid, p]
     psi = 1.0 - left / total
     xi = jain(params, d0_in, d_in, worldid)
-    rls = 0
-    eff = 0
-    used = 0.0
-    charged = 0.0
+    rls = int(0)
+    eff = int(0)
+    used = float(0.0)
+    charged = float(0.0)
     for v in range(params.num_uavs):
         rls += uav_rls_in[worldid, v]
         eff += uav_eff_in[worldid, v]
         used = used + uav_used_in[worldid, v]
         charged = charged + uav_recharged_in[worldid, v]
-    zeta = 0.0
+    zeta = float(0.0)
     if rls > 0:
         zeta = float(eff) / float(rls)
     beta = used / (float(params.num_uavs) * params.uav_battery + charged)

@@ -32,7 +32,7 @@ def _crop_obstacles(
     x = uav_pos_in[worldid, uavid]
     cx = (x[0] - params.half_width) + (float(i) + 0.5) * params.obs_cell
     cy = (x[1] - params.half_width) + (float(j) + 0.5) * params.obs_cell
-    occ = 1.0  # outside the workzone counts as an obstacle
+    occ = float(1.0)  # outside the workzone counts as an obstacle
     if cx >= 0.0 and cy >= 0.0 and cx < params.width and cy < params.height:
         gi = wp.min(int(wp.floor(cx / params.obs_cell)), params.raster_nx - 1)
         gj = wp.min(int(wp.floor(cy / params.obs_cell)), params.raster_ny - 1)
@@ -120,7 +120,7 @@ def _ugv_masks(
     ugv_can_release_out: wp.array2d(dtype=wp.int32),
 ):
     worldid, ugvid = wp.tid()
-    idle = 0
+    idle = int(0)
     if ugv_waiting_in[worldid, ugvid] == 0:
         idle = 1
     ugv_can_act_out[worldid, ugvid] = idle

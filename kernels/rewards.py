@@ -11,8 +11,8 @@ wp.set_module_options({"enable_backward": False})
 def jain(params: Params, d0: wp.array2d(dtype=wp.float32), d: wp.array2d(dtype=wp.float32),
          worldid: int) -> float:
     """Jain's index over per-sensor collected fractions (eq. 4), summed in sensor order."""
-    s1 = 0.0
-    s2 = 0.0
+    s1 = float(0.0)
+    s2 = float(0.0)
     for p in range(params.num_sensors):
         f = (d0[worldid, p] - d[worldid, p]) / d0[worldid, p]
         s1 = s1 + f

@@ -38,7 +38,7 @@ def _uav_return(
     v0 = ugvid * params.uavs_per_ugv
     b = ugv_stop_in[worldid, ugvid]
     acc = ugv_acc[worldid, ugvid]
-    out = 0
+    out = int(0)
     for k in range(params.uavs_per_ugv):
         v = v0 + k
         if uav_released[worldid, v] != 0:
@@ -55,7 +55,7 @@ def _uav_return(
             else:
                 uav_window[worldid, v] = window
                 out += 1
-    left = 0.0
+    left = float(0.0)
     for i in range(reach_start[b], reach_start[b + 1]):
         left = left + d_in[worldid, reach_sensor[i]]
     memory[worldid, ugvid, b] = left

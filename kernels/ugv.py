@@ -54,7 +54,7 @@ def _ugv_act(
     ugv_acted_out[worldid, ugvid] = 1
     b = ugv_stop[worldid, ugvid]
     if act_release_in[worldid, ugvid] != 0:
-        released = 0
+        released = int(0)
         if stop_free[b] != 0:
             released = 1
             ugv_waiting[worldid, ugvid] = 1
@@ -69,7 +69,7 @@ def _ugv_act(
         return
     cur = b
     tar = act_target_in[worldid, ugvid]
-    travelled = 0.0
+    travelled = float(0.0)
     while cur != tar:
         nxt = next_hop[cur, tar]
         leg = sp_dist[cur, nxt]
