@@ -76,3 +76,37 @@ def test_parity_ucla_like_more_agents(device):
 def test_parity_real_kaist(device):
     src = shared_map("kaist")
     run_parity(str(src), device, steps=60, worlds=2, episode_slots=30, num_sensors=138)
+
+
+TORCH_TOL = 2e-3  # torch sums in its own order: float32 rounding, not bit-exact
+
+
+def test_torch_backend_matches_reference():
+    """The pure-torch backend against the NumPy reference (same seeds and actions)."""
+    te = make_env("kaist-like", num_worlds=3, seed=7, backend="torch", episode_slots=30)
+    ne = make_env(te.map, num_worlds=3, seed=7, backend="numpy", episode_slots=30)
+    o1, o2 = te.reset(), ne.reset()
+    for k in OBS_KEYS:
+        np.testing.assert_allclose(o1[k].float(), o2[k].float(), atol=TORCH_TOL, err_msg=k)
+    g = torch.Generator().manual_seed(3)
+    done_seen = False
+    for step in range(70):
+        a = _biased_actions(te, g)
+        r1, r2 = te.step(a), ne.step(a)
+        for k in OBS_KEYS:
+            np.testing.assert_allclose(r1[0][k].float(), r2[0][k].float(), atol=TORCH_TOL,
+                                       err_msg=f"obs {k} at step {step}")
+        for k in ("ugv", "uav"):
+            np.testing.assert_allclose(r1[1][k], r2[1][k], atol=TORCH_TOL, err_msg=k)
+        s1, s2 = te.state, ne.state
+        for k in STATE_KEYS:
+            np.testing.assert_allclose(s1[k].float(), s2[k].float(), atol=TORCH_TOL,
+                                       err_msg=f"state {k} at step {step}")
+        for k in ("ugv_acted", "uav_acted", "ugv_can_act", "ugv_can_release"):
+            assert torch.equal(r1[4][k], r2[4][k]), (k, step)
+        if bool(r1[2].any()):
+            done_seen = True
+            for k, v in r1[4]["episode"].items():
+                np.testing.assert_allclose(v, r2[4]["episode"][k], rtol=1e-3, atol=1e-4,
+                                           err_msg=f"metric {k}")
+    assert done_seen

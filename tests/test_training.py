@@ -61,3 +61,22 @@ def test_rollout_cli(tmp_path):
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "world-steps/s" in r.stdout and (tmp_path / "g.png").exists()
+
+
+def test_one_update_changes_both_policies(tmp_path):
+    import torch
+    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.ippo import Trainer
+
+    from garl_warp.env.config import EnvConfig
+
+    tr = Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, minibatches=2, iterations=1,
+                             run_dir=str(tmp_path), env=EnvConfig(episode_slots=8)))
+    before = [p.detach().clone() for p in list(tr.ugv.parameters()) + list(tr.uav.parameters())]
+    tr.rollout()
+    logs = tr.update(torch.Generator().manual_seed(0))
+    after = list(tr.ugv.parameters()) + list(tr.uav.parameters())
+    n_ugv = len(list(tr.ugv.parameters()))
+    assert any(not torch.equal(a, b) for a, b in zip(after[:n_ugv], before[:n_ugv], strict=True))
+    assert any(not torch.equal(a, b) for a, b in zip(after[n_ugv:], before[n_ugv:], strict=True))
+    assert float(logs["ugv_samples"]) > 0 and float(logs["uav_samples"]) > 0

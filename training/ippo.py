@@ -188,7 +188,9 @@ class Trainer:
     def _step(self, opt, params, loss) -> torch.Tensor:
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        return nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)
+        norm = nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)
+        opt.step()
+        return norm
 
     def update(self, gen: torch.Generator) -> dict:
         cfg, b = self.cfg, self.buf

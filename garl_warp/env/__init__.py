@@ -5,7 +5,7 @@ from __future__ import annotations
 from .base import METRIC_KEYS, BatchedEnvBase
 from .config import EnvConfig
 
-BACKENDS = ("warp", "numpy")
+BACKENDS = ("warp", "torch", "numpy")
 
 
 def make_env(map="kaist-like", num_worlds: int = 1, num_ugvs: int = 4, uavs_per_ugv: int = 2,
@@ -18,7 +18,8 @@ def make_env(map="kaist-like", num_worlds: int = 1, num_ugvs: int = 4, uavs_per_
         num_ugvs, uavs_per_ugv: U and V'.
         device: ``"cpu"`` or ``"cuda"`` (``"cuda:N"``).
         seed: run seed.
-        backend: ``"warp"`` (default) or ``"numpy"`` (the reference, same interface).
+        backend: ``"warp"`` (default), ``"torch"`` (pure tensor ops) or ``"numpy"`` (the
+            reference); all share this interface.
         **config: ``EnvConfig`` fields, map options, ``validate``, ``use_graph`` (warp).
     """
     config = dict(config, num_ugvs=num_ugvs, uavs_per_ugv=uavs_per_ugv)
@@ -26,6 +27,11 @@ def make_env(map="kaist-like", num_worlds: int = 1, num_ugvs: int = 4, uavs_per_
         from .warp_env import WarpEnv
 
         return WarpEnv(map, num_worlds=num_worlds, device=device, seed=seed, **config)
+    if backend == "torch":
+        from .torch_env import TorchEnv
+
+        config.pop("use_graph", None)
+        return TorchEnv(map, num_worlds=num_worlds, device=device, seed=seed, **config)
     if backend == "numpy":
         from .numpy_env import NumpyEnv
 

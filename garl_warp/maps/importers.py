@@ -196,14 +196,18 @@ def _first_highway(value: str) -> str:
     return value
 
 
-def read_graphml(path: Path) -> list[tuple[np.ndarray, str]]:
-    """Road polylines (lon, lat) with their highway value from an OSMnx GraphML file."""
+def _parse_xml(path: Path, what: str) -> ET.Element:
     try:
-        root = ET.parse(path).getroot()
+        return ET.parse(path).getroot()
     except FileNotFoundError:
         raise MapError(f"{path}: no such file") from None
     except ET.ParseError as e:
-        raise MapError(f"{path}: malformed GraphML ({e})") from None
+        raise MapError(f"{path}: malformed {what} ({e})") from None
+
+
+def read_graphml(path: Path) -> list[tuple[np.ndarray, str]]:
+    """Road polylines (lon, lat) with their highway value from an OSMnx GraphML file."""
+    root = _parse_xml(path, "GraphML")
     ns = {"g": "http://graphml.graphdrawing.org/xmlns"}
     keys = {k.get("id"): k.get("attr.name") for k in root.findall("g:key", ns)}
     graph = root.find("g:graph", ns)
@@ -267,12 +271,7 @@ def read_folder(path: Path) -> RawMap:
 def read_osm(path: Path) -> RawMap:
     """OpenStreetMap XML: ``building=*`` ways and multipolygon relations, drivable
     ``highway=*`` ways, and the file's ``<bounds>`` as the workzone."""
-    try:
-        root = ET.parse(path).getroot()
-    except FileNotFoundError:
-        raise MapError(f"{path}: no such file") from None
-    except ET.ParseError as e:
-        raise MapError(f"{path}: malformed OSM XML ({e})") from None
+    root = _parse_xml(path, "OSM XML")
     if root.tag != "osm":
         raise MapError(f"{path}: not an OSM XML file (root <{root.tag}>)")
     nodes: dict[str, tuple[float, float]] = {}

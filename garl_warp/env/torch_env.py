@@ -1,0 +1,321 @@
+"""The pure-torch backend: the same world as tensor ops over (worlds, agents, ...), no
+custom kernels, the way VMAS-style simulators are written. It is the honest alternative
+to the Warp kernels, checked against the NumPy reference like them.
+
+Sums run in torch's order (not the kernels' sensor order), so results agree with the
+reference to float32 rounding, not bit for bit.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .base import BatchedEnvBase
+
+MASK32 = 0xFFFFFFFF
+
+
+def _mix32(x: torch.Tensor) -> torch.Tensor:
+    """lowbias32 on int64 tensors holding uint32 values (products wrap; low bits kept)."""
+    x = x & MASK32
+    x = x ^ (x >> 16)
+    x = (x * 0x7FEB352D) & MASK32
+    x = x ^ (x >> 15)
+    x = (x * 0x846CA68B) & MASK32
+    return x ^ (x >> 16)
+
+
+def uniform01(seed: int, world: torch.Tensor, episode: torch.Tensor, index: torch.Tensor
+              ) -> torch.Tensor:
+    """The counter-based draw of ``reference.uniform01``, broadcast over tensors."""
+    h = _mix32(torch.tensor((seed & MASK32) ^ 0x9E3779B9, dtype=torch.int64))
+    h = _mix32(h ^ (world & MASK32))
+    h = _mix32(h ^ ((episode * 0x85EBCA6B) & MASK32))
+    h = _mix32(h ^ ((index * 0xC2B2AE35 + 0x27D4EB2F) & MASK32))
+    return (h >> 8).to(torch.float32) * (1.0 / 16777216.0)
+
+
+class TorchEnv(BatchedEnvBase):
+    """Batched worlds in plain torch (see :mod:`garl_warp.env.base` for the API).
+
+    Args:
+        edge_chunk: obstacle edges tested per chunk in the collision test (bounds memory).
+    """
+
+    backend = "torch"
+
+    def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
+                 validate: bool | None = None, edge_chunk: int = 256, **options):
+        super().__init__(map, num_worlds, device, seed, validate, **options)
+        st, cfg, dev = self.static, self.cfg, self.device
+        W, U, N, B, P = num_worlds, self.num_ugvs, self.num_uavs, self.num_stops, self.num_sensors
+        t = lambda x, dt=None: torch.as_tensor(x, device=dev, dtype=dt)  # noqa: E731
+        self.next_hop = t(st.next_hop, torch.long)
+        self.edge_a, self.edge_b = t(st.edge_a), t(st.edge_b)
+        self.poly_lo, self.poly_hi = t(st.poly_lo), t(st.poly_hi)
+        counts = st.poly_start[1:] - st.poly_start[:-1]
+        self.edge_poly = torch.repeat_interleave(torch.arange(len(counts), device=dev),
+                                                 t(counts, torch.long))
+        self.sensor_pos = t(st.sensor_pos)
+        reach = torch.zeros(B, P, device=dev)
+        for b in range(B):
+            reach[b, t(st.reach_sensor[st.reach_start[b]:st.reach_start[b + 1]], torch.long)] = 1
+        self.reach = reach
+        self.raster = t(st.raster)
+        self.edge_chunk = edge_chunk
+        min_leg = float(st.sp_dist[st.sp_dist > 0].min()) if B > 1 else 1.0
+        self.max_hops = min(B, int(cfg.ugv_max_travel / min_leg) + 2)
+        self.owner = torch.arange(N, device=dev) // cfg.uavs_per_ugv
+        z = lambda *s, dt=torch.float32: torch.zeros(s, dtype=dt, device=dev)  # noqa: E731
+        i32 = torch.int32
+        self.t, self.episode = z(W, dt=i32), z(W, dt=i32)
+        self.d0, self.d = z(W, P), z(W, P)
+        self.ugv_stop, self.ugv_waiting = z(W, U, dt=torch.long), z(W, U, dt=torch.bool)
+        self.ugv_acc, self.memory = z(W, U), z(W, U, B)
+        self.uav_pos, self.uav_energy = z(W, N, 2), z(W, N)
+        self.uav_released, self.uav_hit = z(W, N, dt=torch.bool), z(W, N, dt=torch.bool)
+        self.uav_window, self.uav_rls, self.uav_eff = (z(W, N, dt=i32) for _ in range(3))
+        self.uav_used, self.uav_recharged = z(W, N), z(W, N)
+        self.ret_ugv, self.ret_uav = z(W), z(W)
+
+    # ------------------------------------------------------------ geometry
+    def _blocked(self, p: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """Shapes: p, q (W, N, 2) -> (W, N) bool (bounds, edge touch, end inside)."""
+        st = self.static
+        out = (q[..., 0] < 0) | (q[..., 0] > st.width) | (q[..., 1] < 0) | (q[..., 1] > st.height)
+        K = self.poly_lo.shape[0]
+        crossings = torch.zeros(*q.shape[:2], K, device=self.device)
+        pe, qe = p.unsqueeze(-2), q.unsqueeze(-2)
+        for s in range(0, self.edge_a.shape[0], self.edge_chunk):
+            a, b = self.edge_a[s:s + self.edge_chunk], self.edge_b[s:s + self.edge_chunk]
+            d1 = (b[:, 0] - a[:, 0]) * (pe[..., 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (
+                pe[..., 0] - a[:, 0])
+            d2 = (b[:, 0] - a[:, 0]) * (qe[..., 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (
+                qe[..., 0] - a[:, 0])
+            d3 = (qe[..., 0] - pe[..., 0]) * (a[:, 1] - pe[..., 1]) - (qe[..., 1] - pe[..., 1]) * (
+                a[:, 0] - pe[..., 0])
+            d4 = (qe[..., 0] - pe[..., 0]) * (b[:, 1] - pe[..., 1]) - (qe[..., 1] - pe[..., 1]) * (
+                b[:, 0] - pe[..., 0])
+            out |= ((d1 * d2 <= 0) & (d3 * d4 <= 0)).any(dim=-1)
+            straddle = (a[:, 1] > qe[..., 1]) != (b[:, 1] > qe[..., 1])
+            xc = a[:, 0] + (qe[..., 1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+            hit = (straddle & (qe[..., 0] < xc)).float()
+            crossings.index_add_(2, self.edge_poly[s:s + self.edge_chunk], hit)
+        in_box = ((q.unsqueeze(-2) >= self.poly_lo) & (q.unsqueeze(-2) <= self.poly_hi)).all(-1)
+        inside = ((crossings.long() % 2) == 1) & in_box
+        return out | inside.any(dim=-1)
+
+    def _jain(self) -> torch.Tensor:
+        f = (self.d0 - self.d) / self.d0
+        return f.sum(-1) ** 2 / (self.num_sensors * (f * f).sum(-1) + self.cfg.metric_eps)
+
+    # --------------------------------------------------------------- reset
+    def _reset_where(self, mask: torch.Tensor) -> None:
+        cfg, st = self.cfg, self.static
+        W, P = self.num_worlds, self.num_sensors
+        m1, m2 = mask[:, None], mask[:, None, None]
+        self.t = torch.where(mask, 0, self.t)
+        world = torch.arange(W, device=self.device)[:, None]
+        index = torch.arange(P, device=self.device)[None, :]
+        # The span is rounded to float32 first, as the reference and the kernels do.
+        span = (torch.tensor(cfg.data_max) - torch.tensor(cfg.data_min)).item()
+        draw = cfg.data_min + span * uniform01(self.seed, world, self.episode.long()[:, None],
+                                               index)
+        self.d0 = torch.where(m1, draw, self.d0)
+        self.d = torch.where(m1, draw, self.d)
+        self.ugv_stop = torch.where(m1, st.start_stop, self.ugv_stop)
+        self.ugv_waiting &= ~m1
+        self.ugv_acc = torch.where(m1, 0.0, self.ugv_acc)
+        self.memory = torch.where(m2, cfg.memory_unknown, self.memory)
+        self.uav_pos = torch.where(m2, self.stop_pos[st.start_stop], self.uav_pos)
+        self.uav_energy = torch.where(m1, cfg.uav_battery, self.uav_energy)
+        self.uav_released &= ~m1
+        self.uav_hit &= ~m1
+        for name in ("uav_window", "uav_rls", "uav_eff"):
+            setattr(self, name, torch.where(m1, 0, getattr(self, name)))
+        for name in ("uav_used", "uav_recharged"):
+            setattr(self, name, torch.where(m1, 0.0, getattr(self, name)))
+        self.ret_ugv = torch.where(mask, 0.0, self.ret_ugv)
+        self.ret_uav = torch.where(mask, 0.0, self.ret_uav)
+
+    def reset(self, episode: int | None = None) -> dict:
+        if episode is not None:
+            self.episode.fill_(int(episode))
+        self._reset_where(torch.ones(self.num_worlds, dtype=torch.bool, device=self.device))
+        self.info = {**self._masks(), "done": torch.zeros(self.num_worlds, dtype=torch.bool,
+                                                          device=self.device)}
+        return self._observe()
+
+    # ---------------------------------------------------------------- step
+    def step(self, action: dict):
+        if self.validate:
+            self.check_action(action)
+        cfg, dev = self.cfg, self.device
+        Vp = cfg.uavs_per_ugv
+        release = action["ugv_release"].to(dev).long() != 0
+        target = action["ugv_target"].to(dev).long()
+        move = action["uav_move"].to(dev).float()
+        idle = ~self.ugv_waiting
+        ugv_acted = idle.clone()
+        # 1. UGVs.
+        rel = idle & release & self.stop_free[self.ugv_stop]
+        self.ugv_waiting |= rel
+        self.ugv_acc = torch.where(rel, 0.0, self.ugv_acc)
+        rel_n = rel.repeat_interleave(Vp, dim=1)
+        self.uav_released |= rel_n
+        self.uav_window = torch.where(rel_n, cfg.release_slots, self.uav_window)
+        self.uav_hit &= ~rel_n
+        self.uav_rls += rel_n.int()
+        drive = idle & ~release
+        cur = self.ugv_stop.clone()
+        travelled = torch.zeros_like(self.ugv_acc)
+        for _ in range(self.max_hops):
+            nxt = self.next_hop[cur, target]
+            leg = self.sp_dist[cur, nxt]
+            ok = drive & (cur != target) & (travelled + leg <= cfg.ugv_max_travel)
+            cur = torch.where(ok, nxt, cur)
+            travelled = torch.where(ok, travelled + leg, travelled)
+        self.ugv_stop = torch.where(drive, cur, self.ugv_stop)
+        drive_n = drive.repeat_interleave(Vp, dim=1)
+        self.uav_pos = torch.where(drive_n[..., None], self.stop_pos[self.ugv_stop[:, self.owner]],
+                                   self.uav_pos)
+        uav_acted = self.uav_released.clone()
+        # 2. UAV motion.
+        n2 = (move * move).sum(-1, keepdim=True)
+        a = torch.where(n2 > 1.0, move / n2.sqrt(), move)
+        delta = a * cfg.uav_max_travel
+        length = delta.norm(dim=-1)
+        reach = self.uav_energy / cfg.uav_energy_per_m
+        cut = length > reach
+        delta = torch.where(cut[..., None], delta * (reach / length)[..., None], delta)
+        length = torch.where(cut, reach, length)
+        q = self.uav_pos + delta
+        blocked = self._blocked(self.uav_pos, q) & uav_acted
+        moves = uav_acted & ~blocked
+        self.uav_pos = torch.where(moves[..., None], q, self.uav_pos)
+        moved = torch.where(moves, length, 0.0)
+        spent = cfg.uav_energy_per_m * moved
+        self.uav_energy = self.uav_energy - spent
+        self.uav_used = self.uav_used + spent
+        # 3. Collection.
+        diff = self.sensor_pos[None, None] - self.uav_pos[:, :, None]
+        cover = ((diff * diff).sum(-1) <= cfg.sensing_range**2) & self.uav_released[..., None]
+        k = cover.sum(1).float()
+        given = torch.minimum(k * cfg.collect_per_slot, self.d)
+        share = torch.where(k > 0, given / k.clamp(min=1), 0.0)
+        self.d = self.d - torch.where(k > 0, given, 0.0)
+        got = (cover.float() * share[:, None]).sum(-1)
+        first = (got > 0) & ~self.uav_hit & self.uav_released
+        self.uav_hit |= first
+        self.uav_eff += first.int()
+        # 4. UAV reward (eq. 13).
+        xi = self._jain()
+        r = (xi[:, None] * got / (cfg.uav_energy_per_m * moved + cfg.reward_eps)).clamp(
+            0.0, cfg.uav_reward_clip)
+        r = torch.where(blocked, r - cfg.crash_penalty, r)
+        uav_reward = torch.where(uav_acted, r * cfg.uav_reward_scale, 0.0)
+        # 5. Return, recharge, memory, UGV reward.
+        out = self.uav_released
+        window = self.uav_window - out.int()
+        back = out & ((window <= 0) | (self.uav_energy <= cfg.uav_battery * 1e-6))
+        self.uav_window = torch.where(back, 0, window)
+        self.uav_recharged = self.uav_recharged + torch.where(back, cfg.uav_battery
+                                                              - self.uav_energy, 0.0)
+        self.uav_energy = torch.where(back, cfg.uav_battery, self.uav_energy)
+        self.uav_pos = torch.where(back[..., None], self.stop_pos[self.ugv_stop[:, self.owner]],
+                                   self.uav_pos)
+        self.uav_released = out & ~back
+        waiting = self.ugv_waiting
+        # Only a waiting UGV has UAVs out, and only airborne UAVs collect.
+        self.ugv_acc = self.ugv_acc + got.view(-1, self.num_ugvs, Vp).sum(-1)
+        stop_data = self.d @ self.reach.T  # (W, B)
+        here = torch.nn.functional.one_hot(self.ugv_stop, self.num_stops).bool() & waiting[..., None]
+        self.memory = torch.where(here, stop_data[:, None, :], self.memory)
+        still_out = self.uav_released.view(-1, self.num_ugvs, Vp).any(-1)
+        finished = waiting & ~still_out
+        ugv_reward = torch.where(finished, self.ugv_acc * cfg.ugv_reward_scale, 0.0)
+        self.ugv_acc = torch.where(finished, 0.0, self.ugv_acc)
+        self.ugv_waiting = waiting & still_out
+        # 6. Episode end.
+        self.t = self.t + 1
+        done = self.t >= cfg.episode_slots
+        partial = done[:, None] & self.ugv_waiting
+        ugv_reward = torch.where(partial, self.ugv_acc * cfg.ugv_reward_scale, ugv_reward)
+        self.ret_ugv = self.ret_ugv + ugv_reward.sum(-1) / self.num_ugvs
+        self.ret_uav = self.ret_uav + uav_reward.sum(-1) / self.num_uavs
+        psi = 1.0 - self.d.sum(-1) / self.d0.sum(-1)
+        rls, eff = self.uav_rls.sum(-1).float(), self.uav_eff.sum(-1).float()
+        zeta = torch.where(rls > 0, eff / rls.clamp(min=1), 0.0)
+        beta = self.uav_used.sum(-1) / (self.num_uavs * cfg.uav_battery
+                                        + self.uav_recharged.sum(-1))
+        xi_end = self._jain()
+        episode = {"collection_ratio": psi, "fairness": xi_end, "cooperation": zeta,
+                   "energy_ratio": beta,
+                   "efficiency": psi * xi_end * zeta / (beta + cfg.metric_eps),
+                   "return_ugv": self.ret_ugv.clone(), "return_uav": self.ret_uav.clone()}
+        final = self._observe()
+        self.episode = self.episode + done.int()
+        self._reset_where(done)
+        obs = self._observe()
+        if bool(done.any()):
+            final = {k: torch.where(done.view(-1, *([1] * (v.dim() - 1))), v, obs[k])
+                     for k, v in final.items()}
+        info = {"ugv_acted": ugv_acted, "uav_acted": uav_acted, **self._masks(), "done": done,
+                "episode": episode, "final_obs": final}
+        self.info = info
+        reward = {"ugv": ugv_reward, "uav": uav_reward}
+        return obs, reward, done, torch.zeros_like(done), info
+
+    # ---------------------------------------------------------- observation
+    def _masks(self) -> dict:
+        idle = ~self.ugv_waiting
+        return {"ugv_can_act": idle, "ugv_can_release": idle & self.stop_free[self.ugv_stop]}
+
+    def _observe(self) -> dict:
+        cfg, st = self.cfg, self.static
+        W, N, S, P = self.num_worlds, self.num_uavs, cfg.crop_cells, self.num_sensors
+        c, half = cfg.obs_cell, cfg.obs_half_width
+        origin = self.uav_pos - half  # (W, N, 2)
+        centres = (torch.arange(S, device=self.device, dtype=torch.float32) + 0.5) * c
+        cx = origin[..., 0, None, None] + centres[None, None, None, :]  # (W, N, 1, S) cols
+        cy = origin[..., 1, None, None] + centres[None, None, :, None]  # (W, N, S, 1) rows
+        cx, cy = cx.expand(W, N, S, S), cy.expand(W, N, S, S)
+        inside = (cx >= 0) & (cy >= 0) & (cx < st.width) & (cy < st.height)
+        ry, rx = self.raster.shape
+        gi = torch.floor(cx / c).long().clamp(0, rx - 1)
+        gj = torch.floor(cy / c).long().clamp(0, ry - 1)
+        occ = torch.where(inside, self.raster[gj, gi], 1.0)
+        rel = (self.sensor_pos[None, None] - origin[:, :, None]) / c  # (W, N, P, 2)
+        ij = torch.floor(rel).long()
+        ok = ((ij >= 0) & (ij < S)).all(-1)
+        cell = (ij[..., 1] * S + ij[..., 0]).clamp(0, S * S - 1)
+        data = torch.zeros(W, N, S * S, device=self.device)
+        data.scatter_add_(2, cell, torch.where(ok, self.d[:, None, :].expand(W, N, P), 0.0))
+        relu = (self.uav_pos[:, None] - origin[:, :, None]) / c  # (W, N, N', 2)
+        iju = torch.floor(relu).long()
+        oku = ((iju >= 0) & (iju < S)).all(-1) & self.uav_released[:, None, :]
+        oku &= ~torch.eye(N, dtype=torch.bool, device=self.device)
+        cellu = (iju[..., 1] * S + iju[..., 0]).clamp(0, S * S - 1)
+        others = torch.zeros(W, N, S * S, device=self.device)
+        others.scatter_add_(2, cellu, oku.float())
+        crop = torch.stack([occ, data.view(W, N, S, S), others.view(W, N, S, S)], dim=2)
+        home = self.stop_pos[self.ugv_stop[:, self.owner]]
+        vec = torch.stack([self.uav_energy / cfg.uav_battery,
+                           self.uav_window.float() / cfg.release_slots,
+                           (home[..., 0] - self.uav_pos[..., 0]) / half,
+                           (home[..., 1] - self.uav_pos[..., 1]) / half,
+                           self.uav_released.float(),
+                           ((cfg.episode_slots - self.t).float() / cfg.episode_slots)[:, None]
+                           .expand(W, N)], dim=-1)
+        self.obs = {"ugv_memory": self.memory, "ugv_stop": self.ugv_stop.int(),
+                    "ugv_pos": self.stop_pos[self.ugv_stop], "uav_crop": crop, "uav_vec": vec}
+        return self.obs
+
+    @property
+    def state(self) -> dict:
+        return {"ugv_pos": self.stop_pos[self.ugv_stop], "ugv_stop": self.ugv_stop.int(),
+                "ugv_waiting": self.ugv_waiting.int(), "uav_pos": self.uav_pos,
+                "uav_energy": self.uav_energy, "uav_released": self.uav_released.int(),
+                "uav_window": self.uav_window, "sensor_pos": self.sensor_pos,
+                "sensor_data": self.d, "sensor_data0": self.d0, "memory": self.memory,
+                "t": self.t, "episode": self.episode}
