@@ -68,19 +68,19 @@ def _bench(a: argparse.Namespace) -> None:
     if a.quick and not a.worlds:
         worlds = (1, 16, 256)
     devices = tuple(a.devices.split(",")) if a.devices else None
-    if a.what in ("env", "all"):
-        run_env_bench(a.map, worlds=worlds, devices=devices, quick=a.quick,
-                      out=f"{a.out}.env.json" if a.what == "all" else a.out,
+    if a.what == "env":
+        run_env_bench(a.map, worlds=worlds, devices=devices, quick=a.quick, out=a.out,
                       budget_s=1.0 if a.quick else 5.0)
-    if a.what in ("train", "all"):
+        print(f"wrote {a.out}")
+    elif a.what == "train":
         from .bench.train_bench import run_train_bench
 
-        iters = 2 if a.quick else a.train_iterations
-        tw = 8 if a.quick else a.train_worlds
-        run_train_bench(map_name=a.map, num_worlds=tw, iterations=iters,
-                        out=f"{a.out}.train.json" if a.what == "all" else a.out,
-                        methods=("garl",) if a.quick else ("garl", "garl-no-mc", "garl-no-e",
-                                                           "garl-no-mc-e"))
+        run_train_bench(map_name=a.map, num_worlds=a.train_worlds, iterations=a.train_iterations,
+                        out=a.out)
+    else:
+        from .bench.suite import run_suite
+
+        run_suite(a, worlds=worlds, devices=devices)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -114,12 +114,16 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--render", help="write world 0's trajectories to this image")
 
     bp = sub.add_parser("bench", help="throughput benchmarks (tables + JSON)")
-    bp.add_argument("what", nargs="?", choices=("env", "train", "all"), default="env")
+    bp.add_argument("what", nargs="?", choices=("all", "env", "train"), default="all",
+                    help="all: every part in one run (default); env: env throughput only; "
+                         "train: training iterations only")
     bp.add_argument("--quick", action="store_true", help="a < 1 minute run on the CPU")
     bp.add_argument("--map", default="kaist-like")
     bp.add_argument("--worlds", help="comma-separated world counts")
     bp.add_argument("--devices", help="comma-separated devices (default: cpu and cuda if any)")
     bp.add_argument("--out", default="bench.json")
+    bp.add_argument("--parts", type=lambda x: x.split(","),
+                    help="with 'all': comma-separated subset of backends,scaling,policy,table4,train")
     bp.add_argument("--train-worlds", type=int, default=2048)
     bp.add_argument("--train-iterations", type=int, default=10)
 

@@ -1,0 +1,251 @@
+"""The whole benchmark in one process: env throughput per backend, scaling with the work,
+env + policy inference, per-UGV inference time and memory per method (paper Table IV
+layout) and full training iterations. One JSON file, one printed table per part."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+from ..env import make_env
+from ..io import write_json
+from ..models import METHODS, UAVPolicy, UGVGraph, UGVPolicy
+from .env_bench import (
+    DEFAULT_WORLDS,
+    _row,
+    _sync,
+    copy_bandwidth,
+    device_name,
+    machine_info,
+    step_bytes_per_world,
+    time_env,
+)
+
+PARTS = ("backends", "scaling", "policy", "table4", "train")
+SHARED = Path(__file__).resolve().parents[3] / "shared" / "maps"
+
+
+def _maps(quick: bool) -> list[tuple[str, str, dict]]:
+    """(label, source, options) of the maps to scale over: built-ins and, when present,
+    the real campuses beside the project."""
+    out = [("kaist-like", "kaist-like", {}), ("ucla-like", "ucla-like", {})]
+    if quick:
+        return out[:1]
+    if (SHARED / "kaist").is_dir():
+        out.append(("kaist (real)", str(SHARED / "kaist"), {"num_sensors": 138}))
+    if (SHARED / "ucla" / "core.osm").is_file():
+        out.append(("ucla core (real)", str(SHARED / "ucla" / "core.osm"),
+                    {"num_sensors": 236, "connect_gaps": 250.0}))
+    return out
+
+
+def _env_record(kind: str, env, sec: float, extra: dict) -> dict:
+    agents = env.num_ugvs + env.num_uavs
+    rec = {"kind": kind, "backend": env.backend + ("+graph" if getattr(env, "use_graph", False)
+                                                  else ""),
+           "device": device_name(env.device), "map": env.map.name, "worlds": env.num_worlds,
+           "num_ugvs": env.num_ugvs, "uavs_per_ugv": env.cfg.uavs_per_ugv,
+           "sensors": env.num_sensors, "sec_per_step": sec,
+           "world_steps_per_s": env.num_worlds / sec,
+           "agent_steps_per_s": env.num_worlds * agents / sec, **extra}
+    if env.device.type == "cuda":
+        rec["peak_mem_bytes_per_world"] = torch.cuda.max_memory_allocated(env.device) / max(
+            1, env.num_worlds)
+        torch.cuda.reset_peak_memory_stats(env.device)
+    if env.backend == "warp":
+        rec["bytes_per_world_step"] = step_bytes_per_world(env)
+    return rec
+
+
+def _steps_for(env, budget_s: float) -> int:
+    probe = time_env(env, 1, 1, warmup=1)
+    return max(2, min(200, int(budget_s / 3 / max(probe, 1e-6))))
+
+
+def bench_backends(devices, worlds, quick: bool, budget_s: float) -> list[dict]:
+    """Env only, random actions: warp (plain, graph), torch, numpy, on each device."""
+    recs = []
+    plans = []
+    for dev in devices:
+        plans.append(("warp", dev, False))
+        if dev.startswith("cuda"):
+            plans.append(("warp", dev, True))
+        plans.append(("torch", dev, False))
+    plans.append(("numpy", "cpu", False))
+    for backend, dev, graph in plans:
+        bw = copy_bandwidth(torch.device(dev)) if backend == "warp" else None
+        for w in worlds:
+            if backend == "numpy" and w > 16:
+                continue
+            if dev == "cpu" and backend != "numpy" and w > (256 if quick else 4096):
+                continue
+            kw = {"use_graph": graph} if backend == "warp" else {}
+            try:
+                env = make_env("kaist-like", num_worlds=w, device=dev, backend=backend,
+                               validate=False, **kw)
+                steps = _steps_for(env, budget_s)
+                sec = time_env(env, min(steps, 20) if quick else steps, 3)
+            except torch.cuda.OutOfMemoryError:
+                torch.cuda.empty_cache()
+                print(f"{backend} {dev} W={w}: out of device memory, stopping this series")
+                break
+            extra = {}
+            if bw:
+                extra = {"copy_bandwidth_Bps": bw,
+                         "bandwidth_floor_sec_per_step": step_bytes_per_world(env) * w / bw}
+            rec = _env_record("env", env, sec, extra)
+            recs.append(rec)
+            print(_row(rec), flush=True)
+            del env
+    return recs
+
+
+def bench_scaling(device: str, worlds: int, quick: bool, budget_s: float) -> list[dict]:
+    """Warp env throughput while U, V', the sensor count and the map change."""
+    recs = []
+    graph = device.startswith("cuda")
+    sweeps = [("U", {"num_ugvs": u, "uavs_per_ugv": 2}) for u in (2, 4, 8, 16, 30)]
+    sweeps += [("V'", {"num_ugvs": 4, "uavs_per_ugv": v}) for v in (1, 2, 5)]
+    sweeps += [("sensors", {"num_sensors": 138 * k}) for k in (1, 4, 16)]
+    if quick:
+        sweeps = sweeps[:2]
+    for name, kw in sweeps:
+        env = make_env("kaist-like", num_worlds=worlds, device=device, validate=False,
+                       use_graph=graph, **kw)
+        sec = time_env(env, _steps_for(env, budget_s), 3)
+        rec = _env_record("env", env, sec, {"sweep": name})
+        recs.append(rec)
+        print(f"scaling {name:<8} U={env.num_ugvs:<3} V'={env.cfg.uavs_per_ugv} "
+              f"P={env.num_sensors:<5} {rec['world_steps_per_s']:12.4g} world-steps/s", flush=True)
+        del env
+    for label, src, kw in _maps(quick):
+        env = make_env(src, num_worlds=worlds, device=device, validate=False, use_graph=graph,
+                       **kw)
+        sec = time_env(env, _steps_for(env, budget_s), 3)
+        rec = _env_record("env", env, sec, {"sweep": "map", "map_label": label,
+                                            "stops": env.num_stops})
+        recs.append(rec)
+        print(f"scaling map {label:<18} B={env.num_stops:<4} P={env.num_sensors:<4} "
+              f"{rec['world_steps_per_s']:12.4g} world-steps/s", flush=True)
+        del env
+    return recs
+
+
+def _policies(env, method: str):
+    ugv = UGVPolicy(UGVGraph.from_env(env), method).to(env.device).eval()
+    uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(env.device).eval()
+    return ugv, uav
+
+
+@torch.no_grad()
+def _policy_step(env, ugv: UGVPolicy, uav: UAVPolicy) -> None:
+    """One step of env + GARL inference (actions sampled from both policies)."""
+    obs, W, N = env.obs, env.num_worlds, env.num_uavs
+    with torch.autocast("cuda", dtype=torch.bfloat16, enabled=env.device.type == "cuda"):
+        a, _, _ = ugv.act(obs, env.info["ugv_can_release"])
+        m, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1))
+    env.step({"ugv_release": a["release"], "ugv_target": a["target"],
+              "uav_move": m.float().view(W, N, 2)})
+
+
+def bench_policy(device: str, worlds_list, budget_s: float) -> list[dict]:
+    """Env + GARL inference per step."""
+    recs = []
+    for w in worlds_list:
+        env = make_env("kaist-like", num_worlds=w, device=device, validate=False)
+        ugv, uav = _policies(env, "garl")
+        env.reset()
+        for _ in range(3):
+            _policy_step(env, ugv, uav)
+        _sync(env.device)
+        t0 = time.perf_counter()
+        _policy_step(env, ugv, uav)
+        _sync(env.device)
+        steps = max(2, min(100, int(budget_s / 3 / max(time.perf_counter() - t0, 1e-6))))
+        runs = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                _policy_step(env, ugv, uav)
+            _sync(env.device)
+            runs.append((time.perf_counter() - t0) / steps)
+        rec = _env_record("env+policy", env, statistics.median(runs), {"method": "garl"})
+        recs.append(rec)
+        print(f"env+policy garl {rec['device'][:30]:<30} W={w:>6} "
+              f"{rec['world_steps_per_s']:12.4g} world-steps/s", flush=True)
+    return recs
+
+
+def bench_table4(device: str, worlds: int) -> list[dict]:
+    """Per-UGV inference time and memory of each method (paper Table IV layout)."""
+    recs = []
+    env = make_env("kaist-like", num_worlds=worlds, device=device, validate=False)
+    obs = env.reset()
+    for method in METHODS:
+        ugv, _ = _policies(env, method)
+        dev = env.device
+        if dev.type == "cuda":
+            torch.cuda.synchronize(dev)
+            torch.cuda.reset_peak_memory_stats(dev)
+            base = torch.cuda.memory_allocated(dev)
+        with torch.no_grad():
+            for _ in range(3):
+                ugv.act(obs, env.info["ugv_can_release"])
+            _sync(dev)
+            times = []
+            for _ in range(10):
+                t0 = time.perf_counter()
+                ugv.act(obs, env.info["ugv_can_release"])
+                _sync(dev)
+                times.append(time.perf_counter() - t0)
+        per_ugv_ms = statistics.median(times) / (worlds * env.num_ugvs) * 1e3
+        rec = {"kind": "inference", "method": method, "backend": "torch",
+               "device": device_name(dev), "worlds": worlds, "num_ugvs": env.num_ugvs,
+               "per_ugv_ms": per_ugv_ms, "batch_ms": statistics.median(times) * 1e3,
+               "params": sum(p.numel() for p in ugv.parameters())}
+        if dev.type == "cuda":
+            rec["peak_mem_bytes"] = torch.cuda.max_memory_allocated(dev) - base
+        recs.append(rec)
+        mem = f"{rec.get('peak_mem_bytes', 0) / 2**20:8.1f} MiB" if dev.type == "cuda" else ""
+        print(f"table4 {method:<13} {per_ugv_ms * 1e3:9.3f} us/UGV (batch of {worlds * 4}) "
+              f"{rec['params']:>7} params {mem}", flush=True)
+        del ugv
+    return recs
+
+
+def run_suite(a, worlds=DEFAULT_WORLDS, devices=None) -> dict:
+    """``garl-warp bench all``: every part above plus training, in one run."""
+    from .train_bench import run_train_bench
+
+    quick = a.quick
+    if devices is None:
+        devices = ("cpu", "cuda") if torch.cuda.is_available() else ("cpu",)
+    main = "cuda" if "cuda" in devices else "cpu"
+    budget = 1.0 if quick else 4.0
+    parts = set(getattr(a, "parts", None) or PARTS)
+    out = {"machine": machine_info(), "records": []}
+    recs = out["records"]
+    if "backends" in parts:
+        print("== env throughput per backend ==")
+        recs += bench_backends(devices, worlds, quick, budget)
+    if "scaling" in parts:
+        print("== scaling with the work ==")
+        recs += bench_scaling(main, 64 if main == "cpu" else 4096, quick, budget)
+    if "policy" in parts:
+        print("== env + policy inference ==")
+        recs += bench_policy(main, (16, 64) if main == "cpu" else (256, 4096, 16384), budget)
+    if "table4" in parts:
+        print("== per-UGV inference (Table IV layout) ==")
+        recs += bench_table4(main, 16 if main == "cpu" else 1024)
+    if "train" in parts:
+        print("== training iterations ==")
+        recs += run_train_bench(methods=("garl",) if quick else METHODS,
+                                num_worlds=8 if quick else (a.train_worlds if main == "cuda"
+                                                            else 16),
+                                iterations=2 if quick else a.train_iterations, device=main)
+    write_json(a.out, out)
+    print(f"wrote {a.out}")
+    return out
