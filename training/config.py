@@ -33,9 +33,9 @@ class TrainConfig:
     """A run folder (or its checkpoint.pt) to continue from its last checkpoint."""
     checkpoint_every: int = 10
     """Iterations between checkpoints (one is always written at the end)."""
-    lr_ugv: float = 3e-4
+    lr_ugv: float = 1e-3
     """Adam step size of the UGV policy (ours)."""
-    lr_uav: float = 3e-4
+    lr_uav: float = 1e-3
     """Adam step size of the UAV policy (ours)."""
     gamma: float = 0.99
     """Discount per decision (ours)."""
@@ -47,8 +47,8 @@ class TrainConfig:
     """epsilon_2, the value clip of eq. 16 (ours)."""
     vf_coef: float = 0.5
     """c_1 of eq. 2 (ours)."""
-    ent_coef: float = 0.01
-    """c_2 of eq. 2 (ours)."""
+    ent_coef: float = 0.001
+    """c_2 of eq. 2 (ours; larger values keep the UAVs' moves random and beta high)."""
     epochs: int = 4
     """J, passes over each batch (ours)."""
     minibatches: int = 4
