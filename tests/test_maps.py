@@ -160,10 +160,11 @@ def _road(points):
 def test_native_lonlat_and_sensor_fill(tmp_path):
     lon0, lat0 = 127.36, 36.37
     d = 0.001  # ~100 m
-    feats = [_square(lon0, lat0, d), _road([[lon0 - d, lat0 - d], [lon0 + 2 * d, lat0 - d]])]
+    # A road 11 m south of the building, inside the workzone (building box + 20 m margin).
+    feats = [_square(lon0, lat0, d), _road([[lon0 - d, lat0 - 0.0001], [lon0 + 2 * d, lat0 - 0.0001]])]
     m = load_map(_native(tmp_path, feats, units="lonlat"), num_sensors=5)
     assert m.num_sensors == 5 and m.lonlat_origin is not None
-    assert 80 < m.obstacles[0].ring[:, 1].ptp() < 120
+    assert 80 < np.ptp(m.obstacles[0].ring[:, 1]) < 120
 
 
 @pytest.mark.parametrize("content,match", [
