@@ -77,7 +77,7 @@ def _reset_sensors(
     if force == 0 and done_in[worldid] == 0:
         return
     x = params.data_min + params.data_span * uniform01(
-        params.seed, worldid, episode_in[worldid], sensorid)
+        params.seed, params.world_offset + worldid, episode_in[worldid], sensorid)
     d0_out[worldid, sensorid] = x
     d_out[worldid, sensorid] = x
 

@@ -28,6 +28,7 @@ class Params:
     release_slots: int
     start_stop: int
     seed: wp.uint32
+    world_offset: int
     width: float
     height: float
     ugv_max_travel: float
@@ -56,8 +57,9 @@ class Params:
     grid_cell: float
 
 
-def make_params(st: StaticWorld, cfg: EnvConfig, seed: int) -> Params:
+def make_params(st: StaticWorld, cfg: EnvConfig, seed: int, world_offset: int = 0) -> Params:
     p = Params()
+    p.world_offset = world_offset
     p.num_ugvs, p.uavs_per_ugv, p.num_uavs = cfg.num_ugvs, cfg.uavs_per_ugv, cfg.num_uavs
     p.num_stops, p.num_sensors, p.num_polys = st.num_stops, st.num_sensors, len(st.poly_lo)
     p.episode_slots, p.release_slots, p.start_stop = (cfg.episode_slots, cfg.release_slots,
@@ -93,14 +95,14 @@ class Model:
         reach_start (B+1,) i32; reach_sensor (R,) i32; raster (RY, RX) f32.
     """
 
-    def __init__(self, st: StaticWorld, cfg: EnvConfig, seed: int, device):
+    def __init__(self, st: StaticWorld, cfg: EnvConfig, seed: int, device, world_offset: int = 0):
         def arr(x, dtype):
             x = np.ascontiguousarray(x)
             if x.size == 0:  # warp needs at least one element to bind an array
                 x = np.zeros((1,) + x.shape[1:], dtype=x.dtype)
             return wp.array(x, dtype=dtype, device=device)
 
-        self.params = make_params(st, cfg, seed)
+        self.params = make_params(st, cfg, seed, world_offset)
         self.stop_pos = arr(st.stop_pos, wp.vec2)
         self.next_hop = arr(st.next_hop, wp.int32)
         self.sp_dist = arr(st.sp_dist, wp.float32)

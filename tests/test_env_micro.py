@@ -212,3 +212,12 @@ def test_adapters():
         obs, r, term, trunc, info = v.step(v.action_space.sample())
     assert term.all() and r.shape == (2,) and v.observation_space.contains(obs)
     assert set(info["episode"]) >= {"efficiency", "collection_ratio"}
+
+
+@pytest.mark.parametrize("backend", ["warp", "torch", "numpy"])
+def test_world_offset_selects_the_same_worlds(backend):
+    whole = make_env("kaist-like", num_worlds=4, seed=9, backend=backend)
+    part = make_env(whole.map, num_worlds=2, seed=9, backend=backend, world_offset=2)
+    whole.reset()
+    part.reset()
+    assert torch.equal(whole.state["sensor_data0"][2:], part.state["sensor_data0"])

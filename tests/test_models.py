@@ -4,11 +4,11 @@ import math
 
 import pytest
 import torch
-from garl_warp.training.config import TrainConfig
-from garl_warp.training.ippo import masked_gae, ppo_loss
 
 from garl_warp.env import make_env
 from garl_warp.models import METHODS, EComm, UAVPolicy, UGVGraph, UGVPolicy, structure_features
+from garl_warp.training.config import TrainConfig
+from garl_warp.training.ippo import masked_gae, ppo_loss
 
 
 @pytest.fixture(scope="module")

@@ -65,10 +65,10 @@ def test_rollout_cli(tmp_path):
 
 def test_one_update_changes_both_policies(tmp_path):
     import torch
-    from garl_warp.training.config import TrainConfig
-    from garl_warp.training.ippo import Trainer
 
     from garl_warp.env.config import EnvConfig
+    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.ippo import Trainer
 
     tr = Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, minibatches=2, iterations=1,
                              run_dir=str(tmp_path), env=EnvConfig(episode_slots=8)))

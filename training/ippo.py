@@ -24,6 +24,7 @@ from garl_warp.env.base import METRIC_KEYS
 from garl_warp.io import write_json
 from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
 
+from . import distributed as ddp
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
 
@@ -86,7 +87,10 @@ class Trainer:
     """Builds env, policies, optimisers and buffers once; ``train()`` runs the loop."""
 
     def __init__(self, cfg: TrainConfig):
-        self.cfg = cfg = cfg.resolved()
+        cfg = cfg.resolved()
+        self.rank, self.world_size, device = ddp.setup(cfg.device)
+        cfg.device = device
+        self.cfg = cfg
         self.device = torch.device(cfg.device)
         resume_state = None
         if cfg.resume:
@@ -95,17 +99,21 @@ class Trainer:
             if self.run_dir.is_file():
                 self.run_dir = self.run_dir.parent
         else:
-            stamp = time.strftime("%Y%m%d-%H%M%S")
+            # Rank 0 names the run (the time stamp) for every rank.
+            stamp = ddp.broadcast_object(time.strftime("%Y%m%d-%H%M%S"))
             name = Path(str(cfg.map)).name
             self.run_dir = Path(cfg.run_dir) / f"{name}__{cfg.method}__{cfg.seed}__{stamp}"
         torch.manual_seed(cfg.seed)
         env_kw = {k: v for k, v in asdict(cfg.env).items()}
+        # Each rank owns worlds [rank * W, (rank + 1) * W) of the whole run.
         self.env = make_env(cfg.map, num_worlds=cfg.num_worlds, device=cfg.device,
-                            seed=cfg.seed, validate=False, **env_kw)
+                            seed=cfg.seed, validate=False,
+                            world_offset=self.rank * cfg.num_worlds, **env_kw)
         env = self.env
         self.ugv = UGVPolicy(UGVGraph.from_env(env), cfg.method, cfg.hidden, cfg.mc_layers,
                              cfg.e_layers, cfg.threshold).to(self.device)
         self.uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(self.device)
+        ddp.broadcast_parameters([self.ugv, self.uav])
         self.opt_ugv = torch.optim.Adam(self.ugv.parameters(), lr=cfg.lr_ugv, eps=1e-5)
         self.opt_uav = torch.optim.Adam(self.uav.parameters(), lr=cfg.lr_uav, eps=1e-5)
         self.iteration = 0
@@ -178,19 +186,30 @@ class Trainer:
 
     # ------------------------------------------------------------------- update
     def _minibatches(self, n: int, gen: torch.Generator):
+        """Exactly ``cfg.minibatches`` index sets (some may be empty when n is small), so
+        every rank takes the same number of optimiser steps."""
         perm = torch.randperm(n, generator=gen, device="cpu").to(self.device)
-        size = math.ceil(n / self.cfg.minibatches)
+        size = max(1, math.ceil(n / self.cfg.minibatches))
         for i in range(self.cfg.minibatches):
-            idx = perm[i * size:(i + 1) * size]
-            if idx.numel():
-                yield idx
+            yield perm[i * size:(i + 1) * size]
 
     def _step(self, opt, params, loss) -> torch.Tensor:
+        params = list(params)
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        ddp.average_gradients(params)
         norm = nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)
         opt.step()
         return norm
+
+    def _skip_empty(self, idx: torch.Tensor, opt, model: nn.Module) -> bool:
+        """An empty minibatch is skipped; under several ranks this one still joins the
+        gradient all-reduce (with zero gradients) so that every rank steps alike."""
+        if idx.numel():
+            return False
+        if self.world_size > 1:
+            self._step(opt, model.parameters(), sum((p * 0).sum() for p in model.parameters()))
+        return True
 
     def update(self, gen: torch.Generator) -> dict:
         cfg, b = self.cfg, self.buf
@@ -221,9 +240,13 @@ class Trainer:
                     logs.setdefault(f"{prefix}_{k}", []).append(v.detach())
             logs.setdefault(f"{prefix}_grad_norm", []).append(gn.detach())
 
+        any_ugv = ddp.sum_over_ranks(int(ugv_rows.numel()), self.device) > 0
+        any_uav = ddp.sum_over_ranks(int(uav_rows.numel()), self.device) > 0
         for _ in range(cfg.epochs):
-            if ugv_rows.numel():
+            if any_ugv:
                 for idx in self._minibatches(ugv_rows.numel(), gen):
+                    if self._skip_empty(idx, self.opt_ugv, self.ugv):
+                        continue
                     mb = {k: v[idx] for k, v in ugv.items()}
                     weight = mb["ugv_acted"].float()
                     obs = {"ugv_memory": mb["ugv_memory"], "ugv_stop": mb["ugv_stop"],
@@ -235,8 +258,10 @@ class Trainer:
                                  value.float(), mb["ugv_value"], mb["ret"], ent.float(), weight,
                                  cfg)
                     log("ugv", d, self._step(self.opt_ugv, self.ugv.parameters(), d["loss"]))
-            if uav_rows.numel():
+            if any_uav:
                 for idx in self._minibatches(uav_rows.numel(), gen):
+                    if self._skip_empty(idx, self.opt_uav, self.uav):
+                        continue
                     mb = {k: v[idx] for k, v in uav.items()}
                     weight = torch.ones_like(mb["uav_logp"])
                     with self._autocast():
@@ -258,7 +283,10 @@ class Trainer:
                 "iteration": self.iteration, "config": _jsonable(self.cfg),
                 "history": self.history}
 
-    def save(self) -> Path:
+    def save(self) -> Path | None:
+        """Write the checkpoint (rank 0 only)."""
+        if self.rank != 0:
+            return None
         return save_checkpoint(self.run_dir, self.state())
 
     def train(self, progress: bool = True) -> list[dict]:
@@ -266,20 +294,25 @@ class Trainer:
         from tqdm import tqdm
 
         cfg, env = self.cfg, self.env
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        write_json(self.run_dir / "config.json", _jsonable(cfg))
-        writer = SummaryWriter(str(self.run_dir))
+        lead = self.rank == 0
+        if lead:
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            write_json(self.run_dir / "config.json",
+                       {**_jsonable(cfg), "world_size": self.world_size})
+        writer = SummaryWriter(str(self.run_dir)) if lead else None
         agents = env.num_ugvs + env.num_uavs
-        steps_per_iter = env.num_worlds * env.cfg.episode_slots
+        steps_per_iter = env.num_worlds * env.cfg.episode_slots * self.world_size
         t_start = time.perf_counter()
-        bar = tqdm(total=cfg.iterations, initial=self.iteration, disable=not progress,
+        bar = tqdm(total=cfg.iterations, initial=self.iteration, disable=not (progress and lead),
                    desc=f"{cfg.method} on {env.map.name}", unit="it")
         try:
             while self.iteration < cfg.iterations:
                 it = self.iteration
                 # Seeds per iteration: a resumed run repeats exactly what it would have done.
-                torch.manual_seed(cfg.seed * 1_000_003 + it)
-                gen = torch.Generator().manual_seed(cfg.seed * 7_919 + it)
+                # Sampling seeds are offset by rank; the env seed is not (world_offset
+                # already gives each rank its own worlds).
+                torch.manual_seed(cfg.seed * 1_000_003 + it + 104_729 * self.rank)
+                gen = torch.Generator().manual_seed(cfg.seed * 7_919 + it + 15_485_863 * self.rank)
                 t0 = time.perf_counter()
                 metrics = self.rollout()
                 t1 = time.perf_counter()
@@ -291,27 +324,37 @@ class Trainer:
                 row.update({k: float(v.float().mean()) for k, v in metrics.items()})
                 row.update({f"loss_{k}": float(v) for k, v in losses.items()})
                 row["rollout_s"], row["update_s"] = t1 - t0, t2 - t1
+                row = {**ddp.mean_over_ranks({k: v for k, v in row.items() if k != "iteration"},
+                                             self.device), "iteration": it + 1}
                 row["world_steps_per_s"] = steps_per_iter / (t2 - t0)
+                if self.world_size > 1:
+                    row["world_size"] = self.world_size
+                    row["param_spread"] = ddp.parameter_spread([self.ugv, self.uav], self.device)
                 self.history.append(row)
-                self._log(writer, row, agents)
+                if lead:
+                    self._log(writer, row, agents)
                 self.iteration = it + 1
                 bar.update(1)
                 bar.set_postfix(lam=f"{row['efficiency']:.3f}", psi=f"{row['collection_ratio']:.3f}",
                                 sps=f"{row['world_steps_per_s']:.3g}")
                 if self.iteration % cfg.checkpoint_every == 0:
                     self.save()
-                if cfg.max_minutes and (time.perf_counter() - t_start) > 60 * cfg.max_minutes:
+                late = bool(cfg.max_minutes) and (time.perf_counter() - t_start) > 60 * cfg.max_minutes
+                if ddp.broadcast_object(late):
                     print(f"stopping after {self.iteration} iterations: max_minutes reached")
                     break
         except KeyboardInterrupt:
             print(f"interrupted: saving the checkpoint of iteration {self.iteration}")
             self.save()
-            writer.close()
+            if writer is not None:
+                writer.close()
             raise
         self.save()
-        writer.close()
         bar.close()
-        write_json(self.run_dir / "history.json", self.history)
+        if lead:
+            writer.close()
+            write_json(self.run_dir / "history.json", self.history)
+        ddp.finish()
         return self.history
 
     def _log(self, writer, row: dict, agents: int) -> None:

@@ -55,13 +55,15 @@ class BatchedEnvBase:
         device: torch/warp device string (``"cpu"``, ``"cuda"``, ``"cuda:1"``).
         seed: run seed (d0 draws depend on seed, world index and episode number).
         validate: check every action (costs a host sync per step); default on for CPU.
+        world_offset: index of this batch's first world in a larger run (the d0 draws follow
+            the global world index, so ranks of a distributed run hold disjoint worlds).
         **options: ``EnvConfig`` fields and map options (``stop_spacing``, ``num_sensors``...).
     """
 
     backend = "base"
 
     def __init__(self, map: Map | str, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
-                 validate: bool | None = None, **options):
+                 validate: bool | None = None, world_offset: int = 0, **options):
         if not isinstance(num_worlds, int) or isinstance(num_worlds, bool) or num_worlds < 1:
             raise ValueError(f"num_worlds must be an integer >= 1, got {num_worlds!r}")
         map_opts, env_opts = split_options(options)
@@ -75,6 +77,9 @@ class BatchedEnvBase:
         if self.device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"device {device!r} asked for, but CUDA is not available")
         self.seed = int(seed)
+        if not isinstance(world_offset, int) or world_offset < 0:
+            raise ValueError(f"world_offset must be an integer >= 0, got {world_offset!r}")
+        self.world_offset = world_offset
         self.validate = (self.device.type == "cpu") if validate is None else bool(validate)
         self.num_ugvs, self.num_uavs = self.cfg.num_ugvs, self.cfg.num_uavs
         self.num_stops, self.num_sensors = self.static.num_stops, self.static.num_sensors

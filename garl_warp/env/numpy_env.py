@@ -17,9 +17,9 @@ class NumpyEnv(BatchedEnvBase):
     backend = "numpy"
 
     def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
-                 validate: bool | None = None, **options):
-        super().__init__(map, num_worlds, device, seed, validate, **options)
-        self.worlds = [ReferenceWorld(self.static, self.cfg, self.seed, w)
+                 validate: bool | None = None, world_offset: int = 0, **options):
+        super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)
+        self.worlds = [ReferenceWorld(self.static, self.cfg, self.seed, world_offset + w)
                        for w in range(num_worlds)]
         self._last_obs: dict | None = None
 

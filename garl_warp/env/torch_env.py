@@ -45,8 +45,9 @@ class TorchEnv(BatchedEnvBase):
     backend = "torch"
 
     def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
-                 validate: bool | None = None, edge_chunk: int = 256, **options):
-        super().__init__(map, num_worlds, device, seed, validate, **options)
+                 validate: bool | None = None, edge_chunk: int = 256, world_offset: int = 0,
+                 **options):
+        super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)
         st, cfg, dev = self.static, self.cfg, self.device
         W, U, N, B, P = num_worlds, self.num_ugvs, self.num_uavs, self.num_stops, self.num_sensors
         t = lambda x, dt=None: torch.as_tensor(x, device=dev, dtype=dt)  # noqa: E731
@@ -115,7 +116,7 @@ class TorchEnv(BatchedEnvBase):
         W, P = self.num_worlds, self.num_sensors
         m1, m2 = mask[:, None], mask[:, None, None]
         self.t = torch.where(mask, 0, self.t)
-        world = torch.arange(W, device=self.device)[:, None]
+        world = self.world_offset + torch.arange(W, device=self.device)[:, None]
         index = torch.arange(P, device=self.device)[None, :]
         # The span is rounded to float32 first, as the reference and the kernels do.
         span = (torch.tensor(cfg.data_max) - torch.tensor(cfg.data_min)).item()

@@ -30,8 +30,9 @@ class WarpEnv(BatchedEnvBase):
     backend = "warp"
 
     def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
-                 validate: bool | None = None, use_graph: bool | None = None, **options):
-        super().__init__(map, num_worlds, device, seed, validate, **options)
+                 validate: bool | None = None, use_graph: bool | None = None,
+                 world_offset: int = 0, **options):
+        super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)
         wp.init()
         self.wp_device = wp.get_device(_warp_device(self.device))
         self.use_graph = (self.device.type == "cuda") if use_graph is None else bool(use_graph)
@@ -39,7 +40,7 @@ class WarpEnv(BatchedEnvBase):
             self.use_graph = False
         self._stream = (wp.stream_from_torch(torch.cuda.current_stream(self.device))
                         if self.device.type == "cuda" else None)
-        self.model = Model(self.static, self.cfg, self.seed, self.wp_device)
+        self.model = Model(self.static, self.cfg, self.seed, self.wp_device, self.world_offset)
         self.data = Data(num_worlds, self.static, self.cfg, self.wp_device)
         self._make_views()
         self._graph = None
