@@ -127,6 +127,12 @@ def _ugv_masks(
     ugv_can_release_out[worldid, ugvid] = idle * stop_free[ugv_stop_in[worldid, ugvid]]
 
 
+# Concrete overloads up front: a CUDA graph capture cannot build new ones mid-capture.
+for _dt in (wp.float32, wp.int32, wp.vec2):
+    wp.overload(_keep_where_done, {"done_in": wp.array(dtype=wp.int32),
+                                   "src": wp.array2d(dtype=_dt), "dst": wp.array2d(dtype=_dt)})
+
+
 def observe(m: Model, d: Data, only_done: bool = False) -> None:
     """Build ``d.uav_crop`` (W, N, 3, S*S) and ``d.uav_vec`` (W, N, 6); with ``only_done``
     just for the worlds whose ``d.done`` is set (after their reset)."""
@@ -147,11 +153,6 @@ def observe(m: Model, d: Data, only_done: bool = False) -> None:
 
 def keep_final(m: Model, d: Data) -> None:
     """Copy the observations of worlds whose episode just ended into ``d.final_*``."""
-    W = d.num_worlds
-    pairs = [(d.memory, d.final_memory), (d.ugv_stop, d.final_ugv_stop),
-             (d.ugv_pos, d.final_ugv_pos),
-             (d.uav_crop, d.final_uav_crop), (d.uav_vec, d.final_uav_vec)]
-    for src, dst in pairs:
-        s2, d2 = src.reshape((W, -1)), dst.reshape((W, -1))
-        wp.launch(_keep_where_done, dim=s2.shape, inputs=[d.done, s2], outputs=[d2],
+    for src, dst in d.final_pairs:
+        wp.launch(_keep_where_done, dim=src.shape, inputs=[d.done, src], outputs=[dst],
                   device=d.d.device)

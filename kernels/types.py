@@ -171,3 +171,8 @@ class Data:
         self.final_ugv_stop, self.final_ugv_pos = z((W, U), wp.int32), z((W, U), wp.vec2)
         self.final_uav_crop = z((W, N, CROP_CHANNELS, S2))
         self.final_uav_vec = z((W, N, UAV_VEC))
+        # (W, -1) views of each observation and its final copy, made once here.
+        self.final_pairs = [(s.reshape((W, -1)), f.reshape((W, -1))) for s, f in (
+            (self.memory, self.final_memory), (self.ugv_stop, self.final_ugv_stop),
+            (self.ugv_pos, self.final_ugv_pos), (self.uav_crop, self.final_uav_crop),
+            (self.uav_vec, self.final_uav_vec))]

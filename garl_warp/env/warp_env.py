@@ -46,7 +46,11 @@ class WarpEnv(BatchedEnvBase):
         self._graph = None
         if self.use_graph:
             wp.force_load(device=self.wp_device)
-            with wp.ScopedStream(self._stream):
+            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+                # One plain step first, so every module and overload is built before capture.
+                pipeline.reset(self.model, self.data)
+                pipeline.step(self.model, self.data)
+                pipeline.reset(self.model, self.data)
                 with wp.ScopedCapture(device=self.wp_device, stream=self._stream) as cap:
                     pipeline.step(self.model, self.data)
             self._graph = cap.graph
