@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--ugvs", type=int, default=4)
     rp.add_argument("--uavs-per-ugv", type=int, default=2)
     rp.add_argument("--device", default="cpu")
-    rp.add_argument("--backend", choices=("warp", "numpy"), default="warp")
+    rp.add_argument("--backend", choices=("warp", "torch", "numpy"), default="warp")
     rp.add_argument("--seed", type=int, default=0)
     rp.add_argument("--render", help="write world 0's trajectories to this image")
 

@@ -46,12 +46,13 @@ def copy_bandwidth(device: torch.device, nbytes: int = 1 << 28) -> float:
 def step_bytes_per_world(env) -> int:
     """Bytes a Warp step reads and writes per world: every per-world array once each way
     (an upper-bound count of traffic; static map arrays are cached and not counted)."""
+    import warp as wp
+
     d = env.data
-    total = 0
-    for v in vars(d).values():
-        if hasattr(v, "capacity") and hasattr(v, "shape") and v.shape and v.shape[0] == d.num_worlds:
-            total += v.capacity
-    finals = sum(getattr(d, k).capacity for k in vars(d) if k.startswith("final_"))
+    arrays = {k: v for k, v in vars(d).items() if isinstance(v, wp.array)}
+    total = sum(v.capacity for v in arrays.values() if v.shape and v.shape[0] == d.num_worlds)
+    # The final-observation copies are touched only when an episode ends.
+    finals = sum(v.capacity for k, v in arrays.items() if k.startswith("final_"))
     return int(2 * (total - finals) // d.num_worlds)
 
 

@@ -1,0 +1,37 @@
+"""The benchmark commands run and write well-formed records (no timing is asserted)."""
+
+import json
+import subprocess
+import sys
+
+KEYS = {"kind", "backend", "device", "worlds", "world_steps_per_s", "agent_steps_per_s"}
+
+
+def _run(*args):
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "bench", *args], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r
+
+
+def test_bench_env_quick(tmp_path):
+    out = tmp_path / "env.json"
+    _run("env", "--quick", "--worlds", "1,4", "--devices", "cpu", "--out", str(out))
+    data = json.loads(out.read_text())
+    assert data["machine"]["git_commit"] and data["records"]
+    backends = {r["backend"] for r in data["records"]}
+    assert backends == {"warp", "numpy"}
+    for r in data["records"]:
+        assert KEYS <= set(r) and r["world_steps_per_s"] > 0
+        if r["backend"] == "warp":
+            assert r["bytes_per_world_step"] > 0 and r["bandwidth_floor_sec_per_step"] > 0
+
+
+def test_bench_all_parts(tmp_path):
+    out = tmp_path / "all.json"
+    _run("all", "--quick", "--worlds", "2", "--devices", "cpu", "--parts", "backends,table4",
+         "--out", str(out))
+    recs = json.loads(out.read_text())["records"]
+    assert {r["backend"] for r in recs if r["kind"] == "env"} == {"warp", "torch", "numpy"}
+    assert sorted(r["method"] for r in recs if r["kind"] == "inference") == sorted(
+        ["garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e"])
