@@ -62,8 +62,8 @@ def run_parity(map_src, device, steps, worlds=3, **cfg):
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_parity_builtin(device):
-    episodes = run_parity("kaist-like", device, steps=130, episode_slots=40)
-    assert episodes == 3
+    episodes = run_parity("kaist-like", device, steps=200, episode_slots=40)
+    assert episodes == 5
 
 
 @pytest.mark.parametrize("device", DEVICES)

@@ -20,7 +20,9 @@ def make_env(map="kaist-like", num_worlds: int = 1, num_ugvs: int = 4, uavs_per_
         seed: run seed.
         backend: ``"warp"`` (default), ``"torch"`` (pure tensor ops) or ``"numpy"`` (the
             reference); all share this interface.
-        **config: ``EnvConfig`` fields, map options, ``validate``, ``use_graph`` (warp).
+        **config: ``EnvConfig`` fields; map options (``stop_spacing``, ``num_sensors``,
+            ``drop_highways``, ``connect_gaps``, ..., and ``seed_map`` for the built-in
+            campus generator); ``validate``; ``world_offset``; ``use_graph`` (warp).
     """
     config = dict(config, num_ugvs=num_ugvs, uavs_per_ugv=uavs_per_ugv)
     if backend == "warp":

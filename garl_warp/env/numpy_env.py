@@ -21,7 +21,7 @@ class NumpyEnv(BatchedEnvBase):
         super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)
         self.worlds = [ReferenceWorld(self.static, self.cfg, self.seed, world_offset + w)
                        for w in range(num_worlds)]
-        self._last_obs: dict | None = None
+        self.obs: dict | None = None
 
     def _stack_obs(self, per_world: list[dict]) -> dict:
         out = {k: torch.as_tensor(np.stack([o[k] for o in per_world]), device=self.device)
@@ -57,7 +57,7 @@ class NumpyEnv(BatchedEnvBase):
             if episode is not None:
                 w.episode = int(episode)
             w.reset()
-        self._last_obs = self.obs = self._stack_obs([w.observe() for w in self.worlds])
+        self.obs = self._stack_obs([w.observe() for w in self.worlds])
         W = self.num_worlds
         self.info = {**self._masks(), "done": torch.zeros(W, dtype=torch.bool)}
         return self._last_obs
@@ -86,6 +86,6 @@ class NumpyEnv(BatchedEnvBase):
                 "uav_acted": torch.as_tensor(np.stack([o["uav_acted"] for o in outs]), device=dev),
                 **self._masks(), "done": terminated, "episode": episode,
                 "final_obs": final_obs}
-        self._last_obs = self.obs = obs
+        self.obs = obs
         self.info = info
         return obs, reward, terminated, torch.zeros(W, dtype=torch.bool, device=dev), info
