@@ -60,7 +60,7 @@ class NumpyEnv(BatchedEnvBase):
         self.obs = self._stack_obs([w.observe() for w in self.worlds])
         W = self.num_worlds
         self.info = {**self._masks(), "done": torch.zeros(W, dtype=torch.bool)}
-        return self._last_obs
+        return self.obs
 
     def step(self, action: dict):
         if self.validate:
