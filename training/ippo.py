@@ -219,7 +219,6 @@ class Trainer:
                                   cfg.gae_lambda)
         # UGV samples are whole (slot, world) pairs, since E-Comm needs every UGV of the
         # world; the loss is weighted by which UGVs decided. One host sync per iteration.
-        T, W = b["ugv_acted"].shape[:2]
         flat = lambda x: x.flatten(0, 1)  # noqa: E731
         ugv_rows = flat(b["ugv_acted"]).any(dim=1).nonzero().squeeze(1)
         uav_rows = flat(b["uav_acted"]).flatten(0, 1).nonzero().squeeze(1)
