@@ -31,23 +31,31 @@ class GCNLayer(nn.Module):
     def reset_parameters(self) -> None:
         nn.init.xavier_uniform_(self.w.weight)
 
-    def forward(self, h: torch.Tensor, laplacian: torch.Tensor) -> torch.Tensor:
+    def forward(self, h: torch.Tensor, laplacian: torch.Tensor, *unused) -> torch.Tensor:
         return torch.relu(torch.matmul(laplacian, self.w(h)))
 
 
-class GCN(nn.Module):
-    """A stack of :class:`GCNLayer` (GARL w/o MC). Same call as :class:`MCGCN`."""
+class LayerStack(nn.Module):
+    """``layers`` layers of one kind applied in turn (in_dim -> hidden -> ... -> hidden);
+    the extra inputs of ``forward`` go to every layer.
 
-    def __init__(self, in_dim: int, hidden: int, layers: int):
+    Shapes: x (M, B, in_dim) -> (M, B, hidden).
+    """
+
+    def __init__(self, layer: type[nn.Module], in_dim: int, hidden: int, layers: int):
         super().__init__()
         dims = [in_dim] + [hidden] * layers
-        self.layers = nn.ModuleList(GCNLayer(a, b) for a, b in zip(dims[:-1], dims[1:],
-                                                                   strict=True))
+        self.layers = nn.ModuleList(layer(a, b) for a, b in zip(dims[:-1], dims[1:], strict=True))
 
-    def forward(self, x: torch.Tensor, laplacian: torch.Tensor, structure: torch.Tensor,
-                stops: torch.Tensor, own: torch.Tensor) -> torch.Tensor:
-        """Shapes: x (M, B, F) -> (M, B, hidden); the MC inputs are unused."""
-        h = x
+    def forward(self, x: torch.Tensor, *inputs) -> torch.Tensor:
         for layer in self.layers:
-            h = layer(h, laplacian)
-        return h
+            x = layer(x, *inputs)
+        return x
+
+
+class GCN(LayerStack):
+    """Stacked :class:`GCNLayer` (GARL w/o MC); called like :class:`MCGCN`, ignoring the
+    multi-centre inputs."""
+
+    def __init__(self, in_dim: int, hidden: int, layers: int):
+        super().__init__(GCNLayer, in_dim, hidden, layers)

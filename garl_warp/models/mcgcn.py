@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from .gcn import LayerStack
+
 
 def structure_features(sp_dist: torch.Tensor, stops: torch.Tensor, own: torch.Tensor,
                        threshold: float, unit: float) -> torch.Tensor:
@@ -69,19 +71,12 @@ class MCGCNLayer(nn.Module):
         return torch.relu(att.unsqueeze(-1) * torch.matmul(laplacian, self.w2(h)))
 
 
-class MCGCN(nn.Module):
-    """L^MC stacked :class:`MCGCNLayer` (default 3)."""
+class MCGCN(LayerStack):
+    """L^MC stacked :class:`MCGCNLayer` (default 3).
+
+    Shapes: x (M, B, F), laplacian (B, B), structure (M, B), stops (M, U), own (M,)
+    -> (M, B, hidden).
+    """
 
     def __init__(self, in_dim: int, hidden: int, layers: int = 3):
-        super().__init__()
-        dims = [in_dim] + [hidden] * layers
-        self.layers = nn.ModuleList(MCGCNLayer(a, b) for a, b in zip(dims[:-1], dims[1:],
-                                                                     strict=True))
-
-    def forward(self, x: torch.Tensor, laplacian: torch.Tensor, structure: torch.Tensor,
-                stops: torch.Tensor, own: torch.Tensor) -> torch.Tensor:
-        """Shapes: x (M, B, F) -> (M, B, hidden)."""
-        h = x
-        for layer in self.layers:
-            h = layer(h, laplacian, structure, stops, own)
-        return h
+        super().__init__(MCGCNLayer, in_dim, hidden, layers)
