@@ -51,14 +51,9 @@ def _rollout(a: argparse.Namespace) -> None:
     print(metric_table(out["metrics"]))
     print(f"world-steps/s    {out['world_steps_per_s']:.4g}  (including the policy)")
     if a.render:
-        from .render import plot_trajectories
+        from .render import plot_rollout
 
-        tr = out["trajectory"]
-        lam = out["metrics"]["efficiency"][0]
-        path = plot_trajectories(env.map, tr["ugv_xy"], tr["uav_xy"], tr["uav_out"],
-                                 tr["sensor_left"], a.render,
-                                 title=f"{a.policy}: world 0, λ={lam:.3f}")
-        print(f"wrote {path}")
+        print(f"wrote {plot_rollout(env.map, out, a.render, a.policy)}")
 
 
 def _bench(a: argparse.Namespace) -> None:

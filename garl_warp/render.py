@@ -61,6 +61,14 @@ def plot_map(m: Map, path: str | Path) -> Path:
     return _save(fig, path)
 
 
+def plot_rollout(m: Map, out: dict, path: str | Path, label: str) -> Path:
+    """Draw world 0's trajectories from a ``rollout(..., record_world=0)`` result."""
+    tr = out["trajectory"]
+    lam = float(out["metrics"]["efficiency"][0])
+    return plot_trajectories(m, tr["ugv_xy"], tr["uav_xy"], tr["uav_out"], tr["sensor_left"],
+                             path, title=f"{label}: world 0, λ={lam:.3f}")
+
+
 def plot_trajectories(
     m: Map, ugv_xy: np.ndarray, uav_xy: np.ndarray, uav_out: np.ndarray,
     sensor_left: np.ndarray, path: str | Path, title: str = "",

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 
 def train_main(argv: list[str]) -> None:
     import tyro
@@ -32,10 +30,10 @@ def evaluate(checkpoint: str, worlds: int = 64, device: str = "auto", seed: int 
     import torch
 
     from garl_warp.env import make_env
-    from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
     from garl_warp.rollout import rollout
     from garl_warp.training.checkpoint import load_checkpoint
     from garl_warp.training.config import TrainConfig
+    from garl_warp.training.ippo import make_policies
 
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -46,9 +44,7 @@ def evaluate(checkpoint: str, worlds: int = 64, device: str = "auto", seed: int 
                    **env_cfg)
     tc = TrainConfig(**{k: v for k, v in c.items() if k in TrainConfig.__dataclass_fields__
                         and k != "env"})
-    ugv = UGVPolicy(UGVGraph.from_env(env), tc.method, tc.hidden, tc.mc_layers, tc.e_layers,
-                    tc.threshold).to(device)
-    uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(device)
+    ugv, uav = make_policies(env, tc)
     ugv.load_state_dict(state["ugv"])
     uav.load_state_dict(state["uav"])
     W, N = env.num_worlds, env.num_uavs
@@ -65,12 +61,9 @@ def evaluate(checkpoint: str, worlds: int = 64, device: str = "auto", seed: int 
     out = rollout(env, policy, episodes=1, record_world=0 if render else None)
     out["method"], out["map"] = tc.method, env.map.name
     if render:
-        from garl_warp.render import plot_trajectories
+        from garl_warp.render import plot_rollout
 
-        tr = out["trajectory"]
-        lam = float(out["metrics"]["efficiency"][0])
-        plot_trajectories(env.map, tr["ugv_xy"], tr["uav_xy"], tr["uav_out"], tr["sensor_left"],
-                          render, title=f"{tc.method}: world 0, λ={lam:.3f}")
+        plot_rollout(env.map, out, render, tc.method)
     return out
 
 
@@ -90,4 +83,3 @@ def eval_main(argv: list[str]) -> None:
     print(metric_table(out["metrics"]))
     if a.render:
         print(f"wrote {a.render}")
-    np.set_printoptions(precision=4)

@@ -83,6 +83,14 @@ def _normalise(adv: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     return (adv - mean) / (std + 1e-8)
 
 
+def make_policies(env, cfg: TrainConfig) -> tuple[UGVPolicy, UAVPolicy]:
+    """The UGV and UAV policies of ``cfg.method`` for ``env``, on the env's device."""
+    ugv = UGVPolicy(UGVGraph.from_env(env), cfg.method, cfg.hidden, cfg.mc_layers,
+                    cfg.e_layers, cfg.threshold).to(env.device)
+    uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(env.device)
+    return ugv, uav
+
+
 class Trainer:
     """Builds env, policies, optimisers and buffers once; ``train()`` runs the loop."""
 
@@ -110,9 +118,7 @@ class Trainer:
                             seed=cfg.seed, validate=False,
                             world_offset=self.rank * cfg.num_worlds, **env_kw)
         env = self.env
-        self.ugv = UGVPolicy(UGVGraph.from_env(env), cfg.method, cfg.hidden, cfg.mc_layers,
-                             cfg.e_layers, cfg.threshold).to(self.device)
-        self.uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(self.device)
+        self.ugv, self.uav = make_policies(env, cfg)
         ddp.broadcast_parameters([self.ugv, self.uav])
         self.opt_ugv = torch.optim.Adam(self.ugv.parameters(), lr=cfg.lr_ugv, eps=1e-5)
         self.opt_uav = torch.optim.Adam(self.uav.parameters(), lr=cfg.lr_uav, eps=1e-5)

@@ -99,54 +99,74 @@ def device_name(device: torch.device) -> str:
     return f"cpu ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
 
 
+def env_record(kind: str, env, sec: float, extra: dict) -> dict:
+    """One benchmark record of ``env`` at ``sec`` seconds per step."""
+    agents = env.num_ugvs + env.num_uavs
+    rec = {"kind": kind, "backend": env.backend + ("+graph" if getattr(env, "use_graph", False)
+                                                  else ""),
+           "device": device_name(env.device), "map": env.map.name, "worlds": env.num_worlds,
+           "num_ugvs": env.num_ugvs, "uavs_per_ugv": env.cfg.uavs_per_ugv,
+           "sensors": env.num_sensors, "sec_per_step": sec,
+           "world_steps_per_s": env.num_worlds / sec,
+           "agent_steps_per_s": env.num_worlds * agents / sec, **extra}
+    if env.device.type == "cuda":
+        rec["peak_mem_bytes_per_world"] = torch.cuda.max_memory_allocated(env.device) / max(
+            1, env.num_worlds)
+        torch.cuda.reset_peak_memory_stats(env.device)
+    if env.backend == "warp":
+        rec["bytes_per_world_step"] = step_bytes_per_world(env)
+    return rec
+
+
+def steps_for(env, budget_s: float) -> int:
+    """Steps per repeat that fit ``budget_s`` over 3 repeats, from a one-step probe."""
+    probe = time_env(env, 1, 1, warmup=1)
+    return max(2, min(200, int(budget_s / 3 / max(probe, 1e-6))))
+
+
 def run_env_bench(map_name: str = "kaist-like", worlds: tuple[int, ...] = DEFAULT_WORLDS,
                   devices: tuple[str, ...] | None = None, quick: bool = False,
-                  num_ugvs: int = 4, uavs_per_ugv: int = 2, max_numpy_worlds: int = 16,
+                  backends: tuple[str, ...] = ("warp", "numpy"), max_numpy_worlds: int = 16,
                   out: str | Path | None = None, budget_s: float = 5.0) -> list[dict]:
-    """Measure and print; return the records (and write them as JSON to ``out``)."""
+    """Env only, random actions: each backend (warp plain and CUDA graph, torch, numpy)
+    on each device at each world count. Prints a row per record; returns the records
+    (and writes them as JSON to ``out``)."""
     if devices is None:
         devices = ("cpu", "cuda") if torch.cuda.is_available() else ("cpu",)
-    records: list[dict] = []
-    configs: list[tuple[str, str, bool]] = []
+    plans: list[tuple[str, str, bool]] = []
     for dev in devices:
-        configs.append(("warp", dev, False))
-        if dev.startswith("cuda"):
-            configs.append(("warp", dev, True))
-    configs.append(("numpy", "cpu", False))
+        if "warp" in backends:
+            plans.append(("warp", dev, False))
+            if dev.startswith("cuda"):
+                plans.append(("warp", dev, True))
+        if "torch" in backends:
+            plans.append(("torch", dev, False))
+    if "numpy" in backends:
+        plans.append(("numpy", "cpu", False))
     cpu_worlds_cap = 256 if quick else 4096
-    for backend, dev, graph in configs:
+    records: list[dict] = []
+    for backend, dev, graph in plans:
         bw = copy_bandwidth(torch.device(dev)) if backend == "warp" else None
         for w in worlds:
             if backend == "numpy" and w > max_numpy_worlds:
                 continue
-            if backend == "warp" and dev == "cpu" and w > cpu_worlds_cap:
+            if backend != "numpy" and dev == "cpu" and w > cpu_worlds_cap:
                 continue
             kw = {"use_graph": graph} if backend == "warp" else {}
             try:
-                env = make_env(map_name, num_worlds=w, num_ugvs=num_ugvs,
-                               uavs_per_ugv=uavs_per_ugv, device=dev, backend=backend,
+                env = make_env(map_name, num_worlds=w, device=dev, backend=backend,
                                validate=False, **kw)
+                steps = steps_for(env, budget_s)
+                sec = time_env(env, min(steps, 20) if quick else steps, 3)
             except torch.cuda.OutOfMemoryError:
+                torch.cuda.empty_cache()
+                print(f"{backend} {dev} W={w}: out of device memory, stopping this series")
                 break
-            # Size the run to the budget from a one-step probe.
-            probe = time_env(env, 1, 1, warmup=1)
-            steps = max(2, min(200, int(budget_s / 3 / max(probe, 1e-6))))
-            if quick:
-                steps = max(2, min(steps, 20))
-            sec = time_env(env, steps, 3)
-            agents = num_ugvs + num_ugvs * uavs_per_ugv
-            rec = {"kind": "env", "backend": backend + ("+graph" if graph else ""),
-                   "device": device_name(torch.device(dev)), "map": map_name, "worlds": w,
-                   "num_ugvs": num_ugvs, "uavs_per_ugv": uavs_per_ugv, "steps": steps,
-                   "sec_per_step": sec, "world_steps_per_s": w / sec,
-                   "agent_steps_per_s": w * agents / sec}
-            if torch.device(dev).type == "cuda":
-                rec["peak_mem_bytes_per_world"] = torch.cuda.max_memory_allocated() / w
-            if backend == "warp":
-                nbytes = step_bytes_per_world(env)
-                rec["bytes_per_world_step"] = nbytes
-                rec["copy_bandwidth_Bps"] = bw
-                rec["bandwidth_floor_sec_per_step"] = nbytes * w / bw
+            extra = {}
+            if bw:
+                extra = {"copy_bandwidth_Bps": bw,
+                         "bandwidth_floor_sec_per_step": step_bytes_per_world(env) * w / bw}
+            rec = env_record("env", env, sec, extra)
             records.append(rec)
             print(_row(rec), flush=True)
             del env

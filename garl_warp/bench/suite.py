@@ -12,15 +12,15 @@ import torch
 
 from ..env import make_env
 from ..io import write_json
-from ..models import METHODS, UAVPolicy, UGVGraph, UGVPolicy
+from ..models import METHODS, UAVPolicy, UGVPolicy
 from .env_bench import (
     DEFAULT_WORLDS,
-    _row,
     _sync,
-    copy_bandwidth,
     device_name,
+    env_record,
     machine_info,
-    step_bytes_per_world,
+    run_env_bench,
+    steps_for,
     time_env,
 )
 
@@ -42,67 +42,6 @@ def _maps(quick: bool) -> list[tuple[str, str, dict]]:
     return out
 
 
-def _env_record(kind: str, env, sec: float, extra: dict) -> dict:
-    agents = env.num_ugvs + env.num_uavs
-    rec = {"kind": kind, "backend": env.backend + ("+graph" if getattr(env, "use_graph", False)
-                                                  else ""),
-           "device": device_name(env.device), "map": env.map.name, "worlds": env.num_worlds,
-           "num_ugvs": env.num_ugvs, "uavs_per_ugv": env.cfg.uavs_per_ugv,
-           "sensors": env.num_sensors, "sec_per_step": sec,
-           "world_steps_per_s": env.num_worlds / sec,
-           "agent_steps_per_s": env.num_worlds * agents / sec, **extra}
-    if env.device.type == "cuda":
-        rec["peak_mem_bytes_per_world"] = torch.cuda.max_memory_allocated(env.device) / max(
-            1, env.num_worlds)
-        torch.cuda.reset_peak_memory_stats(env.device)
-    if env.backend == "warp":
-        rec["bytes_per_world_step"] = step_bytes_per_world(env)
-    return rec
-
-
-def _steps_for(env, budget_s: float) -> int:
-    probe = time_env(env, 1, 1, warmup=1)
-    return max(2, min(200, int(budget_s / 3 / max(probe, 1e-6))))
-
-
-def bench_backends(devices, worlds, quick: bool, budget_s: float) -> list[dict]:
-    """Env only, random actions: warp (plain, graph), torch, numpy, on each device."""
-    recs = []
-    plans = []
-    for dev in devices:
-        plans.append(("warp", dev, False))
-        if dev.startswith("cuda"):
-            plans.append(("warp", dev, True))
-        plans.append(("torch", dev, False))
-    plans.append(("numpy", "cpu", False))
-    for backend, dev, graph in plans:
-        bw = copy_bandwidth(torch.device(dev)) if backend == "warp" else None
-        for w in worlds:
-            if backend == "numpy" and w > 16:
-                continue
-            if dev == "cpu" and backend != "numpy" and w > (256 if quick else 4096):
-                continue
-            kw = {"use_graph": graph} if backend == "warp" else {}
-            try:
-                env = make_env("kaist-like", num_worlds=w, device=dev, backend=backend,
-                               validate=False, **kw)
-                steps = _steps_for(env, budget_s)
-                sec = time_env(env, min(steps, 20) if quick else steps, 3)
-            except torch.cuda.OutOfMemoryError:
-                torch.cuda.empty_cache()
-                print(f"{backend} {dev} W={w}: out of device memory, stopping this series")
-                break
-            extra = {}
-            if bw:
-                extra = {"copy_bandwidth_Bps": bw,
-                         "bandwidth_floor_sec_per_step": step_bytes_per_world(env) * w / bw}
-            rec = _env_record("env", env, sec, extra)
-            recs.append(rec)
-            print(_row(rec), flush=True)
-            del env
-    return recs
-
-
 def bench_scaling(device: str, worlds: int, quick: bool, budget_s: float) -> list[dict]:
     """Warp env throughput while U, V', the sensor count and the map change."""
     recs = []
@@ -115,8 +54,8 @@ def bench_scaling(device: str, worlds: int, quick: bool, budget_s: float) -> lis
     for name, kw in sweeps:
         env = make_env("kaist-like", num_worlds=worlds, device=device, validate=False,
                        use_graph=graph, **kw)
-        sec = time_env(env, _steps_for(env, budget_s), 3)
-        rec = _env_record("env", env, sec, {"sweep": name})
+        sec = time_env(env, steps_for(env, budget_s), 3)
+        rec = env_record("env", env, sec, {"sweep": name})
         recs.append(rec)
         print(f"scaling {name:<8} U={env.num_ugvs:<3} V'={env.cfg.uavs_per_ugv} "
               f"P={env.num_sensors:<5} {rec['world_steps_per_s']:12.4g} world-steps/s", flush=True)
@@ -124,8 +63,8 @@ def bench_scaling(device: str, worlds: int, quick: bool, budget_s: float) -> lis
     for label, src, kw in _maps(quick):
         env = make_env(src, num_worlds=worlds, device=device, validate=False, use_graph=graph,
                        **kw)
-        sec = time_env(env, _steps_for(env, budget_s), 3)
-        rec = _env_record("env", env, sec, {"sweep": "map", "map_label": label,
+        sec = time_env(env, steps_for(env, budget_s), 3)
+        rec = env_record("env", env, sec, {"sweep": "map", "map_label": label,
                                             "stops": env.num_stops})
         recs.append(rec)
         print(f"scaling map {label:<18} B={env.num_stops:<4} P={env.num_sensors:<4} "
@@ -134,10 +73,12 @@ def bench_scaling(device: str, worlds: int, quick: bool, budget_s: float) -> lis
     return recs
 
 
-def _policies(env, method: str):
-    ugv = UGVPolicy(UGVGraph.from_env(env), method).to(env.device).eval()
-    uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(env.device).eval()
-    return ugv, uav
+def _policies(env, method: str) -> tuple[UGVPolicy, UAVPolicy]:
+    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.ippo import make_policies
+
+    ugv, uav = make_policies(env, TrainConfig(method=method))
+    return ugv.eval(), uav.eval()
 
 
 @torch.no_grad()
@@ -172,7 +113,7 @@ def bench_policy(device: str, worlds_list, budget_s: float) -> list[dict]:
                 _policy_step(env, ugv, uav)
             _sync(env.device)
             runs.append((time.perf_counter() - t0) / steps)
-        rec = _env_record("env+policy", env, statistics.median(runs), {"method": "garl"})
+        rec = env_record("env+policy", env, statistics.median(runs), {"method": "garl"})
         recs.append(rec)
         print(f"env+policy garl {rec['device'][:30]:<30} W={w:>6} "
               f"{rec['world_steps_per_s']:12.4g} world-steps/s", flush=True)
@@ -230,7 +171,8 @@ def run_suite(a, worlds=DEFAULT_WORLDS, devices=None) -> dict:
     recs = out["records"]
     if "backends" in parts:
         print("== env throughput per backend ==")
-        recs += bench_backends(devices, worlds, quick, budget)
+        recs += run_env_bench("kaist-like", worlds=worlds, devices=devices, quick=quick,
+                              backends=("warp", "torch", "numpy"), budget_s=budget)
     if "scaling" in parts:
         print("== scaling with the work ==")
         recs += bench_scaling(main, 64 if main == "cpu" else 4096, quick, budget)

@@ -35,6 +35,23 @@ def uniform01(seed: int, world: torch.Tensor, episode: torch.Tensor, index: torc
     return (h >> 8).to(torch.float32) * (1.0 / 16777216.0)
 
 
+def segments_touch_any(p: torch.Tensor, q: torch.Tensor, a: torch.Tensor, b: torch.Tensor
+                       ) -> torch.Tensor:
+    """Whether each segment p->q touches any edge a->b (the kernels' orientation test).
+
+    Shapes: p, q (..., 2); a, b (E, 2) -> (...) bool.
+    """
+    p, q = p.unsqueeze(-2), q.unsqueeze(-2)
+
+    def cross(o, u, v):
+        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
+            v[..., 0] - o[..., 0])
+
+    d1, d2 = cross(a, b, p), cross(a, b, q)
+    d3, d4 = cross(p, q, a), cross(p, q, b)
+    return ((d1 * d2 <= 0) & (d3 * d4 <= 0)).any(dim=-1)
+
+
 class TorchEnv(BatchedEnvBase):
     """Batched worlds in plain torch (see :mod:`garl_warp.env.base` for the API).
 
@@ -86,18 +103,10 @@ class TorchEnv(BatchedEnvBase):
         out = (q[..., 0] < 0) | (q[..., 0] > st.width) | (q[..., 1] < 0) | (q[..., 1] > st.height)
         K = self.poly_lo.shape[0]
         crossings = torch.zeros(*q.shape[:2], K, device=self.device)
-        pe, qe = p.unsqueeze(-2), q.unsqueeze(-2)
+        qe = q.unsqueeze(-2)
         for s in range(0, self.edge_a.shape[0], self.edge_chunk):
             a, b = self.edge_a[s:s + self.edge_chunk], self.edge_b[s:s + self.edge_chunk]
-            d1 = (b[:, 0] - a[:, 0]) * (pe[..., 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (
-                pe[..., 0] - a[:, 0])
-            d2 = (b[:, 0] - a[:, 0]) * (qe[..., 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (
-                qe[..., 0] - a[:, 0])
-            d3 = (qe[..., 0] - pe[..., 0]) * (a[:, 1] - pe[..., 1]) - (qe[..., 1] - pe[..., 1]) * (
-                a[:, 0] - pe[..., 0])
-            d4 = (qe[..., 0] - pe[..., 0]) * (b[:, 1] - pe[..., 1]) - (qe[..., 1] - pe[..., 1]) * (
-                b[:, 0] - pe[..., 0])
-            out |= ((d1 * d2 <= 0) & (d3 * d4 <= 0)).any(dim=-1)
+            out |= segments_touch_any(p, q, a, b)
             straddle = (a[:, 1] > qe[..., 1]) != (b[:, 1] > qe[..., 1])
             xc = a[:, 0] + (qe[..., 1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
             hit = (straddle & (qe[..., 0] < xc)).float()

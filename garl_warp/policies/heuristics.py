@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 
 from ..env.base import BatchedEnvBase
+from ..env.torch_env import segments_touch_any
 
 
 class RandomPolicy:
@@ -22,20 +23,6 @@ class RandomPolicy:
 
     def __call__(self, obs: dict, info: dict | None = None) -> dict:
         return self.env.random_action(self.gen)
-
-
-def _segments_blocked(p: torch.Tensor, q: torch.Tensor, a: torch.Tensor, b: torch.Tensor
-                      ) -> torch.Tensor:
-    """Whether segments p->q touch any edge a->b. Shapes: p, q (..., 2); a, b (E, 2) -> (...)."""
-    p, q = p.unsqueeze(-2), q.unsqueeze(-2)
-
-    def cross(o, u, v):
-        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
-            v[..., 0] - o[..., 0])
-
-    d1, d2 = cross(a, b, p), cross(a, b, q)
-    d3, d4 = cross(p, q, a), cross(p, q, b)
-    return ((d1 * d2 <= 0) & (d3 * d4 <= 0)).any(dim=-1)
 
 
 class GreedyPolicy:
@@ -92,7 +79,7 @@ class GreedyPolicy:
         length = direction.norm(dim=-1, keepdim=True).clamp(min=1e-6)
         stepv = direction / length * torch.clamp(length - cfg.sensing_range * 0.5, min=0.0,
                                                  max=cfg.uav_max_travel)
-        blocked = _segments_blocked(start, start + stepv, self.edge_a, self.edge_b)
+        blocked = segments_touch_any(start, start + stepv, self.edge_a, self.edge_b)
         blocked |= ~torch.isfinite(dist)
         choice = torch.where(blocked, torch.full_like(dist, float("inf")), dist).argmin(dim=-1)
         move = stepv.gather(2, choice[..., None, None].expand(-1, -1, 1, 2)).squeeze(2)
