@@ -122,6 +122,26 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--train-worlds", type=int, default=2048)
     bp.add_argument("--train-iterations", type=int, default=10)
 
+    xp = sub.add_parser("experiment", help="run one of the paper's experiments (tables, figures)")
+    xp.add_argument("name", choices=("table2", "table3", "table4", "fig3-6", "fig7", "all"))
+    xp.add_argument("--preset", choices=("full", "smoke"), default="full",
+                    help="full: the authors' budget, 5 seeds, both campuses (default); "
+                         "smoke: every experiment at a tiny budget on the CPU in minutes")
+    xp.add_argument("--budget", type=int, help="world-steps per training run (preset's default)")
+    xp.add_argument("--seeds", help="comma-separated training seeds (preset's default)")
+    xp.add_argument("--maps", help="comma-separated maps (preset's default)")
+    xp.add_argument("--methods", help="comma-separated methods for the Figs. 3-6 sweeps "
+                                      "(default: every trainable method and random)")
+    xp.add_argument("--num-worlds", type=int, help="worlds per training run (preset's default)")
+    xp.add_argument("--device", default="auto", help="cpu | cuda | cuda:N | auto (default)")
+    xp.add_argument("--out", default="experiments", help="output folder (default experiments/)")
+    xp.add_argument("--resume", action="store_true",
+                    help="continue a killed sweep in --out, keeping its finished runs")
+    xp.add_argument("--dry-run", action="store_true",
+                    help="print the plan and its estimated time, run nothing")
+    rep = sub.add_parser("report", help="Markdown tables and figures of an experiment folder")
+    rep.add_argument("folder", help="the --out folder of `garl-warp experiment`")
+
     tp = sub.add_parser("train", help="train GARL or an ablation with IPPO", add_help=False)
     tp.add_argument("rest", nargs=argparse.REMAINDER)
     ep = sub.add_parser("eval", help="evaluate a checkpoint", add_help=False)
@@ -144,6 +164,14 @@ def main(argv: list[str] | None = None) -> int:
             _rollout(a)
         elif a.cmd == "bench":
             _bench(a)
+        elif a.cmd == "experiment":
+            from .experiments.cli import experiment_main
+
+            experiment_main(a)
+        elif a.cmd == "report":
+            from .experiments import write_report
+
+            print(f"wrote {write_report(a.folder)}")
         elif a.cmd == "train":
             from .training_cli import train_main
 

@@ -86,6 +86,17 @@ def plot_trajectories(
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 8 * m.height / m.width))
+    draw_trajectories(ax, m, ugv_xy, uav_xy, uav_out, sensor_left)
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def draw_trajectories(ax, m: Map, ugv_xy: np.ndarray, uav_xy: np.ndarray, uav_out: np.ndarray,
+                      sensor_left: np.ndarray) -> None:
+    """Draw one world's trajectories on ``ax`` (shapes as in :func:`plot_trajectories`)."""
+    import matplotlib.pyplot as plt
+
     _draw_map(ax, m, stops=False)
     ax.scatter(*m.sensors.T, s=14, c=sensor_left, cmap="Reds", vmin=0, vmax=1, ec="k",
                lw=0.3, zorder=4)
@@ -100,6 +111,8 @@ def plot_trajectories(
             xy = uav_xy[:, v].copy()
             xy[~uav_out[:, v]] = np.nan
             ax.plot(xy[:, 0], xy[:, 1], color=cmap(u), lw=0.8, ls="--", zorder=7)
-    ax.legend(loc="upper right", fontsize=7)
-    ax.set_title(title)
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Write a matplotlib figure atomically (format from the suffix) and close it."""
     return _save(fig, path)

@@ -1,0 +1,223 @@
+"""Run a :class:`~garl_warp.experiments.plan.Plan`: train each run (an ordinary ``train``
+run folder), evaluate its final and best checkpoints on held-out episodes, and keep one
+tidy results file. A killed sweep continues with ``resume=True``: finished runs are kept,
+a run with a checkpoint continues from it, the rest start afresh."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..io import write_json
+from .plan import UNTRAINED, Plan, RunSpec
+
+EVAL_SEED_OFFSET = 1_000_003
+"""Held-out evaluation: the env seed of training seed s is s + this (training uses s)."""
+RESULTS = "results.jsonl"
+REPORTED = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
+            "efficiency_eq6", "energy_ratio_eq6")
+
+
+def _device(device: str) -> str:
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {device!r}: CUDA is not available on this machine")
+    if not (device == "cpu" or device.startswith("cuda")):
+        raise ValueError(f"--device {device!r} is not cpu, cuda, cuda:N or auto")
+    return device
+
+
+def _commit() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _summarise(metrics: dict[str, np.ndarray]) -> dict[str, float]:
+    return {k: float(np.mean(v)) for k, v in metrics.items() if k in REPORTED and len(v)}
+
+
+def evaluate_untrained(spec: RunSpec, episodes: int, device: str) -> dict[str, float]:
+    """Random or greedy on the held-out episodes of ``spec.seed`` (the same episodes the
+    trained runs of that seed are evaluated on)."""
+    from ..env import make_env
+    from ..policies.heuristics import POLICIES
+    from ..rollout import rollout
+
+    env = make_env(spec.map, num_worlds=episodes, device=device, validate=False,
+                   seed=spec.seed + EVAL_SEED_OFFSET, num_ugvs=spec.num_ugvs,
+                   uavs_per_ugv=spec.uavs_per_ugv)
+    return _summarise(rollout(env, POLICIES[spec.method](env), episodes=1)["metrics"])
+
+
+def evaluate_checkpoint(path: Path, spec: RunSpec, episodes: int, device: str,
+                        render: Path | None = None) -> tuple[dict[str, float], dict | None]:
+    """A checkpoint's stochastic policy on the held-out episodes of ``spec.seed``; with
+    ``render``, world 0's trajectory is kept too (arrays, for Fig. 7)."""
+    from ..training_cli import evaluate
+
+    out = evaluate(str(path), worlds=episodes, device=device,
+                   seed=spec.seed + EVAL_SEED_OFFSET, render=str(render) if render else None)
+    return _summarise(out["metrics"]), out.get("trajectory")
+
+
+def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> Path:
+    """Train ``spec`` inside ``folder`` (continuing a checkpointed run there when
+    ``resume``); returns the run folder."""
+    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.ippo import Trainer
+
+    existing = sorted(p.parent for p in folder.glob("*/checkpoint.pt"))
+    kw = {"hidden": spec.hidden} if spec.hidden else {}
+    if resume and existing:
+        cfg = TrainConfig(resume=str(existing[-1]), device=device)
+    else:
+        from garl_warp.env.config import EnvConfig
+
+        cfg = TrainConfig(method=spec.method, map=spec.map, num_worlds=spec.num_worlds,
+                          iterations=spec.iterations, seed=spec.seed, device=device,
+                          run_dir=str(folder), max_minutes=0.0, mc_layers=spec.mc_layers,
+                          e_layers=spec.e_layers,
+                          checkpoint_every=max(1, spec.iterations // 10),
+                          env=EnvConfig(num_ugvs=spec.num_ugvs, uavs_per_ugv=spec.uavs_per_ugv),
+                          **kw)
+    trainer = Trainer(cfg)
+    trainer.train(progress=False)
+    return Path(trainer.run_dir)
+
+
+def run_plan(plan: Plan, out: str | Path, device: str = "auto", resume: bool = False,
+             log: Callable[[str], None] = print) -> Path:
+    """Execute ``plan`` under ``out`` (runs/, fig7/, results.jsonl, summary.json).
+
+    Returns:
+        the path of the results file.
+    """
+    device = _device(device)
+    out = Path(out)
+    if out.exists() and not resume and any(out.iterdir()):
+        raise ValueError(f"{out}: folder exists and is not empty (use --resume to continue "
+                         f"that sweep, or another --out)")
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "plan.json", {"preset": plan.preset, "eval_episodes": plan.eval_episodes,
+                                   "members": plan.members,
+                                   "runs": {k: s.to_dict() for k, s in plan.runs.items()}})
+    commit, dev_name = _commit(), _device_label(device)
+    fig7 = set(plan.members.get("fig7", []))
+    todo = list(plan.runs.values())
+    t_start = time.perf_counter()
+    for i, spec in enumerate(todo, 1):
+        folder = out / "runs" / spec.key
+        done_file = folder / "result.json"
+        if resume and done_file.is_file():
+            log(f"[{i}/{len(todo)}] {spec.key}: done earlier, kept")
+            continue
+        folder.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        result = {"spec": spec.to_dict(), "commit": commit, "device": dev_name,
+                  "eval_episodes": plan.eval_episodes, "checkpoints": {}}
+        if spec.trained:
+            run_dir = _train(spec, folder, device, resume)
+            result["run_dir"] = str(run_dir.relative_to(out))
+            for which, name in (("final", "checkpoint.pt"), ("best", "best.pt")):
+                ck = run_dir / name
+                if not ck.is_file():
+                    continue
+                render = out / "fig7" / f"{spec.key}.png" if (spec.key in fig7
+                                                              and which == "final") else None
+                metrics, traj = evaluate_checkpoint(ck, spec, plan.eval_episodes, device, render)
+                result["checkpoints"][which] = metrics
+                if traj is not None:
+                    np.savez_compressed(out / "fig7" / f"{spec.key}.npz", **traj)
+        else:
+            result["checkpoints"]["final"] = evaluate_untrained(spec, plan.eval_episodes, device)
+        result["seconds"] = time.perf_counter() - t0
+        write_json(done_file, result)
+        lam = result["checkpoints"].get("final", {}).get("efficiency", float("nan"))
+        log(f"[{i}/{len(todo)}] {spec.key}: λ={lam:.4f} ({result['seconds']:.1f} s, "
+            f"{time.perf_counter() - t_start:.0f} s so far)")
+    if "table4" in plan.members:
+        _table4(plan, out, device, log)
+    return collect_results(out)
+
+
+def _device_label(device: str) -> str:
+    from ..bench.env_bench import device_name
+
+    return device_name(torch.device(device))
+
+
+def _table4(plan: Plan, out: Path, device: str, log: Callable[[str], None]) -> None:
+    """Per-UGV inference latency, parameters and memory of every method on each map."""
+    from ..bench.suite import bench_table4
+
+    recs = []
+    for m in plan.maps:
+        for r in bench_table4(device, 1024 if device.startswith("cuda") else 16, map_name=m):
+            recs.append({**r, "map": m})
+    write_json(out / "table4.json", {"records": recs, "commit": _commit(),
+                                     "device": _device_label(device)})
+    log(f"table4: {len(recs)} records")
+
+
+def collect_results(out: str | Path) -> Path:
+    """Rebuild ``results.jsonl`` (one row per experiment, run, checkpoint and metric) from
+    the finished runs' ``result.json`` files; also ``summary.json`` (mean and 95 % interval
+    over seeds). Returns the results path."""
+    from .stats import summarise
+
+    out = Path(out)
+    plan = json.loads((out / "plan.json").read_text())
+    results = {}
+    for key in plan["runs"]:
+        f = out / "runs" / key / "result.json"
+        if f.is_file():
+            results[key] = json.loads(f.read_text())
+    rows = []
+    for experiment, keys in plan["members"].items():
+        for key in keys:
+            r = results.get(key)
+            if r is None:
+                continue
+            s = r["spec"]
+            for which, metrics in r["checkpoints"].items():
+                for metric, value in metrics.items():
+                    rows.append({"experiment": experiment, "map": s["map"], "method": s["method"],
+                                 "U": s["num_ugvs"], "V": s["uavs_per_ugv"],
+                                 "mc_layers": s["mc_layers"], "e_layers": s["e_layers"],
+                                 "seed": s["seed"], "checkpoint": which, "metric": metric,
+                                 "value": value, "budget": s["budget"], "commit": r["commit"],
+                                 "device": r["device"]})
+    t4 = out / "table4.json"
+    if t4.is_file():
+        t = json.loads(t4.read_text())
+        for rec in t["records"]:
+            for metric in ("per_ugv_ms", "params", "peak_mem_bytes"):
+                if metric in rec:
+                    rows.append({"experiment": "table4", "map": rec["map"],
+                                 "method": rec["method"], "U": rec["num_ugvs"], "V": None,
+                                 "mc_layers": None, "e_layers": None, "seed": None,
+                                 "checkpoint": None, "metric": metric, "value": rec[metric],
+                                 "budget": None, "commit": t["commit"], "device": t["device"]})
+    path = out / RESULTS
+
+    from ..io import atomic_write
+
+    def _write(tmp: str) -> None:
+        with open(tmp, "w", encoding="utf-8") as f:
+            for row in rows:
+                f.write(json.dumps(row) + "\n")
+
+    atomic_write(path, _write)
+    write_json(out / "summary.json", summarise(rows))
+    return path
