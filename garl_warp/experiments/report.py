@@ -43,7 +43,7 @@ def _table3(c: _Cells, checkpoint: str) -> list[str]:
     for m in c.maps("table3"):
         camp = paper.campus(m)
         pub = paper.TABLE3.get(camp, {}) if camp else {}
-        lines += [f"### Table III — {m} (U = 4, V' = 2; {checkpoint} checkpoints)", "",
+        head = [f"### Table III — {m} (U = 4, V' = 2; {checkpoint} checkpoints)", "",
                   "| method | " + " | ".join(f"{paper.SYMBOLS[k]} ours | {paper.SYMBOLS[k]} paper"
                                             for k in COLS) + " | λ eq. 6 ours |",
                   "|---|" + "---:|" * (2 * len(COLS) + 1)]
@@ -60,9 +60,8 @@ def _table3(c: _Cells, checkpoint: str) -> list[str]:
             eq6 = c.get(checkpoint if method in ABLATIONS else "final", experiment="table3",
                         map=m, method=method, metric="efficiency_eq6")
             body.append(f"| {method} | " + " | ".join(row) + f" | {_fmt(eq6)} |")
-        if not body:
-            return []
-        lines += body + [""]
+        if body:
+            lines += head + body + [""]
     return lines
 
 
