@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from ..io import write_json
-from .plan import UNTRAINED, Plan, RunSpec
+from .plan import Plan, RunSpec
 
 EVAL_SEED_OFFSET = 1_000_003
 """Held-out evaluation: the env seed of training seed s is s + this (training uses s)."""

@@ -1,0 +1,84 @@
+"""Experiment drivers: plans, intervals, a smoke sweep that resumes, and its report."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from garl_warp.experiments.plan import build_plan
+from garl_warp.experiments.stats import interval
+
+METHODS = ("garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e")
+
+
+def test_plan_shares_runs_between_experiments():
+    plan = build_plan(["table2", "table3"], preset="smoke", available=METHODS)
+    keys = list(plan.runs)
+    assert len(keys) == len(set(keys))
+    # GARL at L = (3, 3), U = 4, V' = 2 belongs to both tables but is trained once.
+    shared = set(plan.members["table2"]) & set(plan.members["table3"])
+    assert shared and all(plan.runs[k].method == "garl" for k in shared)
+    for s in plan.trained_runs:
+        assert s.iterations * s.num_worlds * 100 >= s.budget
+
+
+def test_plan_errors_name_the_input():
+    with pytest.raises(ValueError, match="experiment 'table9'"):
+        build_plan(["table9"], available=METHODS)
+    with pytest.raises(ValueError, match="--methods: nope"):
+        build_plan(["fig3-6"], methods=("nope",), available=METHODS)
+    with pytest.raises(ValueError, match="--budget"):
+        build_plan(["table3"], budget=0, available=METHODS)
+    with pytest.raises(ValueError, match="preset"):
+        build_plan(["table3"], preset="huge", available=METHODS)
+
+
+def test_interval_is_the_t_interval():
+    mean, half = interval([1.0, 2.0, 3.0])
+    assert mean == 2.0
+    assert half == pytest.approx(4.302652729911275 * 1.0 / math.sqrt(3))
+    assert math.isnan(interval([5.0])[1])
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "garl_warp", *args], capture_output=True,
+                          text=True, timeout=900)
+
+
+def test_smoke_sweep_resumes_and_reports(tmp_path):
+    out = tmp_path / "exp"
+    args = ["experiment", "table3", "--preset", "smoke", "--seeds", "0,1", "--device", "cpu",
+            "--out", str(out)]
+    r = _cli(*args)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+    methods = {x["method"] for x in rows}
+    assert methods == {*METHODS, "random", "greedy"}
+    assert {x["seed"] for x in rows} == {0, 1}
+    assert all(0.0 <= x["value"] for x in rows if x["metric"] != "efficiency")
+    summary = json.loads((out / "summary.json").read_text())
+    cell = next(c for c in summary if c["method"] == "garl" and c["metric"] == "efficiency"
+                and c["checkpoint"] == "final")
+    assert cell["n"] == 2 and cell["ci95"] is not None
+
+    # A second start without --resume refuses to mix sweeps; with it nothing is retrained.
+    again = _cli(*args)
+    assert again.returncode == 2 and "--resume" in again.stderr
+    before = (out / "runs").stat().st_mtime_ns
+    r2 = _cli(*args, "--resume")
+    assert r2.returncode == 0, r2.stderr[-2000:]
+    assert r2.stdout.count("done earlier, kept") == 12
+    assert (out / "runs").stat().st_mtime_ns == before
+
+    rep = _cli("report", str(out))
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    text = (out / "report.md").read_text()
+    assert "Table III — kaist-like" in text and "0.9970" in text  # the paper's GARL λ
+
+
+def test_dry_run_prints_plan_and_estimate():
+    r = _cli("experiment", "table3", "--preset", "smoke", "--device", "cpu", "--dry-run")
+    assert r.returncode == 0, r.stderr
+    assert "estimated training time" in r.stdout and "iterations=" in r.stdout
