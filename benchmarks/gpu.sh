@@ -12,7 +12,7 @@ nvidia-smi -L | tee "$out/card.txt"
 "$py" -c "import warp, torch; print('warp', warp.__version__, 'torch', torch.__version__)" | tee -a "$out/card.txt"
 part="${PARTS:-tests,profile,bench,train}"
 if [[ ",$part," == *",tests,"* ]]; then
-    timeout "${TEST_TIMEOUT:-240}" "$py" -m pytest -q -x -p no:cacheprovider tests 2>&1 | tail -40 | tee "$out/pytest.log"
+    timeout "${TEST_TIMEOUT:-240}" "$py" -m pytest -q --maxfail=15 -p no:cacheprovider tests 2>&1 | tail -40 | tee "$out/pytest.log"
 fi
 if [[ ",$part," == *",profile,"* ]]; then
     "$py" -m garl_warp.bench.profile --device cuda --worlds 4096,65536 --out "$out/profile.json" 2>&1 | tee "$out/profile.log"
