@@ -3,6 +3,8 @@ seen by torch zero-copy. On CUDA the step is one captured graph by default."""
 
 from __future__ import annotations
 
+import contextlib
+
 import torch
 import warp as wp
 
@@ -38,12 +40,23 @@ class WarpEnv(BatchedEnvBase):
         self.use_graph = (self.device.type == "cuda") if use_graph is None else bool(use_graph)
         if self.device.type != "cuda":
             self.use_graph = False
-        self._stream = (wp.stream_from_torch(torch.cuda.current_stream(self.device))
-                        if self.device.type == "cuda" else None)
+        self._torch_stream = None
+        self._stream = None
+        if self.device.type == "cuda":
+            current = torch.cuda.current_stream(self.device)
+            # A CUDA graph cannot be captured on the legacy default stream (torch's unless
+            # the caller picked another): the env then works on a stream of its own, ordered
+            # against the caller's stream by events (see _ordered), never by a host sync.
+            self._torch_stream = (torch.cuda.Stream(self.device) if current.cuda_stream == 0
+                                  else current)
+            self._stream = wp.stream_from_torch(self._torch_stream)
         self.model = Model(self.static, self.cfg, self.seed, self.wp_device, self.world_offset)
         self.data = Data(num_worlds, self.static, self.cfg, self.wp_device)
         self._make_views()
         self._graph = None
+        if self.device.type == "cuda":
+            # The arrays were made on Warp's own stream; the steps run on self._stream.
+            wp.synchronize_device(self.wp_device)
         if self.use_graph:
             wp.force_load(device=self.wp_device)
             with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
@@ -54,6 +67,7 @@ class WarpEnv(BatchedEnvBase):
                 with wp.ScopedCapture(device=self.wp_device, stream=self._stream) as cap:
                     pipeline.step(self.model, self.data)
             self._graph = cap.graph
+            wp.synchronize_stream(self._stream)
 
     # ------------------------------------------------------------------ views
     def _make_views(self) -> None:
@@ -106,10 +120,11 @@ class WarpEnv(BatchedEnvBase):
         if episode is not None:
             t = wp.to_torch(self.data.episode)
             t.fill_(int(episode))
-        with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
-            pipeline.reset(self.model, self.data)
-        self._done_i.zero_()
-        self._refresh_flags()
+        with self._ordered():
+            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+                pipeline.reset(self.model, self.data)
+            self._done_i.zero_()
+            self._refresh_flags()
         return self.obs
 
     def step(self, action: dict):
@@ -117,16 +132,33 @@ class WarpEnv(BatchedEnvBase):
         all views of device memory that the next step overwrites."""
         if self.validate:
             self.check_action(action)
-        self._act_release.copy_(action["ugv_release"])
-        self._act_target.copy_(action["ugv_target"])
-        self._act_move.copy_(action["uav_move"])
-        with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
-            if self._graph is not None:
-                wp.capture_launch(self._graph)
-            else:
-                pipeline.step(self.model, self.data)
-        self._refresh_flags()
+        with self._ordered():
+            self._act_release.copy_(action["ugv_release"])
+            self._act_target.copy_(action["ugv_target"])
+            self._act_move.copy_(action["uav_move"])
+            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+                if self._graph is not None:
+                    wp.capture_launch(self._graph)
+                else:
+                    pipeline.step(self.model, self.data)
+            self._refresh_flags()
         return self.obs, self.reward, self.terminated, self.truncated, self.info
+
+    @contextlib.contextmanager
+    def _ordered(self):
+        """Run the block on the env's stream, after the caller's pending work (the actions)
+        and before anything the caller queues next (reading the observations)."""
+        if self._torch_stream is None:
+            yield
+            return
+        caller = torch.cuda.current_stream(self.device)
+        if caller == self._torch_stream:
+            yield
+            return
+        self._torch_stream.wait_stream(caller)
+        with torch.cuda.stream(self._torch_stream):
+            yield
+        caller.wait_stream(self._torch_stream)
 
 
 class _ReadOnly(dict):
