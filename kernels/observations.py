@@ -10,6 +10,9 @@ from .types import Data, Model, Params
 
 wp.set_module_options({"enable_backward": False})
 
+KEEP_LANES = 32
+"""Threads per world that copy a final observation (one warp: coalesced, few idle threads)."""
+
 
 @wp.kernel
 def _crop_obstacles(
@@ -18,28 +21,32 @@ def _crop_obstacles(
     raster: wp.array2d(dtype=wp.float32),
     # Data in:
     only_done: int,
+    cells_per_thread: int,
     done_in: wp.array(dtype=wp.int32),
     uav_pos_in: wp.array2d(dtype=wp.vec2),
     # Data out:
     uav_crop_out: wp.array4d(dtype=wp.float32),
 ):
-    worldid, uavid, cellid = wp.tid()
+    # A full build runs one thread per cell; the after-reset build (only_done) runs one
+    # per crop row, so the steps where no world ended cost W*N*S idle threads, not W*N*S*S.
+    worldid, uavid, chunk = wp.tid()
     if only_done != 0 and done_in[worldid] == 0:
         return
     S = params.crop_cells
-    i = cellid % S
-    j = cellid / S
     x = uav_pos_in[worldid, uavid]
-    cx = (x[0] - params.half_width) + (float(i) + 0.5) * params.obs_cell
-    cy = (x[1] - params.half_width) + (float(j) + 0.5) * params.obs_cell
-    occ = float(1.0)  # outside the workzone counts as an obstacle
-    if cx >= 0.0 and cy >= 0.0 and cx < params.width and cy < params.height:
-        gi = wp.min(int(wp.floor(cx / params.obs_cell)), params.raster_nx - 1)
-        gj = wp.min(int(wp.floor(cy / params.obs_cell)), params.raster_ny - 1)
-        occ = raster[gj, gi]
-    uav_crop_out[worldid, uavid, 0, cellid] = occ
-    uav_crop_out[worldid, uavid, 1, cellid] = 0.0
-    uav_crop_out[worldid, uavid, 2, cellid] = 0.0
+    for cellid in range(chunk * cells_per_thread, (chunk + 1) * cells_per_thread):
+        i = cellid % S
+        j = cellid / S
+        cx = (x[0] - params.half_width) + (float(i) + 0.5) * params.obs_cell
+        cy = (x[1] - params.half_width) + (float(j) + 0.5) * params.obs_cell
+        occ = float(1.0)  # outside the workzone counts as an obstacle
+        if cx >= 0.0 and cy >= 0.0 and cx < params.width and cy < params.height:
+            gi = wp.min(int(wp.floor(cx / params.obs_cell)), params.raster_nx - 1)
+            gj = wp.min(int(wp.floor(cy / params.obs_cell)), params.raster_ny - 1)
+            occ = raster[gj, gi]
+        uav_crop_out[worldid, uavid, 0, cellid] = occ
+        uav_crop_out[worldid, uavid, 1, cellid] = 0.0
+        uav_crop_out[worldid, uavid, 2, cellid] = 0.0
 
 
 @wp.kernel
@@ -100,11 +107,17 @@ def _crop_scatter(
 @wp.kernel
 def _keep_where_done(
     done_in: wp.array(dtype=wp.int32),
+    lanes: int,
     src: wp.array2d(dtype=Any),
     dst: wp.array2d(dtype=Any),
 ):
-    worldid, k = wp.tid()
-    if done_in[worldid] != 0:
+    # Episodes end on one step in T, so most launches find no world done: a few threads
+    # per world (striding over its row, neighbours on neighbouring elements) instead of one
+    # per element keeps those launches cheap.
+    worldid, lane = wp.tid()
+    if done_in[worldid] == 0:
+        return
+    for k in range(lane, src.shape[1], lanes):
         dst[worldid, k] = src[worldid, k]
 
 
@@ -129,7 +142,7 @@ def _ugv_masks(
 
 # Concrete overloads up front: a CUDA graph capture cannot build new ones mid-capture.
 for _dt in (wp.float32, wp.int32, wp.vec2):
-    wp.overload(_keep_where_done, {"done_in": wp.array(dtype=wp.int32),
+    wp.overload(_keep_where_done, {"done_in": wp.array(dtype=wp.int32), "lanes": int,
                                    "src": wp.array2d(dtype=_dt), "dst": wp.array2d(dtype=_dt)})
 
 
@@ -139,8 +152,10 @@ def observe(m: Model, d: Data, only_done: bool = False) -> None:
     dev = d.d.device
     W, N = d.num_worlds, m.params.num_uavs
     flag = 1 if only_done else 0
-    wp.launch(_crop_obstacles, dim=(W, N, m.params.crop_cells**2),
-              inputs=[m.params, m.raster, flag, d.done, d.uav_pos], outputs=[d.uav_crop],
+    S = m.params.crop_cells
+    per = S if only_done else 1
+    wp.launch(_crop_obstacles, dim=(W, N, S * S // per),
+              inputs=[m.params, m.raster, flag, per, d.done, d.uav_pos], outputs=[d.uav_crop],
               device=dev)
     wp.launch(_crop_scatter, dim=(W, N),
               inputs=[m.params, m.sensor_pos, m.stop_pos, flag, d.done, d.t, d.d, d.ugv_stop,
@@ -154,5 +169,6 @@ def observe(m: Model, d: Data, only_done: bool = False) -> None:
 def keep_final(m: Model, d: Data) -> None:
     """Copy the observations of worlds whose episode just ended into ``d.final_*``."""
     for src, dst in d.final_pairs:
-        wp.launch(_keep_where_done, dim=src.shape, inputs=[d.done, src], outputs=[dst],
-                  device=d.d.device)
+        lanes = min(KEEP_LANES, src.shape[1])
+        wp.launch(_keep_where_done, dim=(src.shape[0], lanes), inputs=[d.done, lanes, src],
+                  outputs=[dst], device=d.d.device)
