@@ -5,15 +5,32 @@ from __future__ import annotations
 import argparse
 import sys
 
+_MAP_COLUMNS = (
+    ("map", "name", "{}"), ("extent m", None, ""), ("stops", "stops", "{}"), ("edges", "edges", "{}"),
+    ("edge median m", "edge_median_m", "{:.1f}"), ("p10 m", "edge_p10_m", "{:.1f}"),
+    ("p90 m", "edge_p90_m", "{:.1f}"), ("road km", "road_km", "{:.2f}"),
+    ("buildings", "buildings", "{}"), ("sensors", "sensors", "{}"),
+)
+
+
+def map_table(summaries: list[dict]) -> str:
+    """The stop-graph statistics of maps (``Map.summary()`` dicts), one row per map; edge
+    lengths are road metres between neighbouring stops."""
+    rows = [[title for title, _, _ in _MAP_COLUMNS]]
+    for s in summaries:
+        rows.append([f"{s['width_m']:.0f} x {s['height_m']:.0f}" if key is None else fmt.format(s[key])
+                     for _, key, fmt in _MAP_COLUMNS])
+    widths = [max(len(r[i]) for r in rows) for i in range(len(_MAP_COLUMNS))]
+    return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                               for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+                     for r in rows)
+
 
 def _maps(a: argparse.Namespace) -> None:
     from .maps import list_builtin, load_map
 
     if a.maps_cmd == "list":
-        for name in list_builtin():
-            s = load_map(name).summary()
-            print(f"{name:<12} {s['width_m']:.0f} x {s['height_m']:.0f} m, {s['stops']} stops, "
-                  f"{s['buildings']} buildings, {s['sensors']} sensors")
+        print(map_table([load_map(name).summary() for name in list_builtin()]))
         return
     opts = {}
     if a.stop_spacing is not None:
@@ -26,7 +43,11 @@ def _maps(a: argparse.Namespace) -> None:
         opts["connect_gaps"] = a.connect_gaps
     m = load_map(a.source, **opts)
     s = m.summary()
-    print(", ".join(f"{k}={v}" for k, v in s.items()) + f", load_s={m.meta['load_seconds']:.2f}")
+    print(map_table([s]))
+    kinds = ", ".join(f"{label} {s[k]}" for k, label in (
+        ("buildings", "buildings"), ("mountains", "mountains"), ("lakes", "lakes"),
+        ("boundarys", "boundary bands")))
+    print(f"obstacles {s['obstacles']} ({kinds}); loaded in {m.meta['load_seconds']:.2f} s")
     if a.maps_cmd == "show":
         from .render import plot_map
 

@@ -1,10 +1,14 @@
 """Built-in procedural campuses that work offline, shaped by the paper's figures (§V-A).
 
-``kaist-like``: 1540 m (E-W) x 1433 m (N-S), 85 buildings, 138 sensors, a ring road with
-an inner grid, hills along two edges and a lake. ``ucla-like``: 1737 m x 1675 m, 163
-buildings, 236 sensors, a dense west part and an east part joined by a thin middle strip
-with two roads and almost no buildings (so little data there).
+``kaist-like``: 1433 m (x) x 1540 m (y) as the authors' data, 85 buildings, 138 sensors,
+a sparse road grid with dead ends, hills along two edges and a lake. ``ucla-like``:
+1737 m x 1675 m, 163 buildings, 236 sensors, a dense west part and an east part joined by
+a thin middle strip with two roads and almost no buildings (so little data there).
 
+Road nets are simplified like the authors' (KAIST about 9 km, UCLA about 12.7 km of road,
+79 and 108 stops): each district starts as a jittered grid whose street segments are
+dropped in seeded random order, while the net stays connected, until the road length
+reaches the campus budget. Buildings stand in bands along the remaining streets.
 Both are seeded: the same name and seed give the same map on every machine.
 """
 
@@ -14,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import interpolate_polyline, point_in_polygon
 from .model import Map, MapError, MapOptions, Obstacle, assemble_map
 
 
@@ -37,6 +42,8 @@ class CampusSpec:
     height: float
     parts: tuple[_Part, ...]
     links: tuple[float, ...]  # y of straight roads joining part 0's east edge to part 1's west
+    road_km: float  # street segments are dropped until the road net is this short
+    loops: int  # ... keeping at least this many independent road cycles
     num_sensors: int
     hills: tuple[tuple[float, float, float], ...]  # (cx, cy, radius)
     lakes: tuple[tuple[float, float, float], ...]
@@ -46,23 +53,27 @@ class CampusSpec:
 BUILTIN: dict[str, CampusSpec] = {
     "kaist-like": CampusSpec(
         name="kaist-like",
-        width=1540.0,
-        height=1433.0,
-        parts=(_Part(60, 60, 1480, 1373, 6, 6, 85),),
+        width=1433.0,
+        height=1540.0,
+        parts=(_Part(60, 60, 1373, 1480, 6, 6, 85),),
         links=(),
+        road_km=8.5,
+        loops=6,
         num_sensors=138,
-        hills=((1400.0, 1300.0, 110.0), (140.0, 1320.0, 90.0), (1420.0, 130.0, 80.0)),
-        lakes=((420.0, 330.0, 55.0),),
+        hills=((1300.0, 1400.0, 110.0), (1320.0, 140.0, 90.0), (130.0, 1420.0, 80.0)),
+        lakes=((455.0, 490.0, 55.0),),
     ),
     "ucla-like": CampusSpec(
         name="ucla-like",
         width=1737.0,
         height=1675.0,
         parts=(
-            _Part(50, 50, 730, 1625, 5, 8, 100),
-            _Part(1030, 50, 1687, 1625, 5, 7, 60),
+            _Part(50, 50, 730, 1625, 4, 7, 100),
+            _Part(1030, 50, 1687, 1625, 4, 6, 60),
         ),
         links=(560.0, 1180.0),
+        road_km=12.0,
+        loops=10,
         num_sensors=236,
         hills=((880.0, 870.0, 120.0),),
         lakes=(),
@@ -106,33 +117,109 @@ def _building(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -> np.nd
     return np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
 
 
-def _overlaps(box: tuple[np.ndarray, np.ndarray], boxes: list[tuple[np.ndarray, np.ndarray]],
-              gap: float) -> bool:
-    lo, hi = box
-    return any(((lo - gap) < h).all() and ((hi + gap) > l).all() for l, h in boxes)
-
-
 def _place_buildings(
     rng: np.random.Generator, blocks: list[tuple[np.ndarray, np.ndarray]], count: int,
     taken: list[tuple[np.ndarray, np.ndarray]],
 ) -> list[np.ndarray]:
+    """``count`` footprints, one per block in turn (a failed try moves on to the next
+    block), at least 12 m clear of every box in ``taken`` (which grows with them)."""
+    gap = 12.0
+    lows = np.array([lo for lo, _ in taken]).reshape(-1, 2)
+    highs = np.array([hi for _, hi in taken]).reshape(-1, 2)
     rings: list[np.ndarray] = []
     tries = 0
     while len(rings) < count:
-        tries += 1
         if tries > 200 * count:
             raise MapError(f"could not place {count} buildings in the built-in campus")
-        lo, hi = blocks[len(rings) % len(blocks)] if tries < 50 * count else blocks[
-            rng.integers(len(blocks))]
+        lo, hi = blocks[tries % len(blocks)]
+        tries += 1
         ring = _building(rng, lo, hi)
         if ring is None:
             continue
         box = (ring.min(axis=0), ring.max(axis=0))
-        if _overlaps(box, taken, 12.0):
+        if (((box[0] - gap) < highs) & ((box[1] + gap) > lows)).all(axis=1).any():
             continue
         taken.append(box)
+        lows, highs = np.vstack([lows, box[0]]), np.vstack([highs, box[1]])
         rings.append(ring)
     return rings
+
+
+def _connected(segments: list[tuple[int, int]]) -> bool:
+    """Whether the segments (pairs of node ids) form one connected net."""
+    nbrs: dict[int, list[int]] = {}
+    for a, b in segments:
+        nbrs.setdefault(a, []).append(b)
+        nbrs.setdefault(b, []).append(a)
+    first = next(iter(nbrs))
+    seen, todo = {first}, [first]
+    while todo:
+        for n in nbrs[todo.pop()]:
+            if n not in seen:
+                seen.add(n)
+                todo.append(n)
+    return len(seen) == len(nbrs)
+
+
+def _prune(
+    rng: np.random.Generator, segments: list[tuple[int, int]], lengths: list[float],
+    start: set[int], fixed: int, budget: float, loops: int, cells: list[tuple[int, ...]],
+) -> list[int]:
+    """Drop segments of ``start`` in seeded random order, until the kept length is at most
+    ``budget``, while the net stays connected, keeps at least ``loops`` independent cycles
+    (once it has only that many, just dead-end segments go), every grid cell (the indices
+    of its sides in ``cells``) keeps a street on one side, so no large area is left without
+    roads, and the ends of the first ``fixed`` segments (never dropped) keep a street
+    beside them, so these stay through roads.
+
+    Returns the indices of the kept segments, in their original order.
+    """
+    kept = set(start)
+    total = float(sum(lengths[i] for i in kept))
+    cells_of: dict[int, list[tuple[int, ...]]] = {}
+    for c in cells:
+        for i in c:
+            cells_of.setdefault(i, []).append(c)
+    anchors = {n for i in range(fixed) for n in segments[i]}
+    changed = True
+    while changed and total > budget:
+        changed = False
+        for k in rng.permutation(sorted(kept - set(range(fixed)))):
+            if total <= budget:
+                break
+            trial = kept - {int(k)}
+            if not all(trial.intersection(c) for c in cells_of.get(int(k), [])):
+                continue
+            ends = [n for i in trial for n in segments[i]]
+            if any(ends.count(n) < 2 for n in anchors.intersection(segments[k])):
+                continue
+            cycles = len(trial) - len(set(ends)) + 1
+            if cycles >= loops and _connected([segments[i] for i in sorted(trial)]):
+                kept, total, changed = trial, total - lengths[k], True
+    return sorted(kept)
+
+
+def _street_bands(
+    p: np.ndarray, q: np.ndarray, part: _Part, setback: float, depth: float,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Boxes on both sides of the straight street p -> q (axis-aligned within the jitter) in
+    which buildings may stand: ``setback`` off the street and its ends, ``depth`` deep,
+    inside the district."""
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    axis = 0 if hi[0] - lo[0] > hi[1] - lo[1] else 1  # the street runs along this axis
+    other = 1 - axis
+    bands = []
+    for side in (-1.0, 1.0):
+        a, b = lo.copy(), hi.copy()
+        a[axis] += setback
+        b[axis] -= setback
+        edge = (hi[other] + setback) if side > 0 else (lo[other] - setback - depth)
+        a[other], b[other] = edge, edge + depth
+        a = np.maximum(a, [part.x0, part.y0])
+        b = np.minimum(b, [part.x1, part.y1])
+        if (b - a >= 25.0).all():
+            bands.append((a, b))
+    return bands
 
 
 def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
@@ -141,7 +228,6 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
         raise MapError(f"unknown built-in map {name!r}; choose from {sorted(BUILTIN)}")
     spec = BUILTIN[name]
     rng = np.random.default_rng([seed, sum(map(ord, name))])
-    roads: list[np.ndarray] = []
     obstacles: list[Obstacle] = []
     taken: list[tuple[np.ndarray, np.ndarray]] = []
     setback, amp = 18.0, 6.0
@@ -153,34 +239,62 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
         ring = _blob(rng, lx, ly, lr)
         obstacles.append(Obstacle("lake", ring, "L0"))
         taken.append((ring.min(axis=0), ring.max(axis=0)))
-    grids: list[np.ndarray] = []
-    for part in spec.parts:
+    # Street crossings of every district, as one node list; segments join neighbours.
+    nodes: list[np.ndarray] = []
+    grids: list[np.ndarray] = []  # per part, (nx, ny) node ids
+    streets: list[tuple[int, int]] = []
+    street_part: list[int] = []
+    street_id: dict[tuple[int, int], int] = {}
+    for k, part in enumerate(spec.parts):
         xs = np.linspace(part.x0, part.x1, part.nx)
         ys = np.linspace(part.y0, part.y1, part.ny)
         xs[1:-1] += rng.uniform(-25, 25, part.nx - 2)
         ys[1:-1] += rng.uniform(-25, 25, part.ny - 2)
-        # Crossings are shared vertices of both roads, so the net is connected by construction.
         grid = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
         grid[1:-1, 1:-1] += rng.uniform(-amp, amp, size=(part.nx - 2, part.ny - 2, 2))
-        grids.append(grid)
+        ids = len(nodes) + np.arange(part.nx * part.ny).reshape(part.nx, part.ny)
+        nodes.extend(grid.reshape(-1, 2))
+        grids.append(ids)
         for i in range(part.nx):
-            roads.append(_bent_road(rng, grid[i, :], amp))
-        for j in range(part.ny):
-            roads.append(_bent_road(rng, grid[:, j], amp))
-        blocks = [
-            (np.array([xs[i] + setback, ys[j] + setback]),
-             np.array([xs[i + 1] - setback, ys[j + 1] - setback]))
-            for i in range(part.nx - 1) for j in range(part.ny - 1)
-        ]
-        order = rng.permutation(len(blocks))
-        blocks = [blocks[k] for k in order]
-        for ring in _place_buildings(rng, blocks, part.buildings, taken):
-            obstacles.append(Obstacle("building", ring, f"b{len(obstacles)}"))
+            for j in range(part.ny):
+                for a, b in ((i + 1, j), (i, j + 1)):
+                    if a < part.nx and b < part.ny:
+                        street_id[int(ids[i, j]), int(ids[a, b])] = len(streets)
+                        streets.append((int(ids[i, j]), int(ids[a, b])))
+                        street_part.append(k)
+    node_xy = np.array(nodes)
+    links = []
     for y in spec.links:
         west, east = grids[0][-1], grids[1][0]
-        p = west[np.argmin(np.abs(west[:, 1] - y))]
-        q = east[np.argmin(np.abs(east[:, 1] - y))]
-        roads.append(np.stack([p, q]))
+        links.append((int(west[np.argmin(np.abs(node_xy[west, 1] - y))]),
+                      int(east[np.argmin(np.abs(node_xy[east, 1] - y))])))
+    segments = links + streets
+    cells = [
+        tuple(len(links) + street_id[int(g[a]), int(g[b])] for a, b in (
+            ((i, j), (i + 1, j)), ((i, j + 1), (i + 1, j + 1)), ((i, j), (i, j + 1)),
+            ((i + 1, j), (i + 1, j + 1))))
+        for g in grids for i in range(g.shape[0] - 1) for j in range(g.shape[1] - 1)
+    ]
+    # Each segment is its own road with a gentle bend; crossings are shared vertices of the
+    # segments meeting there, so the stop graph is connected wherever the segments are.
+    polylines = [_bent_road(rng, node_xy[[a, b]], amp) for a, b in segments]
+    lengths = [float(np.linalg.norm(np.diff(r, axis=0), axis=1).sum()) for r in polylines]
+    # No street runs through a hill or a lake.
+    open_ground = {k for k, r in enumerate(polylines) if k < len(links) or not any(
+        point_in_polygon(interpolate_polyline(r, np.linspace(0, lengths[k], 64)), o.ring).any()
+        for o in obstacles)}
+    kept = _prune(rng, segments, lengths, open_ground, len(links), spec.road_km * 1000.0,
+                  spec.loops, cells)
+    roads = [polylines[k] for k in kept]
+    for k, part in enumerate(spec.parts):
+        cell = min((part.x1 - part.x0) / (part.nx - 1), (part.y1 - part.y0) / (part.ny - 1))
+        depth = min(110.0, cell / 2 - 1.5 * setback)
+        blocks = [band for i in kept if i >= len(links) and street_part[i - len(links)] == k
+                  for band in _street_bands(*node_xy[list(segments[i])], part, setback, depth)]
+        order = rng.permutation(len(blocks))
+        blocks = [blocks[j] for j in order]
+        for ring in _place_buildings(rng, blocks, part.buildings, taken):
+            obstacles.append(Obstacle("building", ring, f"b{len(obstacles)}"))
     for area in spec.extra_buildings:
         blocks = [(np.array(area[:2]), np.array(area[2:]))]
         for ring in _place_buildings(rng, blocks, _EXTRA_COUNT[name], taken):

@@ -44,10 +44,11 @@ def interpolate_polyline(line: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def resample_arclengths(length: float, spacing: float) -> np.ndarray:
     """Arc lengths of evenly spaced points from 0 to ``length``, both ends included, with
-    gaps no longer than ``spacing``. Shapes: -> (K,) with K >= 2."""
+    gaps as close to ``spacing`` as an even split allows: ``round(length / spacing)``
+    gaps, at least one. Shapes: -> (K,) with K >= 2."""
     if spacing <= 0:
         raise ValueError(f"stop_spacing must be > 0, got {spacing}")
-    n = max(1, int(np.ceil(length / spacing - 1e-9)))
+    n = max(1, int(np.floor(length / spacing + 0.5)))
     return np.linspace(0.0, length, n + 1)
 
 

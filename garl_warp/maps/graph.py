@@ -1,8 +1,9 @@
 """Road centre-lines -> UGV stop graph (stops every ``stop_spacing`` metres along roads).
 
 Steps: merge polyline vertices that coincide into road nodes; cut the road net into chains
-between junctions (nodes whose degree is not 2); resample each chain with stops no more
-than ``stop_spacing`` apart (junctions are always stops); keep the largest connected
+between junctions (nodes whose degree is not 2); give junctions joined by a short chain one
+common stop; cut each remaining chain by distance along it into equal pieces as close to
+``stop_spacing`` as possible (junctions are always stops); keep the largest connected
 component; all-pairs shortest paths (road distance) and a next-hop table.
 Roads are driven both ways (one-way tags are ignored: UGVs are campus service vehicles).
 """
@@ -138,23 +139,70 @@ def _connect_gaps(node_pos: np.ndarray, links: set[tuple[int, int]], gap: float)
         links.add((min(a, b), max(a, b)))
 
 
+def _merge_junctions(
+    node_pos: np.ndarray, degree: np.ndarray, chains: list[list[int]], lengths: np.ndarray,
+    merge: float, diameter: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Group junctions joined by chains shorter than ``merge`` into one stop each.
+
+    Short chains are taken shortest first; two groups join only while every member of the
+    union stays within ``diameter`` of every other (a long run of close junctions becomes
+    several stops, not one). Each group's stop is its member of highest degree, ties broken
+    by the distance to the group's centroid.
+
+    Returns, per node, its group's representative node (-1 for nodes not at a chain end),
+    and per chain whether it was contracted (True: it lies inside a group and gets no stop).
+    """
+    rep = -np.ones(len(node_pos), dtype=np.int64)
+    for c in chains:
+        rep[c[0]] = c[0]
+        rep[c[-1]] = c[-1]
+    members: dict[int, list[int]] = {int(n): [int(n)] for n in np.flatnonzero(rep >= 0)}
+    contracted = np.zeros(len(chains), dtype=bool)
+    for k in np.argsort(lengths, kind="stable"):
+        if lengths[k] >= merge:
+            break
+        a, b = rep[chains[k][0]], rep[chains[k][-1]]
+        if a == b:
+            contracted[k] = True
+            continue
+        union = members[a] + members[b]
+        pts = node_pos[union]
+        if np.linalg.norm(pts[:, None] - pts[None], axis=-1).max() > diameter:
+            continue
+        centroid = pts.mean(axis=0)
+        best = min(union, key=lambda n: (-degree[n], float(np.linalg.norm(node_pos[n] - centroid)),
+                                          n))
+        del members[a], members[b]
+        members[best] = union
+        rep[union] = best
+        contracted[k] = True
+    return rep, contracted
+
+
 def build_stop_graph(
     roads: list[np.ndarray],
     stop_spacing: float,
     snap: float = 0.5,
     min_component_fraction: float = 0.0,
     connect_gaps: float = 0.0,
+    junction_merge: float = 0.5,
 ) -> StopGraph:
     """Build the stop graph of a road net.
 
     Args:
         roads: road centre-lines in metres, each (N_i, 2) with N_i >= 2.
-        stop_spacing: the longest road distance between consecutive stops (metres).
+        stop_spacing: the road distance wanted between neighbouring stops (metres). Each
+            road between two junctions is cut into ``round(length / stop_spacing)`` equal
+            pieces (at least one), so neighbouring stops are 2/3 to 3/2 of it apart.
         snap: vertices closer than this are merged (metres).
         min_component_fraction: reject the net as disconnected when its largest connected
             part holds a smaller share of the stops.
         connect_gaps: join a separate part of the road net to the main part with a straight
             link when their nearest nodes are at most this far apart (metres; 0: never).
+        junction_merge: junctions and dead ends joined by a road shorter than this fraction
+            of ``stop_spacing`` share one stop (groups at most ``stop_spacing`` across), so a
+            cluster of crossings gives one stop instead of many short links (0: never).
 
     Raises:
         RoadGraphError: when there are no roads, or the net is too disconnected.
@@ -170,7 +218,11 @@ def build_stop_graph(
                 links.add((min(a, b), max(a, b)))
     if connect_gaps > 0:
         _connect_gaps(node_pos, links, connect_gaps)
-    junction, chains = _chains(len(node_pos), links)
+    _, chains = _chains(len(node_pos), links)
+    degree = np.bincount(np.array(sorted(links), dtype=np.int64).ravel(), minlength=len(node_pos))
+    lengths = np.array([polyline_length(node_pos[c]) for c in chains])
+    rep, contracted = _merge_junctions(node_pos, degree, chains, lengths,
+                                       junction_merge * stop_spacing, stop_spacing)
 
     stop_pos: list[np.ndarray] = []
     stop_junction: list[bool] = []
@@ -191,11 +243,17 @@ def build_stop_graph(
         key = (min(a, b), max(a, b))
         edge_len[key] = min(length, edge_len.get(key, np.inf))
 
-    for chain in chains:
-        line = node_pos[chain]
+    for chain, short in zip(chains, contracted, strict=True):
+        if short:
+            continue
+        ra, rb = int(rep[chain[0]]), int(rep[chain[-1]])
+        # A chain ending at a merged junction is extended straight to the group's stop.
+        line = node_pos[[ra] * int(ra != chain[0]) + chain + [rb] * int(rb != chain[-1])]
         length = polyline_length(line)
         s = resample_arclengths(length, stop_spacing)
-        first, last = stop_of_node(chain[0]), stop_of_node(chain[-1])
+        if ra == rb and len(s) < 3:
+            continue  # a loop too short for a stop of its own (a roundabout) adds no place
+        first, last = stop_of_node(ra), stop_of_node(rb)
         ids = [first]
         for p in interpolate_polyline(line, s[1:-1]):
             ids.append(len(stop_pos))
@@ -205,6 +263,8 @@ def build_stop_graph(
         gaps = np.diff(s)
         for a, b, g in zip(ids[:-1], ids[1:], gaps, strict=True):
             add_edge(a, b, float(g))
+    if not edge_len:
+        raise RoadGraphError("the road net is shorter than one stop spacing")
 
     pos = np.array(stop_pos)
     is_junction = np.array(stop_junction)

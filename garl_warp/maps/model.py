@@ -30,7 +30,8 @@ class MapOptions:
     """How a map source becomes a :class:`Map`.
 
     Attributes:
-        stop_spacing: longest road distance between consecutive UGV stops, metres (paper: 100).
+        stop_spacing: road distance between neighbouring UGV stops, metres (paper: 100);
+            each road between junctions is cut into equal pieces as close to it as possible.
         num_sensors: sensors wanted; when the source has fewer, the rest are placed on
             building outlines (seeded). ``None`` keeps the source's own count.
         sensor_seed: seed of the sensor placement.
@@ -41,6 +42,8 @@ class MapOptions:
             least this share of all stops, else the map is rejected as disconnected.
         connect_gaps: join separate parts of the road net to the main part by straight
             links up to this long, metres (0: never; campus OSM data often needs ~250).
+        junction_merge: junctions and dead ends joined by a road shorter than this fraction
+            of ``stop_spacing`` share one stop (ours: 0.5; 0 keeps one stop per junction).
     """
 
     stop_spacing: float = 100.0
@@ -51,6 +54,7 @@ class MapOptions:
     margin: float = 20.0
     min_component_fraction: float = 0.5
     connect_gaps: float = 0.0
+    junction_merge: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -102,14 +106,18 @@ class Map:
         return out
 
     def summary(self) -> dict:
-        """Counts and extent, for tables and logs."""
+        """Counts, stop spacing (edge road lengths) and extent, for tables and logs."""
         kinds = {k: sum(o.kind == k for o in self.obstacles) for k in OBSTACLE_KINDS}
+        p10, median, p90 = np.percentile(self.stops.edge_length, [10, 50, 90])
         return {
             "name": self.name,
             "width_m": round(self.width, 1),
             "height_m": round(self.height, 1),
             "stops": self.num_stops,
             "edges": self.stops.num_edges,
+            "edge_median_m": round(float(median), 1),
+            "edge_p10_m": round(float(p10), 1),
+            "edge_p90_m": round(float(p90), 1),
             "sensors": self.num_sensors,
             "obstacles": len(self.obstacles),
             **{f"{k}s": v for k, v in kinds.items()},
@@ -212,7 +220,7 @@ def assemble_map(
     try:
         stops = build_stop_graph(
             clipped, options.stop_spacing, min_component_fraction=options.min_component_fraction,
-            connect_gaps=options.connect_gaps,
+            connect_gaps=options.connect_gaps, junction_merge=options.junction_merge,
         )
     except RoadGraphError as e:
         hint = "" if options.connect_gaps else " (connect_gaps=METRES joins near parts)"
