@@ -9,6 +9,7 @@ import pytest
 from scipy.sparse.csgraph import shortest_path
 
 import garl_warp
+from garl_warp.cli import main
 from garl_warp.maps import MapError, build_stop_graph, load_map, project_lonlat
 from garl_warp.maps.export import write_geojson
 from garl_warp.maps.geometry import (
@@ -31,9 +32,12 @@ def test_projection_one_degree_of_latitude():
 
 def test_resampling_spacing_and_ends():
     s = resample_arclengths(250.0, 100.0)
-    assert s[0] == 0.0 and s[-1] == 250.0 and len(s) == 4
-    assert np.diff(s).max() <= 100.0
+    assert s[0] == 0.0 and s[-1] == 250.0 and len(s) == 4  # 2.5 pieces round up to 3
+    np.testing.assert_allclose(np.diff(s), 250.0 / 3)
     assert len(resample_arclengths(100.0, 100.0)) == 2
+    assert len(resample_arclengths(140.0, 100.0)) == 2  # one 140 m gap beats two of 70 m
+    np.testing.assert_allclose(resample_arclengths(160.0, 100.0), [0.0, 80.0, 160.0])
+    assert len(resample_arclengths(20.0, 100.0)) == 2
     with pytest.raises(ValueError, match="stop_spacing"):
         resample_arclengths(10.0, 0.0)
 
@@ -80,6 +84,49 @@ def test_stop_graph_of_a_cross_and_next_hops():
             assert abs(travelled - ref[i, j]) < 1e-9
 
 
+def _walk_paths(g, pairs) -> None:
+    """Next hops follow edges and add up to the shortest road distance, which matches scipy."""
+    n = g.num_stops
+    w = np.zeros((n, n))
+    w[g.edges[:, 0], g.edges[:, 1]] = g.edge_length
+    ref = shortest_path(w, directed=False)
+    assert np.isfinite(ref).all()  # connected
+    np.testing.assert_allclose(g.dist, ref)
+    for i, j in pairs:
+        cur, travelled = i, 0.0
+        for _ in range(n):
+            if cur == j:
+                break
+            nxt = g.next_hop[cur, j]
+            assert g.adjacency[cur, nxt]
+            travelled += ref[cur, nxt]
+            cur = nxt
+        assert cur == j and abs(travelled - ref[i, j]) < 1e-6
+
+
+def test_close_junctions_share_one_stop():
+    # A 600 m east-west road crossed by two north-south roads 30 m apart, plus a 20 m stub
+    # (crossings are shared vertices, as in OSM data).
+    roads = [np.array([[0, 0], [100, 0], [285, 0], [315, 0], [600, 0]], float),
+             np.array([[285, -300], [285, 0], [285, 300]], float),
+             np.array([[315, -300], [315, 0], [315, 300]], float),
+             np.array([[100, 0], [100, 20]], float)]
+    g = build_stop_graph(roads, 100.0)
+    assert g.edge_length.min() > 50.0  # no short link between the two crossings or to the stub
+    near = np.linalg.norm(g.pos - [300.0, 0.0], axis=1) < 20.0
+    assert near.sum() == 1 and g.adjacency[near].sum() == 6  # one stop, every road leaves it
+    assert not (np.linalg.norm(g.pos - [100.0, 20.0], axis=1) < 1.0).any()  # stub absorbed
+    _walk_paths(g, [(i, j) for i in range(g.num_stops) for j in range(g.num_stops)])
+    every = build_stop_graph(roads, 100.0, junction_merge=0.0)
+    assert np.isclose(every.edge_length.min(), 20.0) and every.num_stops > g.num_stops
+    # Junctions 45 m apart in a long row are not all merged into one stop (groups <= 100 m).
+    xs = np.arange(300.0, 600.0, 45.0)
+    row = [np.array([[0, 0], *[[x, 0] for x in xs], [900, 0]], float)] + [
+        np.array([[x, 0], [x, 200]], float) for x in xs]
+    r = build_stop_graph(row, 100.0)
+    assert (r.adjacency.sum(axis=1) >= 3).sum() >= 2
+
+
 def test_hand_made_graph_next_hop():
     # 0 - 1 - 2 with a long shortcut 0 - 2: the path 0 -> 2 goes through 1.
     g = finish_graph(np.zeros((3, 2)), np.array([[0, 1], [1, 2], [0, 2]]),
@@ -97,14 +144,30 @@ def test_largest_component_kept_and_disconnected_rejected():
                          min_component_fraction=0.6)
 
 
-@pytest.mark.parametrize("name,buildings,sensors", [("kaist-like", 85, 138), ("ucla-like", 163, 236)])
-def test_builtin_campuses(name, buildings, sensors):
+# The authors' stop graphs: KAIST 79 stops / 84 edges, UCLA 108 / 117, stops ~100 m apart.
+@pytest.mark.parametrize("name,buildings,sensors,stops,edges,extent", [
+    ("kaist-like", 85, 138, 79, 84, (1433.0, 1540.0)),
+    ("ucla-like", 163, 236, 108, 117, (1737.0, 1675.0)),
+])
+def test_builtin_campuses(name, buildings, sensors, stops, edges, extent):
     m = load_map(name)
     s = m.summary()
     assert s["buildings"] == buildings and s["sensors"] == sensors
-    assert m.stops.num_stops > 50 and np.isfinite(m.stops.dist).all()
-    assert m.stop_free[m.start_stop]
-    assert load_map(name).sensors.tobytes() == m.sensors.tobytes()  # seeded
+    assert (m.width, m.height) == extent
+    assert abs(s["stops"] - stops) <= 0.2 * stops and abs(s["edges"] - edges) <= 0.2 * edges
+    assert abs(np.median(m.stops.edge_length) - 100.0) <= 15.0
+    assert s["edge_median_m"] == round(float(np.median(m.stops.edge_length)), 1)
+    assert s["edge_p10_m"] > 50.0  # no cluster of short links at junctions
+    assert m.stop_free[m.start_stop] and not m.inside_obstacle(m.stops.pos[m.start_stop])[0]
+    assert not m.inside_obstacle(m.sensors).any()
+    # every sensor is within a UAV flight of a stop it can take off from
+    near = np.linalg.norm(m.sensors[:, None] - m.stops.pos[m.stop_free][None], axis=-1).min(1)
+    assert near.max() < 200.0
+    rng = np.random.default_rng(0)
+    _walk_paths(m.stops, rng.integers(0, m.num_stops, size=(200, 2)))
+    again = load_map(name)
+    assert again.sensors.tobytes() == m.sensors.tobytes()  # seeded
+    assert again.stops.pos.tobytes() == m.stops.pos.tobytes()
 
 
 def test_ucla_like_has_a_thin_middle():
@@ -210,10 +273,16 @@ def test_real_kaist_folder():
     s = m.summary()
     assert s["obstacles"] == 85 and s["buildings"] == 79 and s["mountains"] == 3
     assert s["sensors"] == 138  # 131 PoIs + 7 placed on outlines
-    assert 200 < s["stops"] < 400
+    assert 150 < s["stops"] < 250
     assert 1300 < m.width < 1600 and 1700 < m.height < 1900
     fewer = load_map(shared_map("kaist"), num_sensors=138, drop_highways=("service",))
-    assert fewer.num_stops < m.num_stops
+    f = fewer.summary()
+    assert 50 <= f["stops"] <= 80 and f["stops"] <= f["edges"] <= f["stops"] + 10
+    assert 6.5 < f["road_km"] < 7.5
+    for g in (m.stops, fewer.stops):
+        assert abs(np.median(g.edge_length) - 100.0) <= 15.0 and g.edge_length.min() > 40.0
+        _walk_paths(g, np.random.default_rng(1).integers(0, g.num_stops, size=(100, 2)))
+    assert fewer.stop_free[fewer.start_stop]
 
 
 def test_real_ucla_osm():
@@ -224,15 +293,25 @@ def test_real_ucla_osm():
     s = m.summary()
     assert s["buildings"] >= 130 and s["sensors"] == 236
     assert 900 < m.width < 950 and 950 < m.height < 1020
-    assert s["stops"] > 150
+    assert 90 < s["stops"] < 150  # about 12 km of road, a stop every ~100 m
+    assert abs(s["edge_median_m"] - 100.0) <= 15.0
 
 
-def test_cli_maps(tmp_path):
+def test_cli_maps(tmp_path, capsys):
     out = tmp_path / "k.png"
     r = subprocess.run([sys.executable, "-m", "garl_warp", "maps", "show", "kaist-like", "-o",
                         str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert out.stat().st_size > 10_000
+    head, row = r.stdout.splitlines()[:2]
+    assert head.split()[:6] == ["map", "extent", "m", "stops", "edges", "edge"]
+    s = load_map("kaist-like").summary()
+    assert row.split() == ["kaist-like", "1433", "x", "1540", str(s["stops"]), str(s["edges"]),
+                           f"{s['edge_median_m']:.1f}", f"{s['edge_p10_m']:.1f}",
+                           f"{s['edge_p90_m']:.1f}", f"{s['road_km']:.2f}", "85", "138"]
+    assert main(["maps", "list"]) == 0
+    assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
+        "map", "kaist-like", "ucla-like"]
     r = subprocess.run([sys.executable, "-m", "garl_warp", "maps", "build",
                         str(tmp_path / "none.osm"), "-o", str(tmp_path / "x.geojson")],
                        capture_output=True, text=True)
