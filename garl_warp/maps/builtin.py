@@ -5,9 +5,9 @@ a sparse road grid with dead ends, hills along two edges and a lake. ``ucla-like
 1737 m x 1675 m, 163 buildings, 236 sensors, a dense west part and an east part joined by
 a thin middle strip with two roads and almost no buildings (so little data there).
 
-Road nets are simplified like the authors' (KAIST about 9 km, UCLA about 12.7 km of road,
-79 and 108 stops): each district starts as a jittered grid whose street segments are
-dropped in seeded random order, while the net stays connected, until the road length
+Road nets are simplified like the authors' ones (about 9 and 12.7 km of road, 79 and 108
+stops): each district starts as a jittered street grid whose segments are dropped in
+seeded random order, keeping the net connected with a few loops, until the road length
 reaches the campus budget. Buildings stand in bands along the remaining streets.
 Both are seeded: the same name and seed give the same map on every machine.
 """
@@ -24,7 +24,7 @@ from .model import Map, MapError, MapOptions, Obstacle, assemble_map
 
 @dataclass(frozen=True)
 class _Part:
-    """A rectangular district with a road grid and buildings in its blocks."""
+    """A rectangular district: a street grid (thinned later) with buildings along it."""
 
     x0: float
     y0: float
