@@ -109,6 +109,20 @@ def _keep_where_done(
 
 
 @wp.kernel
+def _time_left(
+    # Model:
+    params: Params,
+    # Data in:
+    t_in: wp.array(dtype=wp.int32),
+    # Data out:
+    time_left_out: wp.array(dtype=wp.float32),
+):
+    worldid = wp.tid()
+    time_left_out[worldid] = float(params.episode_slots - t_in[worldid]) / float(
+        params.episode_slots)
+
+
+@wp.kernel
 def _ugv_masks(
     # Model:
     stop_free: wp.array(dtype=wp.int32),
@@ -134,8 +148,9 @@ for _dt in (wp.float32, wp.int32, wp.vec2):
 
 
 def observe(m: Model, d: Data, only_done: bool = False) -> None:
-    """Build ``d.uav_crop`` (W, N, 3, S*S) and ``d.uav_vec`` (W, N, 6); with ``only_done``
-    just for the worlds whose ``d.done`` is set (after their reset)."""
+    """Build ``d.uav_crop`` (W, N, 3, S*S), ``d.uav_vec`` (W, N, 6), ``d.time_left`` (W,)
+    and the UGV masks; with ``only_done`` the crops and vectors just for the worlds whose
+    ``d.done`` is set (after their reset)."""
     dev = d.d.device
     W, N = d.num_worlds, m.params.num_uavs
     flag = 1 if only_done else 0
@@ -146,6 +161,7 @@ def observe(m: Model, d: Data, only_done: bool = False) -> None:
               inputs=[m.params, m.sensor_pos, m.stop_pos, flag, d.done, d.t, d.d, d.ugv_stop,
                       d.uav_pos, d.uav_energy, d.uav_released, d.uav_window],
               outputs=[d.uav_crop, d.uav_vec], device=dev)
+    wp.launch(_time_left, dim=W, inputs=[m.params, d.t], outputs=[d.time_left], device=dev)
     wp.launch(_ugv_masks, dim=(W, m.params.num_ugvs),
               inputs=[m.stop_free, d.ugv_stop, d.ugv_waiting],
               outputs=[d.ugv_can_act, d.ugv_can_release], device=dev)

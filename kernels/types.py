@@ -135,8 +135,9 @@ class Data:
     done (W,) i32; action masks for the next step ugv_can_act, ugv_can_release (W, U) i32;
     episode metrics ep_psi, ep_xi, ep_zeta, ep_beta, ep_lambda, ep_ret_ugv, ep_ret_uav (W,)
     f32 (valid where done).
-    Observations: uav_crop (W, N, 3, S*S) f32, uav_vec (W, N, 6) f32; final_* copies of
-    the observations of worlds whose episode just ended.
+    Observations: uav_crop (W, N, 3, S*S) f32, uav_vec (W, N, 6) f32, time_left (W,) f32
+    (fraction of the episode left); final_* copies of the observations of worlds whose
+    episode just ended.
     """
 
     def __init__(self, num_worlds: int, st: StaticWorld, cfg: EnvConfig, device):
@@ -167,12 +168,14 @@ class Data:
         self.ep_lambda, self.ep_ret_ugv, self.ep_ret_uav = z(W), z(W), z(W)
         self.uav_crop = z((W, N, CROP_CHANNELS, S2))
         self.uav_vec = z((W, N, UAV_VEC))
+        self.time_left = z(W)
         self.final_memory = z((W, U, B))
         self.final_ugv_stop, self.final_ugv_pos = z((W, U), wp.int32), z((W, U), wp.vec2)
         self.final_uav_crop = z((W, N, CROP_CHANNELS, S2))
         self.final_uav_vec = z((W, N, UAV_VEC))
+        self.final_time_left = z(W)
         # (W, -1) views of each observation and its final copy, made once here.
         self.final_pairs = [(s.reshape((W, -1)), f.reshape((W, -1))) for s, f in (
             (self.memory, self.final_memory), (self.ugv_stop, self.final_ugv_stop),
             (self.ugv_pos, self.final_ugv_pos), (self.uav_crop, self.final_uav_crop),
-            (self.uav_vec, self.final_uav_vec))]
+            (self.uav_vec, self.final_uav_vec), (self.time_left, self.final_time_left))]

@@ -46,10 +46,11 @@ def _ugv_act(
         uav_got_out[worldid, v0 + k] = 0.0
         uav_crash_out[worldid, v0 + k] = 0
     if ugv_waiting[worldid, ugvid] != 0:
-        # A waiting UGV's action is ignored; its UAVs are airborne and act.
+        # A waiting UGV's action is ignored; those of its UAVs still airborne act (one back
+        # early on an empty battery is on board and does not).
         ugv_acted_out[worldid, ugvid] = 0
         for k in range(params.uavs_per_ugv):
-            uav_acted_out[worldid, v0 + k] = 1
+            uav_acted_out[worldid, v0 + k] = uav_released[worldid, v0 + k]
         return
     ugv_acted_out[worldid, ugvid] = 1
     b = ugv_stop[worldid, ugvid]

@@ -221,3 +221,16 @@ def test_world_offset_selects_the_same_worlds(backend):
     whole.reset()
     part.reset()
     assert torch.equal(whole.state["sensor_data0"][2:], part.state["sensor_data0"])
+
+
+@pytest.mark.parametrize("backend", ["warp", "torch", "numpy"])
+def test_time_left_seen_by_the_deciding_agents(micro, backend):
+    env = _env(micro, backend, episode_slots=4)
+    obs = env.reset()
+    assert obs["time_left"].shape == (1,) and obs["time_left"].dtype == torch.float32
+    seen = [obs["time_left"].item()]
+    for _ in range(4):
+        obs, _, term, _, info = env.step(_act(env))
+        seen.append(obs["time_left"].item())
+    assert seen == [1.0, 0.75, 0.5, 0.25, 1.0]  # the last step reset the world
+    assert bool(term[0]) and info["final_obs"]["time_left"].item() == 0.0

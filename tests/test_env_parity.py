@@ -8,7 +8,7 @@ from garl_warp.env import make_env
 
 from .conftest import DEVICES, shared_map
 
-OBS_KEYS = ("ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec")
+OBS_KEYS = ("ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec", "time_left")
 STATE_KEYS = ("ugv_pos", "ugv_stop", "ugv_waiting", "uav_pos", "uav_energy", "uav_released",
               "uav_window", "sensor_data", "sensor_data0", "memory", "t", "episode")
 # float32 on both sides in the same order of operations: CPU agrees bit for bit; CUDA may
@@ -32,6 +32,8 @@ def run_parity(map_src, device, steps, worlds=3, **cfg):
         np.testing.assert_allclose(o1[k].cpu().float(), o2[k].float(), atol=tol, err_msg=k)
     g = torch.Generator().manual_seed(3)
     episodes = 0
+    idle_uavs_of_waiting_ugvs = 0
+    Vp = we.cfg.uavs_per_ugv
     for step in range(steps):
         a = _biased_actions(we, g)
         r1, r2 = we.step(a), ne.step({k: v.cpu() for k, v in a.items()})
@@ -44,6 +46,8 @@ def run_parity(map_src, device, steps, worlds=3, **cfg):
         assert torch.equal(r1[2].cpu(), r2[2]), step
         for k in ("ugv_acted", "uav_acted", "ugv_can_act", "ugv_can_release"):
             assert torch.equal(r1[4][k].cpu(), r2[4][k]), (k, step)
+        waiting = ~r2[4]["ugv_acted"].repeat_interleave(Vp, dim=1)
+        idle_uavs_of_waiting_ugvs += int((waiting & ~r2[4]["uav_acted"]).sum())
         s1, s2 = we.state, ne.state
         for k in STATE_KEYS:
             np.testing.assert_allclose(s1[k].cpu().float(), s2[k].float(), atol=tol,
@@ -57,19 +61,28 @@ def run_parity(map_src, device, steps, worlds=3, **cfg):
                 np.testing.assert_allclose(r1[4]["final_obs"][k].cpu().float(),
                                            r2[4]["final_obs"][k].float(), atol=tol,
                                            err_msg=f"final obs {k}")
-    return episodes
+    return {"episodes": episodes, "idle_uavs_of_waiting_ugvs": idle_uavs_of_waiting_ugvs}
 
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_parity_builtin(device):
-    episodes = run_parity("kaist-like", device, steps=200, episode_slots=40)
-    assert episodes == 5
+    out = run_parity("kaist-like", device, steps=200, episode_slots=40)
+    assert out["episodes"] == 5
 
 
 @pytest.mark.parametrize("device", DEVICES)
 def test_parity_ucla_like_more_agents(device):
     run_parity("ucla-like", device, steps=60, worlds=2, num_ugvs=3, uavs_per_ugv=3,
                episode_slots=25, release_slots=4)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_parity_early_battery_return(device):
+    """A 3 kJ battery empties within a 15-slot window: a UAV back on board early while
+    its UGV still waits must not count as acting."""
+    out = run_parity("kaist-like", device, steps=60, worlds=3, episode_slots=30,
+                     release_slots=15, uav_battery=3.0)
+    assert out["idle_uavs_of_waiting_ugvs"] > 0
 
 
 @pytest.mark.parametrize("device", DEVICES)

@@ -31,6 +31,7 @@ def _obs_space(env) -> spaces.Dict:
                               (U, 2), np.float32),
         "uav_crop": spaces.Box(0.0, np.inf, (N, CROP_CHANNELS, S, S), np.float32),
         "uav_vec": spaces.Box(-np.inf, np.inf, (N, UAV_VEC), np.float32),
+        "time_left": spaces.Box(0.0, 1.0, (), np.float32),
     })
 
 
@@ -95,7 +96,8 @@ class GarlParallelEnv(ParallelEnv):
     """One world as a PettingZoo ``ParallelEnv``: agents ``ugv_0..`` and ``uav_0..``.
 
     UGV action: ``[release (0/1), target stop]``; UAV action: a move in [-1, 1]^2.
-    UGV observation: its memory (B,), every UGV's stop (U,) and position (U, 2);
+    UGV observation: its memory (B,), every UGV's stop (U,) and position (U, 2), the
+    fraction of the episode left (1,);
     UAV observation: its crop (3, S, S) and vector (6,).
     """
 
@@ -112,7 +114,8 @@ class GarlParallelEnv(ParallelEnv):
         ext = np.float32(max(self.env.static.width, self.env.static.height))
         ugv_obs = spaces.Dict({"memory": spaces.Box(lo, np.inf, (B,), np.float32),
                                "ugv_stop": spaces.Box(0, B - 1, (U,), np.int32),
-                               "ugv_pos": spaces.Box(0.0, ext, (U, 2), np.float32)})
+                               "ugv_pos": spaces.Box(0.0, ext, (U, 2), np.float32),
+                               "time_left": spaces.Box(0.0, 1.0, (1,), np.float32)})
         uav_obs = spaces.Dict({"crop": spaces.Box(0.0, np.inf, (CROP_CHANNELS, S, S), np.float32),
                                "vec": spaces.Box(-np.inf, np.inf, (UAV_VEC,), np.float32)})
         self._obs_spaces = {a: ugv_obs if a.startswith("ugv") else uav_obs
@@ -133,12 +136,13 @@ class GarlParallelEnv(ParallelEnv):
     def _split(self, obs: dict) -> dict:
         mem, stop, pos = _np(obs["ugv_memory"][0]), _np(obs["ugv_stop"][0]), _np(obs["ugv_pos"][0])
         crop, vec = _np(obs["uav_crop"][0]), _np(obs["uav_vec"][0])
+        left = _np(obs["time_left"][:1]).astype(np.float32)
         out = {}
         for a in self.agents:
             i = int(a.split("_")[1])
             if a.startswith("ugv"):
                 out[a] = {"memory": mem[i].copy(), "ugv_stop": stop.astype(np.int32).copy(),
-                          "ugv_pos": pos.astype(np.float32).copy()}
+                          "ugv_pos": pos.astype(np.float32).copy(), "time_left": left.copy()}
             else:
                 out[a] = {"crop": crop[i].copy(), "vec": vec[i].copy()}
         return out

@@ -7,9 +7,10 @@ API (all tensors batched over worlds, never per-agent dicts)::
 
 ``action``: ``ugv_release`` (W, U) int, ``ugv_target`` (W, U) int, ``uav_move`` (W, N, 2)
 float. ``obs``: ``ugv_memory`` (W, U, B), ``ugv_stop`` (W, U), ``ugv_pos`` (W, U, 2),
-``uav_crop`` (W, N, 3, S, S), ``uav_vec`` (W, N, 6). ``reward``: ``ugv`` (W, U), ``uav``
-(W, N). ``terminated`` (W,) bool is set at the end of the T-slot task (the task is
-finite-horizon, so its end is terminal); ``truncated`` (W,) is always False.
+``uav_crop`` (W, N, 3, S, S), ``uav_vec`` (W, N, 6), ``time_left`` (W,) float32, the
+fraction of the episode left to the agents deciding at this step, (T - t) / T.
+``reward``: ``ugv`` (W, U), ``uav`` (W, N). ``terminated`` (W,) bool is set at the end of
+the T-slot task (the task is finite-horizon, so its end is terminal); ``truncated`` (W,) is always False.
 ``info``: ``ugv_acted`` (W, U) / ``uav_acted`` (W, N) bool (whose action this step used),
 ``ugv_can_act`` / ``ugv_can_release`` (W, U) bool (masks for the next action),
 ``done`` (W,) bool, ``episode`` (dict of (W,) metrics, valid where done) and

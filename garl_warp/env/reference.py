@@ -303,7 +303,8 @@ class ReferenceWorld:
         """Observations of eq. 9-11 (see ``config.CROP_CHANNELS`` and ``UAV_VEC``).
 
         Shapes: ugv_memory (U, B), ugv_stop (U,), ugv_pos (U, 2), uav_crop (N, 3, S, S)
-        with S cells a side (row index along +y), uav_vec (N, 6).
+        with S cells a side (row index along +y), uav_vec (N, 6), time_left () the
+        fraction of the episode left to the agents deciding now, (T - t) / T.
         """
         cfg, st = self.cfg, self.st
         S = cfg.crop_cells
@@ -343,4 +344,5 @@ class ReferenceWorld:
                       F(1.0) if self.uav_released[v] else F(0.0),
                       F(cfg.episode_slots - self.t) / F(cfg.episode_slots)]
         return {"ugv_memory": self.memory.copy(), "ugv_stop": self.ugv_stop.copy(),
-                "ugv_pos": self.ugv_pos.copy(), "uav_crop": crop, "uav_vec": vec}
+                "ugv_pos": self.ugv_pos.copy(), "uav_crop": crop, "uav_vec": vec,
+                "time_left": F(cfg.episode_slots - self.t) / F(cfg.episode_slots)}

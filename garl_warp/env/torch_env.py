@@ -310,15 +310,16 @@ class TorchEnv(BatchedEnvBase):
         others.scatter_add_(2, cellu, oku.float())
         crop = torch.stack([occ, data.view(W, N, S, S), others.view(W, N, S, S)], dim=2)
         home = self.stop_pos[self.ugv_stop[:, self.owner]]
+        time_left = (cfg.episode_slots - self.t).float() / cfg.episode_slots
         vec = torch.stack([self.uav_energy / cfg.uav_battery,
                            self.uav_window.float() / cfg.release_slots,
                            (home[..., 0] - self.uav_pos[..., 0]) / half,
                            (home[..., 1] - self.uav_pos[..., 1]) / half,
                            self.uav_released.float(),
-                           ((cfg.episode_slots - self.t).float() / cfg.episode_slots)[:, None]
-                           .expand(W, N)], dim=-1)
+                           time_left[:, None].expand(W, N)], dim=-1)
         self.obs = {"ugv_memory": self.memory, "ugv_stop": self.ugv_stop.int(),
-                    "ugv_pos": self.stop_pos[self.ugv_stop], "uav_crop": crop, "uav_vec": vec}
+                    "ugv_pos": self.stop_pos[self.ugv_stop], "uav_crop": crop, "uav_vec": vec,
+                    "time_left": time_left}
         return self.obs
 
     @property

@@ -64,6 +64,7 @@ class WarpEnv(BatchedEnvBase):
         self.obs = {
             "ugv_memory": t(d.memory), "ugv_stop": t(d.ugv_stop), "ugv_pos": t(d.ugv_pos),
             "uav_crop": t(d.uav_crop).view(W, N, 3, S, S), "uav_vec": t(d.uav_vec),
+            "time_left": t(d.time_left),
         }
         self.reward = {"ugv": t(d.ugv_reward), "uav": t(d.uav_reward)}
         self._done_i = t(d.done)
@@ -82,7 +83,7 @@ class WarpEnv(BatchedEnvBase):
         final = {"ugv_memory": t(d.final_memory), "ugv_stop": t(d.final_ugv_stop),
                  "ugv_pos": t(d.final_ugv_pos),
                  "uav_crop": t(d.final_uav_crop).view(W, N, 3, S, S),
-                 "uav_vec": t(d.final_uav_vec)}
+                 "uav_vec": t(d.final_uav_vec), "time_left": t(d.final_time_left)}
         self.info = {**self._flags, "done": self.terminated, "episode": episode,
                      "final_obs": final}
         self.state = _ReadOnly({
