@@ -40,16 +40,28 @@ def _maps(a: argparse.Namespace) -> None:
 def _rollout(a: argparse.Namespace) -> None:
     from .env import make_env
     from .policies.heuristics import POLICIES
-    from .rollout import metric_table, rollout
+    from .rollout import metric_summary, metric_table, rollout
 
+    opts = {"semantics": a.semantics}
+    if a.num_sensors is not None:
+        opts["num_sensors"] = a.num_sensors
     env = make_env(a.map, num_worlds=a.worlds, num_ugvs=a.ugvs, uavs_per_ugv=a.uavs_per_ugv,
-                   device=a.device, seed=a.seed, backend=a.backend)
+                   device=a.device, seed=a.seed, backend=a.backend, **opts)
     policy = POLICIES[a.policy](env)
     out = rollout(env, policy, episodes=a.episodes, record_world=0 if a.render else None)
     print(f"{a.policy} policy on {env.map.name}: {a.worlds} worlds x {a.episodes} episode(s), "
-          f"U={a.ugvs}, V'={a.uavs_per_ugv}, backend={a.backend}, device={a.device}")
+          f"U={a.ugvs}, V'={a.uavs_per_ugv}, semantics={a.semantics}, backend={a.backend}, "
+          f"device={a.device}")
     print(metric_table(out["metrics"]))
     print(f"world-steps/s    {out['world_steps_per_s']:.4g}  (including the policy)")
+    if a.json:
+        from .io import write_json
+
+        write_json(a.json, {"policy": a.policy, "map": env.map.name, "worlds": a.worlds,
+                            "episodes": a.episodes, "seed": a.seed, "env": env.describe(),
+                            "metrics": metric_summary(out["metrics"]),
+                            "world_steps_per_s": out["world_steps_per_s"]})
+        print(f"wrote {a.json}")
     if a.render:
         from .render import plot_rollout
 
@@ -106,6 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--device", default="cpu")
     rp.add_argument("--backend", choices=("warp", "torch", "numpy"), default="warp")
     rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--semantics", choices=("authors", "paper-text"), default="authors",
+                    help="world semantics preset (default: the authors' code)")
+    rp.add_argument("--num-sensors", type=int, help="sensors wanted on the map")
+    rp.add_argument("--json", help="also write the metrics (mean, std, n) to this JSON file")
     rp.add_argument("--render", help="write world 0's trajectories to this image")
 
     bp = sub.add_parser("bench", help="throughput benchmarks (tables + JSON)")

@@ -60,14 +60,26 @@ def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
     return out
 
 
+METRIC_NAMES = {"efficiency": "λ efficiency", "collection_ratio": "ψ collection",
+                "fairness": "ξ fairness", "cooperation": "ζ cooperation",
+                "energy_ratio": "β energy", "efficiency_eq6": "λ₆ (eq. 6 β)",
+                "energy_ratio_eq6": "β₆ (eq. 6)", "return_ugv": "UGV return",
+                "return_uav": "UAV return"}
+"""Display names of the episode metrics (``METRIC_KEYS`` and the returns)."""
+
+
+def metric_summary(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Mean, standard deviation and count of each metric, for JSON."""
+    return {k: {"mean": float(v.mean()), "std": float(v.std()), "n": int(len(v))}
+            for k, v in metrics.items() if len(v)}
+
+
 def metric_table(metrics: dict[str, np.ndarray]) -> str:
-    """'name  mean ± std' lines for the paper's metrics and the returns."""
-    names = {"efficiency": "λ efficiency", "collection_ratio": "ψ collection",
-             "fairness": "ξ fairness", "cooperation": "ζ cooperation",
-             "energy_ratio": "β energy", "return_ugv": "UGV return", "return_uav": "UAV return"}
+    """'name  mean ± std' lines for the paper's metrics (both betas) and the returns."""
+    names = METRIC_NAMES
     lines = []
     for k in ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
-              "return_ugv", "return_uav"):
+              "efficiency_eq6", "energy_ratio_eq6", "return_ugv", "return_uav"):
         v = metrics.get(k)
         if v is not None and len(v):
             lines.append(f"{names[k]:<16} {v.mean():8.4f} ± {v.std():.4f}")

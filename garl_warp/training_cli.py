@@ -20,6 +20,7 @@ def train_main(argv: list[str]) -> None:
         print(f"iteration {last['iteration']}: λ={last['efficiency']:.4f} "
               f"ψ={last['collection_ratio']:.4f} ξ={last['fairness']:.4f} "
               f"ζ={last['cooperation']:.4f} β={last['energy_ratio']:.4f} "
+              f"(eq. 6: λ₆={last['efficiency_eq6']:.4f} β₆={last['energy_ratio_eq6']:.4f}) "
               f"world-steps/s={last['world_steps_per_s']:.4g}")
     print(f"checkpoint: {trainer.run_dir / 'checkpoint.pt'}")
 
@@ -68,7 +69,7 @@ def evaluate(checkpoint: str, worlds: int = 64, device: str = "auto", seed: int 
 
 
 def eval_main(argv: list[str]) -> None:
-    from garl_warp.rollout import metric_table
+    from garl_warp.rollout import metric_summary, metric_table
 
     ap = argparse.ArgumentParser(prog="garl-warp eval", description="evaluate a checkpoint")
     ap.add_argument("checkpoint", help="a run folder or its checkpoint.pt")
@@ -77,9 +78,16 @@ def eval_main(argv: list[str]) -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--deterministic", action="store_true")
     ap.add_argument("--render", help="write world 0's trajectories to this image")
+    ap.add_argument("--json", help="also write the metrics (mean, std, n) to this JSON file")
     a = ap.parse_args(argv)
     out = evaluate(a.checkpoint, a.worlds, a.device, a.seed, a.deterministic, a.render)
     print(f"{out['method']} on {out['map']}: {a.worlds} worlds")
     print(metric_table(out["metrics"]))
+    if a.json:
+        from garl_warp.io import write_json
+
+        write_json(a.json, {"method": out["method"], "map": out["map"], "worlds": a.worlds,
+                            "seed": a.seed, "metrics": metric_summary(out["metrics"])})
+        print(f"wrote {a.json}")
     if a.render:
         print(f"wrote {a.render}")

@@ -19,7 +19,7 @@ def _collect_sensors(
     sensor_pos: wp.array(dtype=wp.vec2),
     # Data in:
     uav_pos_in: wp.array2d(dtype=wp.vec2),
-    uav_released_in: wp.array2d(dtype=wp.int32),
+    uav_collects_in: wp.array2d(dtype=wp.int32),
     # Data in/out:
     d: wp.array2d(dtype=wp.float32),
     # Data out:
@@ -29,7 +29,7 @@ def _collect_sensors(
     s = sensor_pos[sensorid]
     k = int(0)
     for v in range(params.num_uavs):
-        if uav_released_in[worldid, v] != 0:
+        if uav_collects_in[worldid, v] != 0:
             x = uav_pos_in[worldid, v]
             dx = s[0] - x[0]
             dy = s[1] - x[1]
@@ -51,16 +51,15 @@ def _collect_uavs(
     sensor_pos: wp.array(dtype=wp.vec2),
     # Data in:
     uav_pos_in: wp.array2d(dtype=wp.vec2),
-    uav_released_in: wp.array2d(dtype=wp.int32),
+    uav_collects_in: wp.array2d(dtype=wp.int32),
     share_in: wp.array2d(dtype=wp.float32),
     # Data in/out:
     uav_hit: wp.array2d(dtype=wp.int32),
-    uav_eff: wp.array2d(dtype=wp.int32),
     # Data out:
     uav_got_out: wp.array2d(dtype=wp.float32),
 ):
     worldid, uavid = wp.tid()
-    if uav_released_in[worldid, uavid] == 0:
+    if uav_collects_in[worldid, uavid] == 0:
         return
     x = uav_pos_in[worldid, uavid]
     got = float(0.0)
@@ -71,19 +70,18 @@ def _collect_uavs(
         if dx * dx + dy * dy <= params.sensing_range2:
             got = got + share_in[worldid, p]
     uav_got_out[worldid, uavid] = got
-    if got > 0.0 and uav_hit[worldid, uavid] == 0:
-        # The first data of a flight makes its release effective (eq. 5).
+    if got > 0.0:
+        # Any data in a flight makes it effective (eq. 5; counted when it comes back).
         uav_hit[worldid, uavid] = 1
-        uav_eff[worldid, uavid] = uav_eff[worldid, uavid] + 1
 
 
 def collect(m: Model, d: Data) -> None:
-    """Airborne UAVs collect from the sensors in range; fills ``d.uav_got`` (W, N)."""
+    """UAVs that flew or hovered this slot (not blocked, not rejected) collect from the
+    sensors in range; fills ``d.uav_got`` (W, N)."""
     dev = d.d.device
     wp.launch(_collect_sensors, dim=(d.num_worlds, m.params.num_sensors),
-              inputs=[m.params, m.sensor_pos, d.uav_pos, d.uav_released, d.d],
+              inputs=[m.params, m.sensor_pos, d.uav_pos, d.uav_collects, d.d],
               outputs=[d.share], device=dev)
     wp.launch(_collect_uavs, dim=(d.num_worlds, m.params.num_uavs),
-              inputs=[m.params, m.sensor_pos, d.uav_pos, d.uav_released, d.share, d.uav_hit,
-                      d.uav_eff],
+              inputs=[m.params, m.sensor_pos, d.uav_pos, d.uav_collects, d.share, d.uav_hit],
               outputs=[d.uav_got], device=dev)

@@ -38,7 +38,13 @@ def uniform01(seed: wp.uint32, world: int, episode: int, index: int) -> float:
 
 @wp.func
 def segments_touch(p: wp.vec2, q: wp.vec2, a: wp.vec2, b: wp.vec2) -> bool:
-    """Whether segment p->q touches or crosses segment a->b (orientation test)."""
+    """Whether segment p->q touches or crosses segment a->b (orientation test; the bounding
+    boxes must overlap too, so that collinear segments apart, or a hover on an edge's line
+    beyond its end, do not count)."""
+    if wp.min(p[0], q[0]) > wp.max(a[0], b[0]) or wp.min(a[0], b[0]) > wp.max(p[0], q[0]):
+        return False
+    if wp.min(p[1], q[1]) > wp.max(a[1], b[1]) or wp.min(a[1], b[1]) > wp.max(p[1], q[1]):
+        return False
     d1 = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
     d2 = (b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0])
     d3 = (q[0] - p[0]) * (a[1] - p[1]) - (q[1] - p[1]) * (a[0] - p[0])

@@ -1,6 +1,7 @@
-"""Stage 7: observations. UGVs read their memory, stops and positions straight from the
-state (eq. 9-10); this stage builds each UAV's local raster crop and vector (eq. 11),
-and keeps the final observation of worlds whose episode just ended."""
+"""Stage 7: observations. UGVs read their stops and positions straight from the state
+(eq. 9-10); this stage sums each UGV's per-sensor memory into its per-stop d-hat, builds
+each UAV's local raster crop and vector (eq. 11), the fraction of the episode left and
+the action masks, and keeps the final observation of worlds whose episode just ended."""
 
 from typing import Any
 
@@ -88,7 +89,8 @@ def _crop_scatter(
                 uav_crop_out[worldid, uavid, 2, c] = uav_crop_out[worldid, uavid, 2, c] + 1.0
     home = stop_pos[ugv_stop_in[worldid, uavid / params.uavs_per_ugv]]
     uav_vec_out[worldid, uavid, 0] = uav_energy_in[worldid, uavid] / params.uav_battery
-    uav_vec_out[worldid, uavid, 1] = float(uav_window_in[worldid, uavid]) / float(
+    uav_vec_out[worldid, uavid, 1] = float(wp.max(uav_window_in[worldid, uavid]
+                                                  - params.recall_slots, 0)) / float(
         params.release_slots)
     uav_vec_out[worldid, uavid, 2] = (home[0] - x[0]) / params.half_width
     uav_vec_out[worldid, uavid, 3] = (home[1] - x[1]) / params.half_width
@@ -106,6 +108,46 @@ def _keep_where_done(
     worldid, k = wp.tid()
     if done_in[worldid] != 0:
         dst[worldid, k] = src[worldid, k]
+
+
+@wp.kernel
+def _stop_memory(
+    # Model:
+    reach_start: wp.array(dtype=wp.int32),
+    reach_sensor: wp.array(dtype=wp.int32),
+    # Data in:
+    memory_dirty_in: wp.array2d(dtype=wp.int32),
+    sensor_memory_in: wp.array3d(dtype=wp.float32),
+    # Data out:
+    memory_out: wp.array3d(dtype=wp.float32),
+):
+    # Only UGVs whose memory changed this step are summed again (a drive or a recall).
+    worldid, ugvid, stopid = wp.tid()
+    if memory_dirty_in[worldid, ugvid] == 0:
+        return
+    s = float(0.0)
+    for i in range(reach_start[stopid], reach_start[stopid + 1]):
+        s = s + sensor_memory_in[worldid, ugvid, reach_sensor[i]]
+    memory_out[worldid, ugvid, stopid] = s
+
+
+@wp.kernel
+def _target_mask(
+    # Model:
+    params: Params,
+    sp_dist: wp.array2d(dtype=wp.float32),
+    # Data in:
+    ugv_stop_in: wp.array2d(dtype=wp.int32),
+    ugv_waiting_in: wp.array2d(dtype=wp.int32),
+    # Data out:
+    ugv_target_mask_out: wp.array3d(dtype=wp.int32),
+):
+    worldid, ugvid, stopid = wp.tid()
+    ok = int(0)
+    if ugv_waiting_in[worldid, ugvid] == 0 and sp_dist[ugv_stop_in[worldid, ugvid], stopid] <= (
+            params.ugv_max_travel):
+        ok = 1
+    ugv_target_mask_out[worldid, ugvid, stopid] = ok
 
 
 @wp.kernel
@@ -148,12 +190,15 @@ for _dt in (wp.float32, wp.int32, wp.vec2):
 
 
 def observe(m: Model, d: Data, only_done: bool = False) -> None:
-    """Build ``d.uav_crop`` (W, N, 3, S*S), ``d.uav_vec`` (W, N, 6), ``d.time_left`` (W,)
-    and the UGV masks; with ``only_done`` the crops and vectors just for the worlds whose
-    ``d.done`` is set (after their reset)."""
+    """Build ``d.memory`` (W, U, B) where it changed, ``d.uav_crop`` (W, N, 3, S*S),
+    ``d.uav_vec`` (W, N, 6), ``d.time_left`` (W,) and the UGV masks; with ``only_done`` the
+    crops and vectors just for the worlds whose ``d.done`` is set (after their reset)."""
     dev = d.d.device
-    W, N = d.num_worlds, m.params.num_uavs
+    W, N, U, B = d.num_worlds, m.params.num_uavs, m.params.num_ugvs, m.params.num_stops
     flag = 1 if only_done else 0
+    wp.launch(_stop_memory, dim=(W, U, B),
+              inputs=[m.reach_start, m.reach_sensor, d.memory_dirty, d.sensor_memory],
+              outputs=[d.memory], device=dev)
     wp.launch(_crop_obstacles, dim=(W, N, m.params.crop_cells**2),
               inputs=[m.params, m.raster, flag, d.done, d.uav_pos], outputs=[d.uav_crop],
               device=dev)
@@ -162,9 +207,11 @@ def observe(m: Model, d: Data, only_done: bool = False) -> None:
                       d.uav_pos, d.uav_energy, d.uav_released, d.uav_window],
               outputs=[d.uav_crop, d.uav_vec], device=dev)
     wp.launch(_time_left, dim=W, inputs=[m.params, d.t], outputs=[d.time_left], device=dev)
-    wp.launch(_ugv_masks, dim=(W, m.params.num_ugvs),
+    wp.launch(_ugv_masks, dim=(W, U),
               inputs=[m.stop_free, d.ugv_stop, d.ugv_waiting],
               outputs=[d.ugv_can_act, d.ugv_can_release], device=dev)
+    wp.launch(_target_mask, dim=(W, U, B), inputs=[m.params, m.sp_dist, d.ugv_stop, d.ugv_waiting],
+              outputs=[d.ugv_target_mask], device=dev)
 
 
 def keep_final(m: Model, d: Data) -> None:

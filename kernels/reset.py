@@ -1,4 +1,5 @@
-"""Stage 8: per-world reset inside the step: a new d0 draw, every agent back at start."""
+"""Stage 8: per-world reset inside the step: d0 (redrawn with ``data_redraw``), every agent
+back at start, every UGV assuming ``data_max`` of every sensor."""
 
 import warp as wp
 
@@ -25,6 +26,9 @@ def _reset_world(
     ugv_pos_out: wp.array2d(dtype=wp.vec2),
     ugv_waiting_out: wp.array2d(dtype=wp.int32),
     ugv_acc_out: wp.array2d(dtype=wp.float32),
+    ugv_spent_out: wp.array2d(dtype=wp.float32),
+    ugv_hits_out: wp.array2d(dtype=wp.int32),
+    memory_dirty_out: wp.array2d(dtype=wp.int32),
     uav_pos_out: wp.array2d(dtype=wp.vec2),
     uav_energy_out: wp.array2d(dtype=wp.float32),
     uav_released_out: wp.array2d(dtype=wp.int32),
@@ -49,6 +53,9 @@ def _reset_world(
         ugv_pos_out[worldid, u] = start
         ugv_waiting_out[worldid, u] = 0
         ugv_acc_out[worldid, u] = 0.0
+        ugv_spent_out[worldid, u] = 0.0
+        ugv_hits_out[worldid, u] = 0
+        memory_dirty_out[worldid, u] = 1
     for v in range(params.num_uavs):
         uav_pos_out[worldid, v] = start
         uav_energy_out[worldid, v] = params.uav_battery
@@ -76,8 +83,12 @@ def _reset_sensors(
     worldid, sensorid = wp.tid()
     if force == 0 and done_in[worldid] == 0:
         return
-    x = params.data_min + params.data_span * uniform01(
-        params.seed, params.world_offset + worldid, episode_in[worldid], sensorid)
+    world = int(0)
+    episode = int(0)
+    if params.data_redraw != 0:
+        world = params.world_offset + worldid
+        episode = episode_in[worldid]
+    x = params.data_min + params.data_span * uniform01(params.seed, world, episode, sensorid)
     d0_out[worldid, sensorid] = x
     d_out[worldid, sensorid] = x
 
@@ -90,12 +101,12 @@ def _reset_memory(
     force: int,
     done_in: wp.array(dtype=wp.int32),
     # Data out:
-    memory_out: wp.array3d(dtype=wp.float32),
+    sensor_memory_out: wp.array3d(dtype=wp.float32),
 ):
-    worldid, ugvid, stopid = wp.tid()
+    worldid, ugvid, sensorid = wp.tid()
     if force == 0 and done_in[worldid] == 0:
         return
-    memory_out[worldid, ugvid, stopid] = params.memory_unknown
+    sensor_memory_out[worldid, ugvid, sensorid] = params.data_max
 
 
 def reset_worlds(m: Model, d: Data, force: bool = False) -> None:
@@ -105,10 +116,10 @@ def reset_worlds(m: Model, d: Data, force: bool = False) -> None:
     flag = 1 if force else 0
     wp.launch(_reset_world, dim=W, inputs=[p, m.stop_pos, flag, d.done],
               outputs=[d.t, d.episode, d.ret_ugv, d.ret_uav, d.ugv_stop, d.ugv_pos,
-                       d.ugv_waiting, d.ugv_acc, d.uav_pos, d.uav_energy, d.uav_released,
-                       d.uav_window, d.uav_hit, d.uav_rls, d.uav_eff, d.uav_used,
-                       d.uav_recharged], device=dev)
+                       d.ugv_waiting, d.ugv_acc, d.ugv_spent, d.ugv_hits, d.memory_dirty,
+                       d.uav_pos, d.uav_energy, d.uav_released, d.uav_window, d.uav_hit,
+                       d.uav_rls, d.uav_eff, d.uav_used, d.uav_recharged], device=dev)
     wp.launch(_reset_sensors, dim=(W, p.num_sensors), inputs=[p, flag, d.done, d.episode],
               outputs=[d.d0, d.d], device=dev)
-    wp.launch(_reset_memory, dim=(W, p.num_ugvs, p.num_stops), inputs=[p, flag, d.done],
-              outputs=[d.memory], device=dev)
+    wp.launch(_reset_memory, dim=(W, p.num_ugvs, p.num_sensors), inputs=[p, flag, d.done],
+              outputs=[d.sensor_memory], device=dev)

@@ -26,6 +26,9 @@ class Params:
     num_polys: int
     episode_slots: int
     release_slots: int
+    recall_slots: int
+    paper_text: int
+    data_redraw: int
     start_stop: int
     seed: wp.uint32
     world_offset: int
@@ -39,11 +42,19 @@ class Params:
     sensing_range2: float
     collect_per_slot: float
     data_min: float
+    data_max: float
     data_span: float
-    memory_unknown: float
+    uav_tether: float
+    uav_tether2: float
+    reward_data_unit: float
+    uav_reward_factor: float
     crash_penalty: float
     uav_reward_clip: float
+    ugv_reward_factor: float
+    ugv_reward_clip: float
+    ugv_crash_penalty: float
     reward_eps: float
+    energy_cap: float
     metric_eps: float
     ugv_reward_scale: float
     uav_reward_scale: float
@@ -64,6 +75,9 @@ def make_params(st: StaticWorld, cfg: EnvConfig, seed: int, world_offset: int = 
     p.num_stops, p.num_sensors, p.num_polys = st.num_stops, st.num_sensors, len(st.poly_lo)
     p.episode_slots, p.release_slots, p.start_stop = (cfg.episode_slots, cfg.release_slots,
                                                       st.start_stop)
+    p.recall_slots = cfg.recall_slots
+    p.paper_text = 1 if cfg.semantics == "paper-text" else 0
+    p.data_redraw = 1 if cfg.data_redraw else 0
     p.seed = wp.uint32(seed & 0xFFFFFFFF)
     p.width, p.height = st.width, st.height
     p.ugv_max_travel, p.uav_max_travel = cfg.ugv_max_travel, cfg.uav_max_travel
@@ -72,11 +86,16 @@ def make_params(st: StaticWorld, cfg: EnvConfig, seed: int, world_offset: int = 
     p.eta = cfg.uav_energy_per_m
     p.sensing_range2 = float(np.float32(cfg.sensing_range) * np.float32(cfg.sensing_range))
     p.collect_per_slot = cfg.collect_per_slot
-    p.data_min = cfg.data_min
+    p.data_min, p.data_max = cfg.data_min, cfg.data_max
     p.data_span = float(np.float32(cfg.data_max) - np.float32(cfg.data_min))
-    p.memory_unknown = cfg.memory_unknown
+    p.uav_tether = cfg.uav_tether
+    p.uav_tether2 = float(np.float32(cfg.uav_tether) * np.float32(cfg.uav_tether))
+    p.reward_data_unit, p.uav_reward_factor = cfg.reward_data_unit, cfg.uav_reward_factor
     p.crash_penalty, p.uav_reward_clip = cfg.crash_penalty, cfg.uav_reward_clip
+    p.ugv_reward_factor, p.ugv_reward_clip = cfg.ugv_reward_factor, cfg.ugv_reward_clip
+    p.ugv_crash_penalty = cfg.ugv_crash_penalty
     p.reward_eps, p.metric_eps = cfg.reward_eps, cfg.metric_eps
+    p.energy_cap = cfg.energy_cap
     p.ugv_reward_scale, p.uav_reward_scale = cfg.ugv_reward_scale, cfg.uav_reward_scale
     p.half_width, p.obs_cell, p.crop_cells = cfg.obs_half_width, cfg.obs_cell, cfg.crop_cells
     p.raster_ny, p.raster_nx = st.raster.shape
@@ -124,17 +143,22 @@ class Data:
     """Per-world state, step outputs and observations on the device.
 
     State: t, episode (W,) i32; d0, d (W, P) f32; ugv_stop (W, U) i32, ugv_pos (W, U) vec2,
-    ugv_waiting (W, U) i32, ugv_acc (W, U) f32 (data of the release under way);
-    memory (W, U, B) f32 (d-hat of eq. 9); uav_pos (W, N) vec2, uav_energy (W, N) f32,
-    uav_released, uav_window, uav_hit (W, N) i32 (airborne, slots left, this flight
-    collected); uav_rls, uav_eff (W, N) i32 and uav_used, uav_recharged (W, N) f32 for
-    zeta and beta; ret_ugv, ret_uav (W,) f32 running mean returns.
-    Scratch: share (W, P) f32, uav_moved, uav_got (W, N) f32, uav_crash (W, N) i32.
+    ugv_waiting (W, U) i32, ugv_acc, ugv_spent (W, U) f32 and ugv_hits (W, U) i32 (data,
+    energy and blocked moves of the release under way); sensor_memory (W, U, P) f32 (what
+    each UGV remembers of each sensor) and memory (W, U, B) f32 (d-hat of eq. 9, its sum
+    over each stop's reach; recomputed where memory_dirty (W, U) i32 is set);
+    uav_pos (W, N) vec2, uav_energy (W, N) f32, uav_released, uav_window, uav_hit (W, N)
+    i32 (out, flying + recall slots left, this flight collected); uav_rls, uav_eff (W, N)
+    i32 and uav_used, uav_recharged (W, N) f32 for zeta and beta; ret_ugv, ret_uav (W,) f32
+    running mean returns.
+    Scratch: share (W, P) f32, uav_moved, uav_got (W, N) f32, uav_crash, uav_collects
+    (W, N) i32 (blocked; moved or hovered, so it collects), xi (W,) f32 (fairness after
+    this slot's collection).
     Actions: act_release, act_target (W, U) i32, act_move (W, N) vec2.
     Outputs: ugv_reward (W, U), uav_reward (W, N) f32; ugv_acted (W, U), uav_acted (W, N),
-    done (W,) i32; action masks for the next step ugv_can_act, ugv_can_release (W, U) i32;
-    episode metrics ep_psi, ep_xi, ep_zeta, ep_beta, ep_lambda, ep_ret_ugv, ep_ret_uav (W,)
-    f32 (valid where done).
+    done (W,) i32; action masks for the next step ugv_can_act, ugv_can_release (W, U) i32,
+    ugv_target_mask (W, U, B) i32; episode metrics ep_psi, ep_xi, ep_zeta, ep_beta,
+    ep_lambda, ep_beta6, ep_lambda6, ep_ret_ugv, ep_ret_uav (W,) f32 (valid where done).
     Observations: uav_crop (W, N, 3, S*S) f32, uav_vec (W, N, 6) f32, time_left (W,) f32
     (fraction of the episode left); final_* copies of the observations of worlds whose
     episode just ended.
@@ -152,20 +176,25 @@ class Data:
         self.d0, self.d, self.share = z((W, P)), z((W, P)), z((W, P))
         self.ugv_stop, self.ugv_waiting = z((W, U), wp.int32), z((W, U), wp.int32)
         self.ugv_pos, self.ugv_acc = z((W, U), wp.vec2), z((W, U))
-        self.memory = z((W, U, B))
+        self.ugv_spent, self.ugv_hits = z((W, U)), z((W, U), wp.int32)
+        self.sensor_memory, self.memory = z((W, U, P)), z((W, U, B))
+        self.memory_dirty = z((W, U), wp.int32)
         self.uav_pos, self.uav_energy = z((W, N), wp.vec2), z((W, N))
         self.uav_released, self.uav_window = z((W, N), wp.int32), z((W, N), wp.int32)
         self.uav_hit, self.uav_rls, self.uav_eff = (z((W, N), wp.int32) for _ in range(3))
         self.uav_used, self.uav_recharged = z((W, N)), z((W, N))
         self.uav_moved, self.uav_got, self.uav_crash = z((W, N)), z((W, N)), z((W, N), wp.int32)
+        self.uav_collects, self.xi = z((W, N), wp.int32), z(W)
         self.ret_ugv, self.ret_uav = z(W), z(W)
         self.act_release, self.act_target = z((W, U), wp.int32), z((W, U), wp.int32)
         self.act_move = z((W, N), wp.vec2)
         self.ugv_reward, self.uav_reward = z((W, U)), z((W, N))
         self.ugv_acted, self.uav_acted = z((W, U), wp.int32), z((W, N), wp.int32)
         self.ugv_can_act, self.ugv_can_release = z((W, U), wp.int32), z((W, U), wp.int32)
+        self.ugv_target_mask = z((W, U, B), wp.int32)
         self.ep_psi, self.ep_xi, self.ep_zeta, self.ep_beta = z(W), z(W), z(W), z(W)
-        self.ep_lambda, self.ep_ret_ugv, self.ep_ret_uav = z(W), z(W), z(W)
+        self.ep_lambda, self.ep_beta6, self.ep_lambda6 = z(W), z(W), z(W)
+        self.ep_ret_ugv, self.ep_ret_uav = z(W), z(W)
         self.uav_crop = z((W, N, CROP_CHANNELS, S2))
         self.uav_vec = z((W, N, UAV_VEC))
         self.time_left = z(W)

@@ -1,4 +1,4 @@
-"""Stage 2: UAV motion with segment-vs-obstacle collision and energy."""
+"""Stage 2: UAV motion with segment-vs-obstacle collision, the tether, and energy."""
 
 import warp as wp
 
@@ -50,9 +50,11 @@ def _uav_move(
     poly_hi: wp.array(dtype=wp.vec2),
     cell_start: wp.array(dtype=wp.int32),
     cell_edges: wp.array(dtype=wp.int32),
+    stop_pos: wp.array(dtype=wp.vec2),
     # Data in:
     act_move_in: wp.array2d(dtype=wp.vec2),
-    uav_released_in: wp.array2d(dtype=wp.int32),
+    uav_acted_in: wp.array2d(dtype=wp.int32),
+    ugv_stop_in: wp.array2d(dtype=wp.int32),
     # Data in/out:
     uav_pos: wp.array2d(dtype=wp.vec2),
     uav_energy: wp.array2d(dtype=wp.float32),
@@ -60,9 +62,10 @@ def _uav_move(
     # Data out:
     uav_moved_out: wp.array2d(dtype=wp.float32),
     uav_crash_out: wp.array2d(dtype=wp.int32),
+    uav_collects_out: wp.array2d(dtype=wp.int32),
 ):
     worldid, uavid = wp.tid()
-    if uav_released_in[worldid, uavid] == 0:
+    if uav_acted_in[worldid, uavid] == 0:
         return
     a = act_move_in[worldid, uavid]
     ax = a[0]
@@ -87,9 +90,16 @@ def _uav_move(
     q = wp.vec2(p[0] + dx, p[1] + dy)
     if _blocked(params, p, q, edge_a, edge_b, poly_start, poly_lo, poly_hi, cell_start,
                 cell_edges):
-        # A blocked UAV stays put and, having moved nowhere, spends nothing (eq. 6).
+        # A blocked UAV stays put, spends nothing (eq. 6) and collects nothing.
         uav_crash_out[worldid, uavid] = 1
         return
+    home = stop_pos[ugv_stop_in[worldid, uavid / params.uavs_per_ugv]]
+    hx = q[0] - home[0]
+    hy = q[1] - home[1]
+    if params.uav_tether > 0.0 and hx * hx + hy * hy > params.uav_tether2:
+        # Beyond the tether: rejected like a blocked move, but not penalised.
+        return
+    uav_collects_out[worldid, uavid] = 1
     uav_pos[worldid, uavid] = q
     uav_moved_out[worldid, uavid] = length
     uav_energy[worldid, uavid] = energy - params.eta * length
@@ -97,13 +107,13 @@ def _uav_move(
 
 
 def uav_move(m: Model, d: Data) -> None:
-    """Move every airborne UAV by its action in ``d.act_move`` (W, N)."""
+    """Move every UAV in a flying slot by its action in ``d.act_move`` (W, N)."""
     wp.launch(
         _uav_move,
         dim=(d.num_worlds, m.params.num_uavs),
         inputs=[m.params, m.edge_a, m.edge_b, m.poly_start, m.poly_lo, m.poly_hi,
-                m.cell_start, m.cell_edges, d.act_move, d.uav_released, d.uav_pos,
-                d.uav_energy, d.uav_used],
-        outputs=[d.uav_moved, d.uav_crash],
+                m.cell_start, m.cell_edges, m.stop_pos, d.act_move, d.uav_acted, d.ugv_stop,
+                d.uav_pos, d.uav_energy, d.uav_used],
+        outputs=[d.uav_moved, d.uav_crash, d.uav_collects],
         device=d.uav_pos.device,
     )

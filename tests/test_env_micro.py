@@ -1,4 +1,4 @@
-"""Hand-made micro worlds with outcomes computed by hand, on both backends."""
+"""Hand-made micro worlds with outcomes computed by hand, on every backend."""
 
 import json
 
@@ -10,7 +10,7 @@ import warp as wp
 from garl_warp.env import make_env
 from garl_warp.maps import load_map
 
-BACKENDS = ["warp", "numpy"]
+BACKENDS = ["warp", "torch", "numpy"]
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,8 @@ def test_uav_into_wall_stays_put(micro, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_two_uavs_share_a_sensor_and_return_on_time(micro, backend):
-    env = _env(micro, backend)
+    """The printed text: back after t_rls slots, the UGV paid the raw data (eq. 12)."""
+    env = _env(micro, backend, semantics="paper-text")
     env.reset()
     b = _stop_at(micro, 100, 50)
     _, rew, _, _, info = env.step(_act(env, target=b))  # drive 100 m to (100, 50)
@@ -101,27 +102,45 @@ def test_battery_runs_out_mid_move(micro, backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_scripted_episode_metrics_by_hand(micro, backend):
-    env = _env(micro, backend, episode_slots=5)
+@pytest.mark.parametrize("semantics", ["authors", "paper-text"])
+def test_scripted_episode_metrics_by_hand(micro, backend, semantics):
+    """Both betas and both lambdas of one scripted episode, under both presets."""
+    env = _env(micro, backend, episode_slots=5, semantics=semantics, ugv_reward_clip=100.0)
     env.reset()
     b = _stop_at(micro, 100, 50)
     env.step(_act(env, target=b))
     env.step(_act(env, release=1))  # both UAVs collect 0.5 each from p0
-    env.step(_act(env, moves=((0.5, 0.0), (0.0, 0.0))))  # UAV 0 flies 50 m; 0.2 shared
-    env.step(_act(env))  # back at the end of this slot
-    _, _, term, _, info = env.step(_act(env))  # slot 5 = T: the UGV drives (target = here)
+    _, rew, *_ = env.step(_act(env, moves=((0.5, 0.0), (0.0, 0.0))))  # UAV 0 flies 50 m
+    # UAV 0 at (150, 50) is 51 m from p0, beyond the 30 m range: the last 0.2 goes to
+    # UAV 1 alone. Flying 0.5 kJ for nothing earns 0; hovering with data earns the clip.
+    assert rew["uav"][0].tolist() == pytest.approx([0.0, env.cfg.uav_reward_clip])
+    _, rew, *_ = env.step(_act(env))  # paper-text: back now; authors': last flying slot
+    rew = {k: v.clone() for k, v in rew.items()}  # the Warp env's outputs are live views
+    _, rew5, term, _, info = env.step(_act(env))  # slot 5 = T; authors': the recall slot
     assert bool(term[0])
+    if semantics == "authors":
+        # Eq. 12 shaped: 3 xi_t (8 Gbit/GB x 1.2 GB) / (0.5 kJ + 1e-5), xi_t = 0.5, no hits.
+        assert rew["ugv"][0, 0].item() == 0.0
+        assert rew5["ugv"][0, 0].item() == pytest.approx(3 * 0.5 * 9.6 / (0.5 + 1e-5), rel=1e-5)
+    else:
+        assert rew["ugv"][0, 0].item() == pytest.approx(1.2)  # the raw data
     ep = {k: v[0].item() for k, v in info["episode"].items()}
-    # psi = 1 - (0 + 1.2) / 2.4; fractions (1, 0): xi = 1 / (2 * 1) ; zeta = 2 / 2 releases;
-    # beta = 0.5 kJ / (2 x 10 + 0.5 recharged); lambda = psi xi zeta / beta.
-    # UAV 0 at (150, 50) after 50 m: still within 30 m? no (|(150,50)-(100,60)| = 51),
-    # so the last 0.2 went to UAV 1 alone, k = 1.
+    # psi = 1 - (0 + 1.2) / 2.4; fractions (1, 0): xi = 1 / (2 * 1); zeta = 2 / 2 flights.
     assert ep["collection_ratio"] == pytest.approx(0.5, abs=1e-6)
     assert ep["fairness"] == pytest.approx(0.5, abs=1e-5)
     assert ep["cooperation"] == pytest.approx(1.0)
-    beta = 0.5 / (20.0 + 0.5)
-    assert ep["energy_ratio"] == pytest.approx(beta, rel=1e-5)
-    assert ep["efficiency"] == pytest.approx(0.25 / (beta + env.cfg.metric_eps), rel=1e-4)
+    # The authors' beta: 0.5 kJ over N delta_max T eta = 2 x 100 x 5 x 0.01 = 10 kJ;
+    # eq. 6: 0.5 kJ over 2 x 10 kJ + 0.5 kJ recharged.
+    beta, beta6 = 0.5 / 10.0, 0.5 / (20.0 + 0.5)
+    lam, lam6 = 0.25 / (beta + env.cfg.metric_eps), 0.25 / (beta6 + env.cfg.metric_eps)
+    assert ep["energy_ratio_eq6"] == pytest.approx(beta6, rel=1e-5)
+    assert ep["efficiency_eq6"] == pytest.approx(lam6, rel=1e-4)
+    if semantics == "authors":
+        assert ep["energy_ratio"] == pytest.approx(beta, rel=1e-5)
+        assert ep["efficiency"] == pytest.approx(lam, rel=1e-4) and lam == pytest.approx(5.0, rel=1e-4)
+    else:
+        assert ep["energy_ratio"] == pytest.approx(beta6, rel=1e-5)
+        assert ep["efficiency"] == pytest.approx(lam6, rel=1e-4)
     # The world restarted inside the step: fresh data, t = 0, UAVs on board.
     assert env.state["t"][0].item() == 0
     assert env.state["sensor_data"][0].tolist() == pytest.approx([1.2, 1.2])
@@ -234,3 +253,129 @@ def test_time_left_seen_by_the_deciding_agents(micro, backend):
         seen.append(obs["time_left"].item())
     assert seen == [1.0, 0.75, 0.5, 0.25, 1.0]  # the last step reset the world
     assert bool(term[0]) and info["final_obs"]["time_left"].item() == 0.0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_blocked_and_tether_rejected_moves_collect_nothing(micro, backend):
+    """Both UAVs start over p0 (10 m away). UAV 0 tries to fly into the building, UAV 1
+    60 m out on a 40 m tether: both stay over p0 and collect nothing; only the crash is
+    penalised. Hovering there next slot, they collect 0.5 each."""
+    env = _env(micro, backend, uav_tether=40.0)
+    env.reset()
+    env.step(_act(env, target=_stop_at(micro, 100, 50)))
+    _, rew, *_ = env.step(_act(env, release=1, moves=((0.6, 0.6), (0.6, 0.0))))
+    assert np.allclose(env.state["uav_pos"][0].numpy(), [[100, 50], [100, 50]])
+    assert env.state["uav_energy"][0].tolist() == [10.0, 10.0]
+    assert env.state["sensor_data"][0, 0].item() == pytest.approx(1.2)
+    assert rew["uav"][0].tolist() == pytest.approx([-0.1, 0.0])
+    _, rew, *_ = env.step(_act(env))
+    assert env.state["sensor_data"][0, 0].item() == pytest.approx(0.2)
+    assert rew["uav"][0].tolist() == pytest.approx([10.0, 10.0])  # 3 xi 4 Gbit / 1e-5, clipped
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_tether_rejects_only_moves_ending_too_far(micro, backend):
+    env = _env(micro, backend, uav_tether=120.0)
+    env.reset()  # the UGV waits at (200, 50)
+    env.step(_act(env, release=1, moves=((1.0, 0.0), (0.0, 0.0))))  # to (300, 50): 100 m
+    _, rew, *_ = env.step(_act(env, moves=((1.0, 0.0), (-1.0, 0.0))))  # (400, 50): 200 m
+    pos = env.state["uav_pos"][0].numpy()
+    assert np.allclose(pos, [[300, 50], [100, 50]])  # UAV 1's move ends 100 m away: allowed
+    assert env.state["uav_energy"][0].tolist() == pytest.approx([9.0, 9.0])
+    assert rew["uav"][0, 0].item() == 0.0  # rejected without penalty
+    off = make_env(micro, num_worlds=1, backend=backend, num_ugvs=1, semantics="paper-text")
+    assert off.cfg.uav_tether == 0.0 and env.cfg.semantics == "authors"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("semantics", ["authors", "paper-text"])
+def test_recall_slot_timing(micro, backend, semantics):
+    """t_rls = 3 flying slots; the authors' code adds one recall slot in which nothing
+    acts, then the UAVs are back and the UGV decides again."""
+    env = _env(micro, backend, semantics=semantics, episode_slots=20)
+    env.reset()
+    acted, out, can_act = [], [], []
+    for slot in range(6):
+        _, _, _, _, info = env.step(_act(env, release=1 if slot == 0 else 0))
+        acted.append(info["uav_acted"][0].tolist())
+        out.append(env.state["uav_released"][0].tolist())
+        can_act.append(bool(info["ugv_can_act"][0, 0]))
+    recall = env.cfg.recall_slots
+    assert recall == (1 if semantics == "authors" else 0)
+    flying = [[True, True]] * 3
+    assert acted[:3 + recall] == flying + [[False, False]] * recall
+    assert out[2 + recall] == [0, 0] and out[1 + recall] == [1, 1]
+    assert can_act[:3 + recall] == [False] * (2 + recall) + [True]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("slots, zeta", [(4, 0.0), (5, 1.0)])
+def test_flights_count_at_recall(micro, backend, slots, zeta):
+    """Drive, release over p0 (slots 2-4 fly, 5 is the recall): with T = 4 both flights
+    collected but are still out, so none counts; with T = 5 both count, both effective."""
+    env = _env(micro, backend, episode_slots=slots)
+    env.reset()
+    env.step(_act(env, target=_stop_at(micro, 100, 50)))
+    for _ in range(slots - 1):
+        _, _, term, _, info = env.step(_act(env, release=1))
+    assert bool(term[0])
+    assert info["episode"]["cooperation"][0].item() == zeta
+    assert info["episode"]["collection_ratio"][0].item() == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_memory_refreshed_along_the_driven_path(micro, backend):
+    """Two UGVs with one UAV each at (200, 50). A collects p0 from (100, 50); B, still at
+    the start, remembers the optimistic 1.2 GB until it drives to (300, 50): the stops it
+    passes are within 250 m of p0, so it learns what p0 held then. A learns at recall."""
+    env = make_env(micro, num_worlds=1, backend=backend, num_ugvs=2, uavs_per_ugv=1,
+                   data_min=1.2, data_max=1.2, collect_per_slot=0.5, sensing_range=30.0,
+                   release_slots=3, episode_slots=20)
+    obs = env.reset()
+    west, start, east = (_stop_at(micro, x, 50) for x in (100, 200, 300))
+    far = _stop_at(micro, 400, 50)  # beyond 250 m of p0: its d-hat never holds p0
+
+    def act(release, target):
+        return {"ugv_release": torch.tensor([release]), "ugv_target": torch.tensor([target]),
+                "uav_move": torch.zeros(1, 2, 2)}
+
+    assert obs["ugv_memory"][0, :, west].tolist() == pytest.approx([1.2, 1.2])
+    assert obs["ugv_memory"][0, :, far].tolist() == [0.0, 0.0]
+    env.step(act([0, 0], [west, start]))  # A drives; B's target is its own stop
+    env.step(act([1, 0], [west, start]))  # A's UAV takes 0.5
+    env.step(act([0, 0], [west, start]))  # and 0.5 more: 0.2 left
+    mem = env.state["sensor_memory"][0, :, 0].tolist()
+    assert mem == pytest.approx([1.2, 1.2])  # neither has passed a stop since
+    obs, *_ = env.step(act([0, 0], [west, east]))  # B drives past p0; A's UAV takes 0.2
+    assert env.state["sensor_memory"][0, :, 0].tolist() == pytest.approx([1.2, 0.2])
+    assert obs["ugv_memory"][0, 1, west].item() == pytest.approx(0.2)
+    env.step(act([0, 0], [west, east]))  # A's recall slot: A learns p0 is empty
+    assert env.state["sensor_memory"][0, :, 0].tolist() == pytest.approx([0.0, 0.2], abs=1e-6)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_d0_once_per_map_and_seed_unless_redrawn(backend):
+    env = make_env("kaist-like", num_worlds=2, seed=3, backend=backend, episode_slots=2)
+    env.reset()
+    first = env.state["sensor_data0"].clone()
+    assert torch.equal(first[0], first[1])
+    g = torch.Generator().manual_seed(0)
+    for _ in range(2):
+        env.step(env.random_action(g))
+    assert torch.equal(env.state["sensor_data0"], first)  # the next episode: the same d0
+    re = make_env(env.map, num_worlds=2, seed=3, backend=backend, episode_slots=2,
+                  data_redraw=True)
+    re.reset()
+    d0 = re.state["sensor_data0"].clone()
+    assert not torch.equal(d0[0], d0[1])
+    for _ in range(2):
+        re.step(re.random_action(g))
+    assert not torch.equal(re.state["sensor_data0"], d0)
+
+
+def test_ugv_reward_factor_follows_the_campus(micro):
+    assert make_env(micro, backend="numpy").cfg.ugv_reward_factor == 3.0
+    assert make_env("ucla-like", backend="numpy").cfg.ugv_reward_factor == 0.75
+    assert make_env(micro, backend="numpy", ugv_reward_factor=1.5).cfg.ugv_reward_factor == 1.5
+    with pytest.raises(ValueError, match="semantics"):
+        make_env(micro, backend="numpy", semantics="paper")

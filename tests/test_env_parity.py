@@ -1,4 +1,5 @@
-"""The Warp kernels against the NumPy reference: same seeds, same actions, same worlds."""
+"""The Warp kernels and the torch backend against the NumPy reference: same seeds, same
+actions, same worlds, under both semantics presets."""
 
 import numpy as np
 import pytest
@@ -10,7 +11,9 @@ from .conftest import DEVICES, shared_map
 
 OBS_KEYS = ("ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec", "time_left")
 STATE_KEYS = ("ugv_pos", "ugv_stop", "ugv_waiting", "uav_pos", "uav_energy", "uav_released",
-              "uav_window", "sensor_data", "sensor_data0", "memory", "t", "episode")
+              "uav_window", "sensor_data", "sensor_data0", "memory", "sensor_memory", "t",
+              "episode")
+FLAG_KEYS = ("ugv_acted", "uav_acted", "ugv_can_act", "ugv_can_release", "ugv_target_mask")
 # float32 on both sides in the same order of operations: CPU agrees bit for bit; CUDA may
 # fuse multiply-adds, so positions and data agree to a few ulps there.
 ATOL = {"cpu": 0.0, "cuda": 1e-3}
@@ -44,7 +47,7 @@ def run_parity(map_src, device, steps, worlds=3, **cfg):
             np.testing.assert_allclose(r1[1][k].cpu(), r2[1][k], atol=max(tol, 1e-6),
                                        err_msg=f"reward {k} at step {step}")
         assert torch.equal(r1[2].cpu(), r2[2]), step
-        for k in ("ugv_acted", "uav_acted", "ugv_can_act", "ugv_can_release"):
+        for k in FLAG_KEYS:
             assert torch.equal(r1[4][k].cpu(), r2[4][k]), (k, step)
         waiting = ~r2[4]["ugv_acted"].repeat_interleave(Vp, dim=1)
         idle_uavs_of_waiting_ugvs += int((waiting & ~r2[4]["uav_acted"]).sum())
@@ -71,6 +74,13 @@ def test_parity_builtin(device):
 
 
 @pytest.mark.parametrize("device", DEVICES)
+def test_parity_paper_text(device):
+    out = run_parity("kaist-like", device, steps=90, episode_slots=30, semantics="paper-text",
+                     data_redraw=True)
+    assert out["episodes"] == 3
+
+
+@pytest.mark.parametrize("device", DEVICES)
 def test_parity_ucla_like_more_agents(device):
     run_parity("ucla-like", device, steps=60, worlds=2, num_ugvs=3, uavs_per_ugv=3,
                episode_slots=25, release_slots=4)
@@ -94,10 +104,13 @@ def test_parity_real_kaist(device):
 TORCH_TOL = 2e-3  # torch sums in its own order: float32 rounding, not bit-exact
 
 
-def test_torch_backend_matches_reference():
+@pytest.mark.parametrize("semantics", ["authors", "paper-text"])
+def test_torch_backend_matches_reference(semantics):
     """The pure-torch backend against the NumPy reference (same seeds and actions)."""
-    te = make_env("kaist-like", num_worlds=3, seed=7, backend="torch", episode_slots=30)
-    ne = make_env(te.map, num_worlds=3, seed=7, backend="numpy", episode_slots=30)
+    te = make_env("kaist-like", num_worlds=3, seed=7, backend="torch", episode_slots=30,
+                  semantics=semantics)
+    ne = make_env(te.map, num_worlds=3, seed=7, backend="numpy", episode_slots=30,
+                  semantics=semantics)
     o1, o2 = te.reset(), ne.reset()
     for k in OBS_KEYS:
         np.testing.assert_allclose(o1[k].float(), o2[k].float(), atol=TORCH_TOL, err_msg=k)
@@ -115,7 +128,7 @@ def test_torch_backend_matches_reference():
         for k in STATE_KEYS:
             np.testing.assert_allclose(s1[k].float(), s2[k].float(), atol=TORCH_TOL,
                                        err_msg=f"state {k} at step {step}")
-        for k in ("ugv_acted", "uav_acted", "ugv_can_act", "ugv_can_release"):
+        for k in FLAG_KEYS:
             assert torch.equal(r1[4][k], r2[4][k]), (k, step)
         if bool(r1[2].any()):
             done_seen = True

@@ -366,7 +366,8 @@ class Trainer:
         it = row["iteration"]
         names = {"efficiency": "lambda_efficiency", "collection_ratio": "psi_collection",
                  "fairness": "xi_fairness", "cooperation": "zeta_cooperation",
-                 "energy_ratio": "beta_energy"}
+                 "energy_ratio": "beta_energy", "efficiency_eq6": "lambda_efficiency_eq6",
+                 "energy_ratio_eq6": "beta_energy_eq6"}
         for k in METRIC_KEYS:
             writer.add_scalar(f"charts/{names[k]}", row[k], it)
         writer.add_scalar("charts/episode_return_ugv", row["return_ugv"], it)

@@ -22,10 +22,9 @@ def _np(x: torch.Tensor) -> np.ndarray:
 
 
 def _obs_space(env) -> spaces.Dict:
-    cfg, U, N, B, S = env.cfg, env.num_ugvs, env.num_uavs, env.num_stops, env.cfg.crop_cells
-    lo = min(cfg.memory_unknown, 0.0)
+    U, N, B, S = env.num_ugvs, env.num_uavs, env.num_stops, env.cfg.crop_cells
     return spaces.Dict({
-        "ugv_memory": spaces.Box(lo, np.inf, (U, B), np.float32),
+        "ugv_memory": spaces.Box(0.0, np.inf, (U, B), np.float32),
         "ugv_stop": spaces.Box(0, B - 1, (U,), np.int32),
         "ugv_pos": spaces.Box(0.0, np.float32(max(env.static.width, env.static.height)),
                               (U, 2), np.float32),
@@ -110,9 +109,8 @@ class GarlParallelEnv(ParallelEnv):
         self.possible_agents = [f"ugv_{u}" for u in range(U)] + [f"uav_{v}" for v in range(N)]
         self.agents: list[str] = []
         B, S = self.env.num_stops, self.env.cfg.crop_cells
-        lo = min(self.env.cfg.memory_unknown, 0.0)
         ext = np.float32(max(self.env.static.width, self.env.static.height))
-        ugv_obs = spaces.Dict({"memory": spaces.Box(lo, np.inf, (B,), np.float32),
+        ugv_obs = spaces.Dict({"memory": spaces.Box(0.0, np.inf, (B,), np.float32),
                                "ugv_stop": spaces.Box(0, B - 1, (U,), np.int32),
                                "ugv_pos": spaces.Box(0.0, ext, (U, 2), np.float32),
                                "time_left": spaces.Box(0.0, 1.0, (1,), np.float32)})

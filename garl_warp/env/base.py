@@ -12,7 +12,8 @@ fraction of the episode left to the agents deciding at this step, (T - t) / T.
 ``reward``: ``ugv`` (W, U), ``uav`` (W, N). ``terminated`` (W,) bool is set at the end of
 the T-slot task (the task is finite-horizon, so its end is terminal); ``truncated`` (W,) is always False.
 ``info``: ``ugv_acted`` (W, U) / ``uav_acted`` (W, N) bool (whose action this step used),
-``ugv_can_act`` / ``ugv_can_release`` (W, U) bool (masks for the next action),
+``ugv_can_act`` / ``ugv_can_release`` (W, U) bool and ``ugv_target_mask`` (W, U, B) bool
+(masks for the next action: the targets reachable within ``ugv_max_travel``),
 ``done`` (W,) bool, ``episode`` (dict of (W,) metrics, valid where done) and
 ``final_obs`` (the observation a finished world ended in).
 """
@@ -29,7 +30,11 @@ from ..maps.model import MapOptions
 from .config import EnvConfig
 from .static import StaticWorld, build_static
 
-METRIC_KEYS = ("collection_ratio", "fairness", "cooperation", "energy_ratio", "efficiency")
+METRIC_KEYS = ("collection_ratio", "fairness", "cooperation", "energy_ratio", "efficiency",
+               "energy_ratio_eq6", "efficiency_eq6")
+"""The episode metrics of SPEC §2. ``energy_ratio`` / ``efficiency``: beta and lambda as the
+authors' code computes them (beta = energy used / (N delta_max T eta)), or eq. 6 under
+``semantics="paper-text"``; ``energy_ratio_eq6`` / ``efficiency_eq6``: always eq. 6."""
 RETURN_KEYS = ("return_ugv", "return_uav")
 
 
@@ -71,7 +76,9 @@ class BatchedEnvBase:
         if "seed_map" in map_opts:
             map_opts["seed"] = map_opts.pop("seed_map")
         self.map: Map = load_map(map, **map_opts) if not isinstance(map, Map) else map
-        self.cfg: EnvConfig = EnvConfig.from_kwargs(**env_opts)
+        # Fields left at None follow cfg.semantics; the UGV reward factor also the campus.
+        self.cfg: EnvConfig = EnvConfig.from_kwargs(**env_opts).resolved(
+            f"{self.map.name} {self.map.meta.get('source', '')}")
         self.static: StaticWorld = build_static(self.map, self.cfg)
         self.num_worlds = num_worlds
         self.device = torch.device(device)
@@ -88,6 +95,10 @@ class BatchedEnvBase:
         self.stop_free = torch.as_tensor(self.static.stop_free.astype(bool), device=self.device)
         self.sp_dist = torch.as_tensor(self.static.sp_dist, device=self.device)
         self.adjacency = torch.as_tensor(self.map.stops.adjacency, device=self.device)
+        counts = self.static.reach_start[1:] - self.static.reach_start[:-1]
+        self.memory_norm = float(self.cfg.data_max * max(1, int(counts.max(initial=0))))
+        """The authors' scale of the per-stop memory feature: ``data_max`` x the largest
+        number of sensors within ``reach_radius`` of one stop, GB."""
 
     # ------------------------------------------------------------- checks
     def check_action(self, action: dict) -> None:
@@ -132,7 +143,8 @@ class BatchedEnvBase:
     def ugv_node_features(self, obs: dict) -> torch.Tensor:
         """Per-stop UGV features [x_b, y_b, d-hat_b^u] of eq. 9.
 
-        Shapes: -> (W, U, B, 3); positions in metres, d-hat in GB (or ``memory_unknown``).
+        Shapes: -> (W, U, B, 3); positions in metres, d-hat in GB (what the UGV remembers
+        of the sensors within ``reach_radius``, ``data_max`` for those it has not seen).
         """
         mem = obs["ugv_memory"]
         pos = self.stop_pos.expand(mem.shape[0], mem.shape[1], -1, -1)

@@ -42,6 +42,7 @@ class NumpyEnv(BatchedEnvBase):
             "sensor_pos": torch.as_tensor(self.static.sensor_pos, device=self.device),
             "sensor_data": t([w.d for w in ws]), "sensor_data0": t([w.d0 for w in ws]),
             "memory": t([w.memory for w in ws]),
+            "sensor_memory": t([w.sensor_memory for w in ws]),
             "t": t([np.int32(w.t) for w in ws]), "episode": t([np.int32(w.episode) for w in ws]),
         }
 
@@ -49,8 +50,11 @@ class NumpyEnv(BatchedEnvBase):
         can_act = np.stack([~w.ugv_waiting for w in self.worlds])
         free = self.static.stop_free.astype(bool)
         can_rel = np.stack([(~w.ugv_waiting) & free[w.ugv_stop] for w in self.worlds])
+        near = self.static.sp_dist <= np.float32(self.cfg.ugv_max_travel)
+        target = np.stack([(~w.ugv_waiting)[:, None] & near[w.ugv_stop] for w in self.worlds])
         return {"ugv_can_act": torch.as_tensor(can_act, device=self.device),
-                "ugv_can_release": torch.as_tensor(can_rel, device=self.device)}
+                "ugv_can_release": torch.as_tensor(can_rel, device=self.device),
+                "ugv_target_mask": torch.as_tensor(target, device=self.device)}
 
     def reset(self, episode: int | None = None) -> dict:
         for w in self.worlds:

@@ -1,9 +1,10 @@
 """The NumPy reference of one world: the oracle the Warp kernels are tested against.
 
 Written for clarity, not speed: one world, plain loops over UGVs, UAVs and sensors, in the
-order of SPEC §1. Arithmetic is float32, in the same order as the kernels, so the two agree
-to rounding. :class:`ReferenceWorld` steps one world; the batched ``backend="numpy"`` env
-(``garl_warp.env.numpy_env``) holds one per world.
+order of SPEC §1, under either ``semantics`` preset. Arithmetic is float32, in the same
+order as the kernels, so the two agree to rounding. :class:`ReferenceWorld` steps one
+world; the batched ``backend="numpy"`` env (``garl_warp.env.numpy_env``) holds one per
+world.
 """
 
 from __future__ import annotations
@@ -67,18 +68,21 @@ class ReferenceWorld:
 
     # ------------------------------------------------------------------ reset
     def reset(self) -> None:
-        """Start an episode: new d0 draw, every agent back at the start stop."""
+        """Start an episode: d0 (redrawn only with ``data_redraw``), every agent back at the
+        start stop, every UGV assuming ``data_max`` of every sensor."""
         cfg, st = self.cfg, self.st
         self.t = 0
         span = F(cfg.data_max) - F(cfg.data_min)
-        self.d0 = np.array([F(cfg.data_min) + span * uniform01(self.seed, self.world,
-                                                               self.episode, p)
+        world, episode = (self.world, self.episode) if cfg.data_redraw else (0, 0)
+        self.d0 = np.array([F(cfg.data_min) + span * uniform01(self.seed, world, episode, p)
                             for p in range(self.P)], dtype=F)
         self.d = self.d0.copy()
         self.ugv_stop = np.full(self.U, st.start_stop, dtype=np.int32)
         self.ugv_waiting = np.zeros(self.U, dtype=bool)
         self.ugv_acc = np.zeros(self.U, dtype=F)
-        self.memory = np.full((self.U, self.B), cfg.memory_unknown, dtype=F)
+        self.ugv_spent = np.zeros(self.U, dtype=F)
+        self.ugv_hits = np.zeros(self.U, dtype=np.int32)
+        self.sensor_memory = np.full((self.U, self.P), cfg.data_max, dtype=F)
         self.uav_pos = np.tile(st.stop_pos[st.start_stop], (self.N, 1)).astype(F)
         self.uav_energy = np.full(self.N, cfg.uav_battery, dtype=F)
         self.uav_released = np.zeros(self.N, dtype=bool)
@@ -98,11 +102,16 @@ class ReferenceWorld:
     # ------------------------------------------------------------- geometry
     def blocked(self, p: np.ndarray, q: np.ndarray) -> bool:
         """A move p -> q is blocked if q leaves the workzone, the segment touches any
-        obstacle edge, or q lies inside an obstacle."""
+        obstacle edge (their bounding boxes overlap and the orientation test holds), or q
+        lies inside an obstacle."""
         st = self.st
         if q[0] < 0 or q[0] > F(st.width) or q[1] < 0 or q[1] > F(st.height):
             return True
         for a, b in zip(st.edge_a, st.edge_b, strict=True):
+            if min(p[0], q[0]) > max(a[0], b[0]) or min(a[0], b[0]) > max(p[0], q[0]):
+                continue
+            if min(p[1], q[1]) > max(a[1], b[1]) or min(a[1], b[1]) > max(p[1], q[1]):
+                continue
             d1 = (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
             d2 = (b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0])
             d3 = (q[0] - p[0]) * (a[1] - p[1]) - (q[1] - p[1]) * (a[0] - p[0])
@@ -129,12 +138,40 @@ class ReferenceWorld:
                 return True
         return False
 
-    def stop_data(self, b: int) -> np.float32:
-        """d_b: remaining data of the sensors within reach of stop b."""
-        s = F(0.0)
-        for i in range(self.st.reach_start[b], self.st.reach_start[b + 1]):
-            s = F(s + self.d[self.st.reach_sensor[i]])
-        return s
+    def remember_near(self, u: int, b: int) -> None:
+        """UGV u learns the data left in the sensors within reach of stop b."""
+        st = self.st
+        for i in range(st.reach_start[b], st.reach_start[b + 1]):
+            p = st.reach_sensor[i]
+            self.sensor_memory[u, p] = self.d[p]
+
+    @property
+    def memory(self) -> np.ndarray:
+        """d-hat (U, B): per stop, the summed memory of the sensors within its reach."""
+        st = self.st
+        out = np.zeros((self.U, self.B), dtype=F)
+        for u in range(self.U):
+            for b in range(self.B):
+                s = F(0.0)
+                for i in range(st.reach_start[b], st.reach_start[b + 1]):
+                    s = F(s + self.sensor_memory[u, st.reach_sensor[i]])
+                out[u, b] = s
+        return out
+
+    def flying(self, v: int) -> bool:
+        """Released and in a flying slot (not the recall slots at the end)."""
+        return bool(self.uav_released[v]) and self.uav_window[v] > self.cfg.recall_slots
+
+    def ugv_release_reward(self, u: int, xi: np.float32) -> np.float32:
+        """The UGV reward of a release (eq. 12): the authors' shaping, or the raw data."""
+        cfg = self.cfg
+        if cfg.semantics == "paper-text":
+            return F(self.ugv_acc[u] * F(cfg.ugv_reward_scale))
+        r = F(cfg.ugv_reward_factor) * xi * (F(cfg.reward_data_unit) * self.ugv_acc[u]) / (
+            self.ugv_spent[u] + F(cfg.reward_eps))
+        r = min(max(r, F(0.0)), F(cfg.ugv_reward_clip))
+        r = F(r - F(cfg.ugv_crash_penalty) * F(self.ugv_hits[u]) / F(self.Vp))
+        return F(r * F(cfg.ugv_reward_scale))
 
     # ------------------------------------------------------------------ step
     def step(self, release: np.ndarray, target: np.ndarray, move: np.ndarray) -> dict:
@@ -150,7 +187,8 @@ class ReferenceWorld:
         uav_reward = np.zeros(self.N, dtype=F)
         ugv_acted = ~self.ugv_waiting.copy()
 
-        # 1. UGVs: an idle UGV releases its UAVs (at a stop outside obstacles) or drives.
+        # 1. UGVs: an idle UGV releases its UAVs (at a stop outside obstacles) or drives,
+        # learning the data near every stop it passes.
         for u in range(self.U):
             if self.ugv_waiting[u]:
                 continue
@@ -158,32 +196,35 @@ class ReferenceWorld:
             if release[u]:
                 if st.stop_free[b]:
                     self.ugv_waiting[u] = True
-                    self.ugv_acc[u] = 0.0
+                    self.ugv_acc[u], self.ugv_spent[u], self.ugv_hits[u] = 0.0, 0.0, 0
                     for v in range(u * self.Vp, (u + 1) * self.Vp):
                         self.uav_released[v] = True
-                        self.uav_window[v] = cfg.release_slots
+                        self.uav_window[v] = cfg.release_slots + cfg.recall_slots
                         self.uav_hit[v] = False
-                        self.uav_rls[v] += 1
                 continue
-            cur, tar, travelled = b, int(target[u]), F(0.0)
+            cur, tar = b, int(target[u])
             while cur != tar:
                 nxt = st.next_hop[cur, tar]
-                leg = st.sp_dist[cur, nxt]
-                if F(travelled + leg) > F(cfg.ugv_max_travel):
+                if st.sp_dist[b, nxt] > F(cfg.ugv_max_travel):
                     break
-                travelled = F(travelled + leg)
+                if cur == b:
+                    self.remember_near(u, b)
+                self.remember_near(u, nxt)
                 cur = nxt
             self.ugv_stop[u] = cur
             for v in range(u * self.Vp, (u + 1) * self.Vp):
                 self.uav_pos[v] = st.stop_pos[cur]
-        uav_acted = self.uav_released.copy()
+        uav_acted = np.array([self.flying(v) for v in range(self.N)], dtype=bool)
 
-        # 2. UAV motion: clip to the unit disc, scale, cut at an empty battery, collide.
+        # 2. UAV motion: clip to the unit disc, scale, cut at an empty battery; a move that
+        # is blocked (penalised) or ends beyond the tether (not penalised) is not made.
         moved = np.zeros(self.N, dtype=F)
         crashed = np.zeros(self.N, dtype=bool)
+        collects = np.zeros(self.N, dtype=bool)
         eta = F(cfg.uav_energy_per_m)
+        tether2 = F(cfg.uav_tether) * F(cfg.uav_tether)
         for v in range(self.N):
-            if not self.uav_released[v]:
+            if not uav_acted[v]:
                 continue
             ax, ay = move[v]
             n2 = ax * ax + ay * ay
@@ -198,19 +239,24 @@ class ReferenceWorld:
                 dx, dy, length = dx * s, dy * s, reach
             p = self.uav_pos[v]
             q = np.array([p[0] + dx, p[1] + dy], dtype=F)
+            home = st.stop_pos[self.ugv_stop[v // self.Vp]]
+            hx, hy = q[0] - home[0], q[1] - home[1]
             if self.blocked(p, q):
                 crashed[v] = True
+            elif cfg.uav_tether > 0 and hx * hx + hy * hy > tether2:
+                pass
             else:
                 self.uav_pos[v] = q
                 moved[v] = length
                 self.uav_energy[v] = self.uav_energy[v] - eta * length
                 self.uav_used[v] = self.uav_used[v] + eta * length
+                collects[v] = True
 
         # 3. Collection: k UAVs over one sensor share min(k * dd, d_p) equally.
         r2 = F(cfg.sensing_range) * F(cfg.sensing_range)
         cover = np.zeros((self.N, self.P), dtype=bool)
         for v in range(self.N):
-            if self.uav_released[v]:
+            if collects[v]:
                 diff = st.sensor_pos - self.uav_pos[v]
                 cover[v] = diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] <= r2
         share = np.zeros(self.P, dtype=F)
@@ -222,49 +268,57 @@ class ReferenceWorld:
                 self.d[p] = self.d[p] - given
         got = np.zeros(self.N, dtype=F)
         for v in range(self.N):
-            if not self.uav_released[v]:
+            if not collects[v]:
                 continue
             for p in range(self.P):
                 if cover[v, p]:
                     got[v] = got[v] + share[p]
-            if got[v] > 0 and not self.uav_hit[v]:
+            if got[v] > 0:
                 self.uav_hit[v] = True
-                self.uav_eff[v] += 1
-            u = v // self.Vp
-            self.ugv_acc[u] = self.ugv_acc[u] + got[v]
 
         # 4. UAV reward (eq. 13) with the fairness after this slot's collection.
         xi = jain(self.d0, self.d, cfg.metric_eps)
         for v in range(self.N):
             if uav_acted[v]:
-                r = xi * got[v] / (eta * moved[v] + F(cfg.reward_eps))
+                r = F(cfg.uav_reward_factor) * xi * (F(cfg.reward_data_unit) * got[v]) / (
+                    eta * moved[v] + F(cfg.reward_eps))
                 r = min(max(r, F(0.0)), F(cfg.uav_reward_clip))
                 if crashed[v]:
                     r = r - F(cfg.crash_penalty)
                 uav_reward[v] = r * F(cfg.uav_reward_scale)
 
-        # 5. Return after t_rls slots or on an empty battery; recharge; UGV memory, reward.
+        # 5. Return after the flying and recall slots, or early on an empty battery; a flight
+        # counts for zeta here. A UGV whose UAVs are all back learns the data near its stop
+        # and earns the release's reward.
         empty = F(cfg.uav_battery) * F(1e-6)
-        for v in range(self.N):
-            if not self.uav_released[v]:
-                continue
-            self.uav_window[v] -= 1
-            if self.uav_window[v] <= 0 or self.uav_energy[v] <= empty:
-                u = v // self.Vp
-                self.uav_released[v] = False
-                self.uav_window[v] = 0
-                self.uav_recharged[v] = self.uav_recharged[v] + (F(cfg.uav_battery)
-                                                                 - self.uav_energy[v])
-                self.uav_energy[v] = F(cfg.uav_battery)
-                self.uav_pos[v] = st.stop_pos[self.ugv_stop[u]]
         for u in range(self.U):
             if not self.ugv_waiting[u]:
                 continue
-            self.memory[u, self.ugv_stop[u]] = self.stop_data(self.ugv_stop[u])
-            if not self.uav_released[u * self.Vp:(u + 1) * self.Vp].any():
+            out = 0
+            for v in range(u * self.Vp, (u + 1) * self.Vp):
+                if not self.uav_released[v]:
+                    continue
+                self.ugv_acc[u] = self.ugv_acc[u] + got[v]
+                self.ugv_spent[u] = self.ugv_spent[u] + eta * moved[v]
+                self.ugv_hits[u] += int(crashed[v])
+                self.uav_window[v] -= 1
+                w = self.uav_window[v]
+                if w <= 0 or (self.uav_energy[v] <= empty and w > cfg.recall_slots):
+                    self.uav_released[v] = False
+                    self.uav_window[v] = 0
+                    self.uav_recharged[v] = self.uav_recharged[v] + (F(cfg.uav_battery)
+                                                                     - self.uav_energy[v])
+                    self.uav_energy[v] = F(cfg.uav_battery)
+                    self.uav_pos[v] = st.stop_pos[self.ugv_stop[u]]
+                    self.uav_rls[v] += 1
+                    self.uav_eff[v] += int(self.uav_hit[v])
+                else:
+                    out += 1
+            if out == 0:
+                self.remember_near(u, self.ugv_stop[u])
                 self.ugv_waiting[u] = False
-                ugv_reward[u] = self.ugv_acc[u] * F(cfg.ugv_reward_scale)
-                self.ugv_acc[u] = 0.0
+                ugv_reward[u] = self.ugv_release_reward(u, xi)
+                self.ugv_acc[u], self.ugv_spent[u], self.ugv_hits[u] = 0.0, 0.0, 0
 
         # 6. Episode end at T: a release still under way is credited with what it got.
         self.t += 1
@@ -272,7 +326,7 @@ class ReferenceWorld:
         if self.t >= cfg.episode_slots:
             for u in range(self.U):
                 if self.ugv_waiting[u]:
-                    ugv_reward[u] = self.ugv_acc[u] * F(cfg.ugv_reward_scale)
+                    ugv_reward[u] = self.ugv_release_reward(u, xi)
         self.ret_ugv = F(self.ret_ugv + ugv_reward.sum(dtype=F) / F(self.U))
         self.ret_uav = F(self.ret_uav + uav_reward.sum(dtype=F) / F(self.N))
         out["ugv"], out["uav"] = ugv_reward, uav_reward
@@ -285,18 +339,23 @@ class ReferenceWorld:
         return out
 
     def metrics(self) -> dict[str, np.float32]:
-        """Eq. 3-7 of the episode so far, plus the mean return per agent type."""
+        """Eq. 3-7 of the episode so far (both betas), plus the mean return per agent type."""
         cfg = self.cfg
         psi = F(1.0) - self.d.sum(dtype=F) / self.d0.sum(dtype=F)
         xi = jain(self.d0, self.d, cfg.metric_eps)
         rls, eff = int(self.uav_rls.sum()), int(self.uav_eff.sum())
         zeta = F(eff) / F(rls) if rls > 0 else F(0.0)
         used = self.uav_used.sum(dtype=F)
-        beta = used / (F(self.N) * F(cfg.uav_battery) + self.uav_recharged.sum(dtype=F))
+        beta = used / F(cfg.energy_cap)
+        beta6 = used / (F(self.N) * F(cfg.uav_battery) + self.uav_recharged.sum(dtype=F))
         lam = psi * xi * zeta / (beta + F(cfg.metric_eps))
+        lam6 = psi * xi * zeta / (beta6 + F(cfg.metric_eps))
+        if cfg.semantics == "paper-text":
+            beta, lam = beta6, lam6
         return {"collection_ratio": F(psi), "fairness": xi, "cooperation": F(zeta),
-                "energy_ratio": F(beta), "efficiency": F(lam),
-                "return_ugv": self.ret_ugv, "return_uav": self.ret_uav}
+                "energy_ratio": F(beta), "efficiency": F(lam), "energy_ratio_eq6": F(beta6),
+                "efficiency_eq6": F(lam6), "return_ugv": self.ret_ugv,
+                "return_uav": self.ret_uav}
 
     # ----------------------------------------------------------- observation
     def observe(self) -> dict[str, np.ndarray]:
@@ -338,7 +397,7 @@ class ReferenceWorld:
                     crop[v, 2, j, i] += 1.0
             home = st.stop_pos[self.ugv_stop[v // self.Vp]]
             vec[v] = [self.uav_energy[v] / F(cfg.uav_battery),
-                      F(self.uav_window[v]) / F(cfg.release_slots),
+                      F(max(self.uav_window[v] - cfg.recall_slots, 0)) / F(cfg.release_slots),
                       (home[0] - self.uav_pos[v][0]) / half,
                       (home[1] - self.uav_pos[v][1]) / half,
                       F(1.0) if self.uav_released[v] else F(0.0),

@@ -37,11 +37,14 @@ def uniform01(seed: int, world: torch.Tensor, episode: torch.Tensor, index: torc
 
 def segments_touch_any(p: torch.Tensor, q: torch.Tensor, a: torch.Tensor, b: torch.Tensor
                        ) -> torch.Tensor:
-    """Whether each segment p->q touches any edge a->b (the kernels' orientation test).
+    """Whether each segment p->q touches any edge a->b (the kernels' test: overlapping
+    bounding boxes and the orientation test).
 
     Shapes: p, q (..., 2); a, b (E, 2) -> (...) bool.
     """
     p, q = p.unsqueeze(-2), q.unsqueeze(-2)
+    lo, hi = torch.minimum(p, q), torch.maximum(p, q)
+    boxes = ((lo <= torch.maximum(a, b)) & (torch.minimum(a, b) <= hi)).all(-1)
 
     def cross(o, u, v):
         return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
@@ -49,7 +52,7 @@ def segments_touch_any(p: torch.Tensor, q: torch.Tensor, a: torch.Tensor, b: tor
 
     d1, d2 = cross(a, b, p), cross(a, b, q)
     d3, d4 = cross(p, q, a), cross(p, q, b)
-    return ((d1 * d2 <= 0) & (d3 * d4 <= 0)).any(dim=-1)
+    return (boxes & (d1 * d2 <= 0) & (d3 * d4 <= 0)).any(dim=-1)
 
 
 class TorchEnv(BatchedEnvBase):
@@ -89,7 +92,8 @@ class TorchEnv(BatchedEnvBase):
         self.t, self.episode = z(W, dt=i32), z(W, dt=i32)
         self.d0, self.d = z(W, P), z(W, P)
         self.ugv_stop, self.ugv_waiting = z(W, U, dt=torch.long), z(W, U, dt=torch.bool)
-        self.ugv_acc, self.memory = z(W, U), z(W, U, B)
+        self.ugv_acc, self.ugv_spent, self.ugv_hits = z(W, U), z(W, U), z(W, U, dt=i32)
+        self.sensor_memory, self.memory = z(W, U, P), z(W, U, B)
         self.uav_pos, self.uav_energy = z(W, N, 2), z(W, N)
         self.uav_released, self.uav_hit = z(W, N, dt=torch.bool), z(W, N, dt=torch.bool)
         self.uav_window, self.uav_rls, self.uav_eff = (z(W, N, dt=i32) for _ in range(3))
@@ -129,14 +133,19 @@ class TorchEnv(BatchedEnvBase):
         index = torch.arange(P, device=self.device)[None, :]
         # The span is rounded to float32 first, as the reference and the kernels do.
         span = (torch.tensor(cfg.data_max) - torch.tensor(cfg.data_min)).item()
-        draw = cfg.data_min + span * uniform01(self.seed, world, self.episode.long()[:, None],
-                                               index)
+        if cfg.data_redraw:
+            episode = self.episode.long()[:, None]
+        else:  # one draw per map and seed: world 0's first episode for every world
+            world, episode = torch.zeros_like(world), torch.zeros_like(world)
+        draw = cfg.data_min + span * uniform01(self.seed, world, episode, index)
         self.d0 = torch.where(m1, draw, self.d0)
         self.d = torch.where(m1, draw, self.d)
         self.ugv_stop = torch.where(m1, st.start_stop, self.ugv_stop)
         self.ugv_waiting &= ~m1
         self.ugv_acc = torch.where(m1, 0.0, self.ugv_acc)
-        self.memory = torch.where(m2, cfg.memory_unknown, self.memory)
+        self.ugv_spent = torch.where(m1, 0.0, self.ugv_spent)
+        self.ugv_hits = torch.where(m1, 0, self.ugv_hits)
+        self.sensor_memory = torch.where(m2, cfg.data_max, self.sensor_memory)
         self.uav_pos = torch.where(m2, self.stop_pos[st.start_stop], self.uav_pos)
         self.uav_energy = torch.where(m1, cfg.uav_battery, self.uav_energy)
         self.uav_released &= ~m1
@@ -157,40 +166,64 @@ class TorchEnv(BatchedEnvBase):
         return self._observe()
 
     # ---------------------------------------------------------------- step
+    def _release_reward(self, xi: torch.Tensor) -> torch.Tensor:
+        """The UGV reward of the releases (eq. 12), shaped as the authors' code does unless
+        ``semantics="paper-text"``. Shapes: xi (W,) -> (W, U)."""
+        cfg = self.cfg
+        if cfg.semantics == "paper-text":
+            return self.ugv_acc * cfg.ugv_reward_scale
+        r = cfg.ugv_reward_factor * xi[:, None] * (cfg.reward_data_unit * self.ugv_acc) / (
+            self.ugv_spent + cfg.reward_eps)
+        r = r.clamp(0.0, cfg.ugv_reward_clip)
+        r = r - cfg.ugv_crash_penalty * self.ugv_hits.float() / cfg.uavs_per_ugv
+        return r * cfg.ugv_reward_scale
+
+    def _remember(self, where: torch.Tensor) -> None:
+        """Each UGV learns the data left in the sensors within reach of the stops marked in
+        ``where`` (W, U, B) bool."""
+        seen = (where.float() @ self.reach) > 0  # (W, U, P)
+        self.sensor_memory = torch.where(seen, self.d[:, None, :], self.sensor_memory)
+
     def step(self, action: dict):
         if self.validate:
             self.check_action(action)
         cfg, dev = self.cfg, self.device
-        Vp = cfg.uavs_per_ugv
+        Vp, B = cfg.uavs_per_ugv, self.num_stops
         release = action["ugv_release"].to(dev).long() != 0
         target = action["ugv_target"].to(dev).long()
         move = action["uav_move"].to(dev).float()
         idle = ~self.ugv_waiting
         ugv_acted = idle.clone()
-        # 1. UGVs.
+        # 1. UGVs: release, or drive along the shortest path noting every stop passed.
         rel = idle & release & self.stop_free[self.ugv_stop]
         self.ugv_waiting |= rel
         self.ugv_acc = torch.where(rel, 0.0, self.ugv_acc)
+        self.ugv_spent = torch.where(rel, 0.0, self.ugv_spent)
+        self.ugv_hits = torch.where(rel, 0, self.ugv_hits)
         rel_n = rel.repeat_interleave(Vp, dim=1)
         self.uav_released |= rel_n
-        self.uav_window = torch.where(rel_n, cfg.release_slots, self.uav_window)
+        self.uav_window = torch.where(rel_n, cfg.release_slots + cfg.recall_slots,
+                                      self.uav_window)
         self.uav_hit &= ~rel_n
-        self.uav_rls += rel_n.int()
         drive = idle & ~release
-        cur = self.ugv_stop.clone()
-        travelled = torch.zeros_like(self.ugv_acc)
+        start = self.ugv_stop
+        cur = start.clone()
+        passed = torch.zeros(*cur.shape, B, dtype=torch.bool, device=dev)
         for _ in range(self.max_hops):
             nxt = self.next_hop[cur, target]
-            leg = self.sp_dist[cur, nxt]
-            ok = drive & (cur != target) & (travelled + leg <= cfg.ugv_max_travel)
+            ok = drive & (cur != target) & (self.sp_dist[start, nxt] <= cfg.ugv_max_travel)
+            passed |= torch.nn.functional.one_hot(torch.where(ok, nxt, start), B).bool() & \
+                ok[..., None]
             cur = torch.where(ok, nxt, cur)
-            travelled = torch.where(ok, travelled + leg, travelled)
+        moved_ugv = drive & (cur != start)
+        passed |= torch.nn.functional.one_hot(start, B).bool() & moved_ugv[..., None]
+        self._remember(passed)
         self.ugv_stop = torch.where(drive, cur, self.ugv_stop)
         drive_n = drive.repeat_interleave(Vp, dim=1)
-        self.uav_pos = torch.where(drive_n[..., None], self.stop_pos[self.ugv_stop[:, self.owner]],
-                                   self.uav_pos)
-        uav_acted = self.uav_released.clone()
-        # 2. UAV motion.
+        home = self.stop_pos[self.ugv_stop[:, self.owner]]  # (W, N, 2)
+        self.uav_pos = torch.where(drive_n[..., None], home, self.uav_pos)
+        uav_acted = self.uav_released & (self.uav_window > cfg.recall_slots)
+        # 2. UAV motion: blocked moves (penalised) and moves beyond the tether are not made.
         n2 = (move * move).sum(-1, keepdim=True)
         a = torch.where(n2 > 1.0, move / n2.sqrt(), move)
         delta = a * cfg.uav_max_travel
@@ -201,68 +234,80 @@ class TorchEnv(BatchedEnvBase):
         length = torch.where(cut, reach, length)
         q = self.uav_pos + delta
         blocked = self._blocked(self.uav_pos, q) & uav_acted
-        moves = uav_acted & ~blocked
-        self.uav_pos = torch.where(moves[..., None], q, self.uav_pos)
-        moved = torch.where(moves, length, 0.0)
+        off = q - home
+        tether2 = torch.tensor(cfg.uav_tether, dtype=torch.float32) ** 2
+        rejected = (off * off).sum(-1) > tether2 if cfg.uav_tether > 0 else torch.zeros_like(
+            blocked)
+        collects = uav_acted & ~blocked & ~rejected
+        self.uav_pos = torch.where(collects[..., None], q, self.uav_pos)
+        moved = torch.where(collects, length, 0.0)
         spent = cfg.uav_energy_per_m * moved
         self.uav_energy = self.uav_energy - spent
         self.uav_used = self.uav_used + spent
-        # 3. Collection.
+        # 3. Collection by the UAVs that moved or hovered.
         diff = self.sensor_pos[None, None] - self.uav_pos[:, :, None]
-        cover = ((diff * diff).sum(-1) <= cfg.sensing_range**2) & self.uav_released[..., None]
+        cover = ((diff * diff).sum(-1) <= cfg.sensing_range**2) & collects[..., None]
         k = cover.sum(1).float()
         given = torch.minimum(k * cfg.collect_per_slot, self.d)
         share = torch.where(k > 0, given / k.clamp(min=1), 0.0)
         self.d = self.d - torch.where(k > 0, given, 0.0)
         got = (cover.float() * share[:, None]).sum(-1)
-        first = (got > 0) & ~self.uav_hit & self.uav_released
-        self.uav_hit |= first
-        self.uav_eff += first.int()
+        self.uav_hit |= got > 0
         # 4. UAV reward (eq. 13).
         xi = self._jain()
-        r = (xi[:, None] * got / (cfg.uav_energy_per_m * moved + cfg.reward_eps)).clamp(
-            0.0, cfg.uav_reward_clip)
+        r = (cfg.uav_reward_factor * xi[:, None] * (cfg.reward_data_unit * got)
+             / (cfg.uav_energy_per_m * moved + cfg.reward_eps)).clamp(0.0, cfg.uav_reward_clip)
         r = torch.where(blocked, r - cfg.crash_penalty, r)
         uav_reward = torch.where(uav_acted, r * cfg.uav_reward_scale, 0.0)
-        # 5. Return, recharge, memory, UGV reward.
+        # 5. Return after the flying and recall slots (earlier on an empty battery); flights
+        # count for zeta here; a UGV with all its UAVs back learns the data near its stop.
         out = self.uav_released
         window = self.uav_window - out.int()
-        back = out & ((window <= 0) | (self.uav_energy <= cfg.uav_battery * 1e-6))
+        empty = self.uav_energy <= cfg.uav_battery * 1e-6
+        back = out & ((window <= 0) | (empty & (window > cfg.recall_slots)))
         self.uav_window = torch.where(back, 0, window)
         self.uav_recharged = self.uav_recharged + torch.where(back, cfg.uav_battery
                                                               - self.uav_energy, 0.0)
         self.uav_energy = torch.where(back, cfg.uav_battery, self.uav_energy)
-        self.uav_pos = torch.where(back[..., None], self.stop_pos[self.ugv_stop[:, self.owner]],
-                                   self.uav_pos)
+        self.uav_pos = torch.where(back[..., None], home, self.uav_pos)
+        self.uav_rls += back.int()
+        self.uav_eff += (back & self.uav_hit).int()
         self.uav_released = out & ~back
         waiting = self.ugv_waiting
-        # Only a waiting UGV has UAVs out, and only airborne UAVs collect.
-        self.ugv_acc = self.ugv_acc + got.view(-1, self.num_ugvs, Vp).sum(-1)
-        stop_data = self.d @ self.reach.T  # (W, B)
-        here = torch.nn.functional.one_hot(self.ugv_stop, self.num_stops).bool() & waiting[..., None]
-        self.memory = torch.where(here, stop_data[:, None, :], self.memory)
+        per_ugv = lambda x: x.view(-1, self.num_ugvs, Vp).sum(-1)  # noqa: E731
+        # Only a waiting UGV has UAVs out, and only its UAVs collect, move or crash.
+        self.ugv_acc = self.ugv_acc + per_ugv(got)
+        self.ugv_spent = self.ugv_spent + per_ugv(spent)
+        self.ugv_hits = self.ugv_hits + per_ugv(blocked.int()).int()
         still_out = self.uav_released.view(-1, self.num_ugvs, Vp).any(-1)
         finished = waiting & ~still_out
-        ugv_reward = torch.where(finished, self.ugv_acc * cfg.ugv_reward_scale, 0.0)
+        self._remember(torch.nn.functional.one_hot(self.ugv_stop, B).bool() & finished[..., None])
+        ugv_reward = torch.where(finished, self._release_reward(xi), 0.0)
         self.ugv_acc = torch.where(finished, 0.0, self.ugv_acc)
+        self.ugv_spent = torch.where(finished, 0.0, self.ugv_spent)
+        self.ugv_hits = torch.where(finished, 0, self.ugv_hits)
         self.ugv_waiting = waiting & still_out
         # 6. Episode end.
         self.t = self.t + 1
         done = self.t >= cfg.episode_slots
         partial = done[:, None] & self.ugv_waiting
-        ugv_reward = torch.where(partial, self.ugv_acc * cfg.ugv_reward_scale, ugv_reward)
+        ugv_reward = torch.where(partial, self._release_reward(xi), ugv_reward)
         self.ret_ugv = self.ret_ugv + ugv_reward.sum(-1) / self.num_ugvs
         self.ret_uav = self.ret_uav + uav_reward.sum(-1) / self.num_uavs
         psi = 1.0 - self.d.sum(-1) / self.d0.sum(-1)
         rls, eff = self.uav_rls.sum(-1).float(), self.uav_eff.sum(-1).float()
         zeta = torch.where(rls > 0, eff / rls.clamp(min=1), 0.0)
-        beta = self.uav_used.sum(-1) / (self.num_uavs * cfg.uav_battery
-                                        + self.uav_recharged.sum(-1))
-        xi_end = self._jain()
-        episode = {"collection_ratio": psi, "fairness": xi_end, "cooperation": zeta,
-                   "energy_ratio": beta,
-                   "efficiency": psi * xi_end * zeta / (beta + cfg.metric_eps),
-                   "return_ugv": self.ret_ugv.clone(), "return_uav": self.ret_uav.clone()}
+        used = self.uav_used.sum(-1)
+        beta = used / cfg.energy_cap
+        beta6 = used / (self.num_uavs * cfg.uav_battery + self.uav_recharged.sum(-1))
+        lam = psi * xi * zeta / (beta + cfg.metric_eps)
+        lam6 = psi * xi * zeta / (beta6 + cfg.metric_eps)
+        if cfg.semantics == "paper-text":
+            beta, lam = beta6, lam6
+        episode = {"collection_ratio": psi, "fairness": xi, "cooperation": zeta,
+                   "energy_ratio": beta, "efficiency": lam, "energy_ratio_eq6": beta6,
+                   "efficiency_eq6": lam6, "return_ugv": self.ret_ugv.clone(),
+                   "return_uav": self.ret_uav.clone()}
         final = self._observe()
         self.episode = self.episode + done.int()
         self._reset_where(done)
@@ -279,7 +324,9 @@ class TorchEnv(BatchedEnvBase):
     # ---------------------------------------------------------- observation
     def _masks(self) -> dict:
         idle = ~self.ugv_waiting
-        return {"ugv_can_act": idle, "ugv_can_release": idle & self.stop_free[self.ugv_stop]}
+        near = self.sp_dist[self.ugv_stop] <= self.cfg.ugv_max_travel  # (W, U, B)
+        return {"ugv_can_act": idle, "ugv_can_release": idle & self.stop_free[self.ugv_stop],
+                "ugv_target_mask": near & idle[..., None]}
 
     def _observe(self) -> dict:
         cfg, st = self.cfg, self.static
@@ -312,11 +359,13 @@ class TorchEnv(BatchedEnvBase):
         home = self.stop_pos[self.ugv_stop[:, self.owner]]
         time_left = (cfg.episode_slots - self.t).float() / cfg.episode_slots
         vec = torch.stack([self.uav_energy / cfg.uav_battery,
-                           self.uav_window.float() / cfg.release_slots,
+                           (self.uav_window - cfg.recall_slots).clamp(min=0).float()
+                           / cfg.release_slots,
                            (home[..., 0] - self.uav_pos[..., 0]) / half,
                            (home[..., 1] - self.uav_pos[..., 1]) / half,
                            self.uav_released.float(),
                            time_left[:, None].expand(W, N)], dim=-1)
+        self.memory = self.sensor_memory @ self.reach.T  # (W, U, B)
         self.obs = {"ugv_memory": self.memory, "ugv_stop": self.ugv_stop.int(),
                     "ugv_pos": self.stop_pos[self.ugv_stop], "uav_crop": crop, "uav_vec": vec,
                     "time_left": time_left}
@@ -329,4 +378,5 @@ class TorchEnv(BatchedEnvBase):
                 "uav_energy": self.uav_energy, "uav_released": self.uav_released.int(),
                 "uav_window": self.uav_window, "sensor_pos": self.sensor_pos,
                 "sensor_data": self.d, "sensor_data0": self.d0, "memory": self.memory,
+                "sensor_memory": self.sensor_memory,
                 "t": self.t, "episode": self.episode}

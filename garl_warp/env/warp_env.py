@@ -73,12 +73,14 @@ class WarpEnv(BatchedEnvBase):
         self.truncated = torch.zeros(W, dtype=torch.bool, device=dev)
         self._flags_i = {"ugv_acted": t(d.ugv_acted), "uav_acted": t(d.uav_acted),
                          "ugv_can_act": t(d.ugv_can_act),
-                         "ugv_can_release": t(d.ugv_can_release)}
+                         "ugv_can_release": t(d.ugv_can_release),
+                         "ugv_target_mask": t(d.ugv_target_mask)}
         self._flags = {k: torch.zeros(v.shape, dtype=torch.bool, device=dev)
                        for k, v in self._flags_i.items()}
         episode = {"collection_ratio": t(d.ep_psi), "fairness": t(d.ep_xi),
                    "cooperation": t(d.ep_zeta), "energy_ratio": t(d.ep_beta),
-                   "efficiency": t(d.ep_lambda), "return_ugv": t(d.ep_ret_ugv),
+                   "efficiency": t(d.ep_lambda), "energy_ratio_eq6": t(d.ep_beta6),
+                   "efficiency_eq6": t(d.ep_lambda6), "return_ugv": t(d.ep_ret_ugv),
                    "return_uav": t(d.ep_ret_uav)}
         final = {"ugv_memory": t(d.final_memory), "ugv_stop": t(d.final_ugv_stop),
                  "ugv_pos": t(d.final_ugv_pos),
@@ -92,6 +94,7 @@ class WarpEnv(BatchedEnvBase):
             "uav_energy": t(d.uav_energy), "uav_released": t(d.uav_released),
             "uav_window": t(d.uav_window), "sensor_pos": t(self.model.sensor_pos),
             "sensor_data": t(d.d), "sensor_data0": t(d.d0), "memory": t(d.memory),
+            "sensor_memory": t(d.sensor_memory),
             "t": t(d.t), "episode": t(d.episode),
         })
 

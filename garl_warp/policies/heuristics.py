@@ -15,14 +15,23 @@ from ..env.torch_env import segments_touch_any
 
 
 class RandomPolicy:
-    """Uniform random actions."""
+    """Uniform random actions; the UGV target uniform among the stops reachable in the slot
+    (``info["ugv_target_mask"]``, as the authors' random baseline samples its masked
+    action), and any stop before the first step."""
 
     def __init__(self, env: BatchedEnvBase, seed: int = 0):
         self.env = env
         self.gen = torch.Generator(device=env.device).manual_seed(seed)
 
     def __call__(self, obs: dict, info: dict | None = None) -> dict:
-        return self.env.random_action(self.gen)
+        a = self.env.random_action(self.gen)
+        mask = (info or self.env.info).get("ugv_target_mask")
+        if mask is not None:
+            # Idle UGVs: uniform among reachable stops; a waiting UGV's target is ignored.
+            w = mask.float() + (~mask.any(-1, keepdim=True)).float()
+            a["ugv_target"] = torch.multinomial(w.flatten(0, 1), 1, generator=self.gen).view(
+                w.shape[:2])
+        return a
 
 
 class GreedyPolicy:

@@ -1,0 +1,86 @@
+"""The random and greedy policies on the built-in campuses and the real KAIST data, under
+both metric sets, beside the paper's Table III: one command makes the README table.
+
+``python -m garl_warp.bench.heuristic_table --out benchmarks/results/heuristics.json``
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..env import make_env
+from ..io import write_json
+from ..policies.heuristics import POLICIES
+from ..rollout import metric_summary, rollout
+from .env_bench import machine_info
+
+COLUMNS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
+           "efficiency_eq6", "energy_ratio_eq6")
+HEADER = ("λ", "ψ", "ξ", "ζ", "β", "λ₆", "β₆")
+PAPER_TABLE_III = {
+    "KAIST": {"GARL": (0.9970, 0.6198, 0.6391, 0.6760, 0.2786),
+              "GARL w/o MC, E": (0.5810, 0.4478, 0.4742, 0.6269, 0.2470)},
+    "UCLA": {"GARL": (0.6137, 0.4511, 0.4667, 0.7244, 0.2613),
+             "GARL w/o MC, E": (0.3396, 0.3200, 0.3343, 0.7033, 0.2356)},
+}
+"""Paper Table III (U = 4, V' = 2): lambda, psi, xi, zeta, beta; made with the authors'
+code, so its beta is the authors' (``energy_ratio``), not eq. 6."""
+DEFAULT_REAL_KAIST = Path(__file__).resolve().parents[3] / "shared" / "maps" / "kaist"
+
+
+def run_table(maps: list[tuple[str, str, dict]], worlds: int = 64, episodes: int = 4,
+              seed: int = 0, device: str = "cpu") -> list[dict]:
+    """Random and greedy on each ``(label, source, map options)``; one row per pair."""
+    rows = []
+    for label, source, opts in maps:
+        env = make_env(source, num_worlds=worlds, seed=seed, device=device, validate=False,
+                       **opts)
+        for name in ("random", "greedy"):
+            out = rollout(env, POLICIES[name](env), episodes=episodes)
+            rows.append({"map": label, "policy": name, "stops": env.num_stops,
+                         "sensors": env.num_sensors, "metrics": metric_summary(out["metrics"])})
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    """The table: our rows (means over worlds x episodes), then the paper's."""
+    lines = ["| map | policy | " + " | ".join(HEADER) + " |",
+             "|---|---|" + "---:|" * len(HEADER)]
+    for r in rows:
+        vals = [r["metrics"][k]["mean"] for k in COLUMNS]
+        lines.append(f"| {r['map']} | {r['policy']} | " + " | ".join(f"{v:.3f}" for v in vals)
+                     + " |")
+    for campus, methods in PAPER_TABLE_III.items():
+        for method, vals in methods.items():
+            lines.append(f"| {campus} (paper) | {method} | "
+                         + " | ".join(f"{v:.3f}" for v in vals) + " | | |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m garl_warp.bench.heuristic_table",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", help="write rows, table and machine info to this JSON file")
+    ap.add_argument("--worlds", type=int, default=64)
+    ap.add_argument("--episodes", type=int, default=4)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--real-kaist", default=str(DEFAULT_REAL_KAIST),
+                    help="folder of the real KAIST data (skipped when absent)")
+    a = ap.parse_args(argv)
+    maps = [("kaist-like", "kaist-like", {}), ("ucla-like", "ucla-like", {})]
+    if Path(a.real_kaist).exists():
+        maps.append(("KAIST (real data)", a.real_kaist, {"num_sensors": 138}))
+    rows = run_table(maps, a.worlds, a.episodes, a.seed, a.device)
+    table = markdown(rows)
+    print(table)
+    if a.out:
+        write_json(a.out, {"worlds": a.worlds, "episodes": a.episodes, "seed": a.seed,
+                           "machine": machine_info(), "rows": rows, "table": table})
+        print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
