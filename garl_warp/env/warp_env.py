@@ -78,6 +78,7 @@ class WarpEnv(BatchedEnvBase):
         self.obs = {
             "ugv_memory": t(d.memory), "ugv_stop": t(d.ugv_stop), "ugv_pos": t(d.ugv_pos),
             "uav_crop": t(d.uav_crop).view(W, N, 3, S, S), "uav_vec": t(d.uav_vec),
+            "time_left": t(d.time_left),
         }
         self.reward = {"ugv": t(d.ugv_reward), "uav": t(d.uav_reward)}
         self._done_i = t(d.done)
@@ -86,17 +87,19 @@ class WarpEnv(BatchedEnvBase):
         self.truncated = torch.zeros(W, dtype=torch.bool, device=dev)
         self._flags_i = {"ugv_acted": t(d.ugv_acted), "uav_acted": t(d.uav_acted),
                          "ugv_can_act": t(d.ugv_can_act),
-                         "ugv_can_release": t(d.ugv_can_release)}
+                         "ugv_can_release": t(d.ugv_can_release),
+                         "ugv_target_mask": t(d.ugv_target_mask)}
         self._flags = {k: torch.zeros(v.shape, dtype=torch.bool, device=dev)
                        for k, v in self._flags_i.items()}
         episode = {"collection_ratio": t(d.ep_psi), "fairness": t(d.ep_xi),
                    "cooperation": t(d.ep_zeta), "energy_ratio": t(d.ep_beta),
-                   "efficiency": t(d.ep_lambda), "return_ugv": t(d.ep_ret_ugv),
+                   "efficiency": t(d.ep_lambda), "energy_ratio_eq6": t(d.ep_beta6),
+                   "efficiency_eq6": t(d.ep_lambda6), "return_ugv": t(d.ep_ret_ugv),
                    "return_uav": t(d.ep_ret_uav)}
         final = {"ugv_memory": t(d.final_memory), "ugv_stop": t(d.final_ugv_stop),
                  "ugv_pos": t(d.final_ugv_pos),
                  "uav_crop": t(d.final_uav_crop).view(W, N, 3, S, S),
-                 "uav_vec": t(d.final_uav_vec)}
+                 "uav_vec": t(d.final_uav_vec), "time_left": t(d.final_time_left)}
         self.info = {**self._flags, "done": self.terminated, "episode": episode,
                      "final_obs": final}
         self.state = _ReadOnly({
@@ -105,6 +108,7 @@ class WarpEnv(BatchedEnvBase):
             "uav_energy": t(d.uav_energy), "uav_released": t(d.uav_released),
             "uav_window": t(d.uav_window), "sensor_pos": t(self.model.sensor_pos),
             "sensor_data": t(d.d), "sensor_data0": t(d.d0), "memory": t(d.memory),
+            "sensor_memory": t(d.sensor_memory),
             "t": t(d.t), "episode": t(d.episode),
         })
 
