@@ -24,62 +24,63 @@ def train_main(argv: list[str]) -> None:
     print(f"checkpoint: {trainer.run_dir / 'checkpoint.pt'}")
 
 
-def evaluate(checkpoint: str, worlds: int = 64, device: str = "auto", seed: int = 1,
-             deterministic: bool = False, render: str | None = None) -> dict:
-    """Run a trained policy for one episode in ``worlds`` worlds; metrics per world."""
+def evaluate(checkpoint: str, episodes: int = 50, worlds: int | None = None,
+             device: str = "auto", seed: int | None = None, deterministic: bool = False,
+             baselines: bool = True, swaps: bool = True, render: str | None = None) -> dict:
+    """The evaluation protocol for a checkpoint (``training.evaluation``): ``episodes``
+    held-out episodes of the learned policy, random, greedy and the UGV/UAV swaps."""
     import torch
 
-    from garl_warp.env import make_env
-    from garl_warp.rollout import rollout
-    from garl_warp.training.checkpoint import load_checkpoint
-    from garl_warp.training.config import TrainConfig
-    from garl_warp.training.ippo import make_policies
+    from garl_warp.training.evaluation import EVAL_SEED, evaluate_checkpoint
 
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
-    state = load_checkpoint(checkpoint, device)
-    c = state["config"]
-    env_cfg = c["env"]
-    env = make_env(c["map"], num_worlds=worlds, device=device, seed=seed, validate=False,
-                   **env_cfg)
-    tc = TrainConfig(**{k: v for k, v in c.items() if k in TrainConfig.__dataclass_fields__
-                        and k != "env"})
-    ugv, uav = make_policies(env, tc)
-    ugv.load_state_dict(state["ugv"])
-    uav.load_state_dict(state["uav"])
-    W, N = env.num_worlds, env.num_uavs
-
-    @torch.no_grad()
-    def policy(obs, info):
-        can = (info or env.info)["ugv_can_release"]
-        a, _, _ = ugv.act(obs, can, deterministic)
-        move, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1),
-                             deterministic)
-        return {"ugv_release": a["release"], "ugv_target": a["target"],
-                "uav_move": move.view(W, N, 2)}
-
-    out = rollout(env, policy, episodes=1, record_world=0 if render else None)
-    out["method"], out["map"] = tc.method, env.map.name
+    seed = EVAL_SEED if seed is None else seed
+    out = evaluate_checkpoint(checkpoint, episodes, worlds, device, seed, deterministic,
+                              baselines, swaps)
     if render:
         from garl_warp.render import plot_rollout
+        from garl_warp.rollout import rollout
+        from garl_warp.training.checkpoint import load_checkpoint
+        from garl_warp.training.evaluation import eval_env, learned_policy, load_learned
 
-        plot_rollout(env.map, out, render, tc.method)
+        c = load_checkpoint(checkpoint, device)["config"]
+        env, _ = eval_env(c["map"], c["env"], 1, 1, device, seed)
+        ugv, uav, tc = load_learned(checkpoint, env)
+        traj = rollout(env, learned_policy(ugv, uav, env, deterministic), record_world=0)
+        plot_rollout(env.map, traj, render, tc.method)
     return out
 
 
 def eval_main(argv: list[str]) -> None:
-    from garl_warp.rollout import metric_table
+    from garl_warp.io import write_json
+    from garl_warp.training.evaluation import EVAL_SEED, format_table
 
-    ap = argparse.ArgumentParser(prog="garl-warp eval", description="evaluate a checkpoint")
-    ap.add_argument("checkpoint", help="a run folder or its checkpoint.pt")
-    ap.add_argument("--worlds", type=int, default=64)
+    ap = argparse.ArgumentParser(prog="garl-warp eval", description="evaluate a checkpoint on "
+                                 "held-out episodes, with random and greedy on the same ones")
+    ap.add_argument("checkpoint", help="a run folder (its checkpoint.pt), or a .pt file "
+                    "such as the run's best.pt")
+    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--worlds", type=int, help="worlds stepped together (default: "
+                    "min(episodes, 64))")
     ap.add_argument("--device", default="auto")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--deterministic", action="store_true")
-    ap.add_argument("--render", help="write world 0's trajectories to this image")
+    ap.add_argument("--seed", type=int, default=EVAL_SEED,
+                    help=f"env seed of the held-out episodes (default {EVAL_SEED})")
+    ap.add_argument("--deterministic", action="store_true",
+                    help="the most likely actions instead of sampled ones")
+    ap.add_argument("--no-baselines", action="store_true", help="skip random and greedy")
+    ap.add_argument("--no-swaps", action="store_true",
+                    help="skip learned UGV x greedy UAV and greedy UGV x learned UAV")
+    ap.add_argument("--json", help="write the results to this file")
+    ap.add_argument("--render", help="write one episode's trajectories to this image")
     a = ap.parse_args(argv)
-    out = evaluate(a.checkpoint, a.worlds, a.device, a.seed, a.deterministic, a.render)
-    print(f"{out['method']} on {out['map']}: {a.worlds} worlds")
-    print(metric_table(out["metrics"]))
+    out = evaluate(a.checkpoint, a.episodes, a.worlds, a.device, a.seed, a.deterministic,
+                   not a.no_baselines, not a.no_swaps, a.render)
+    mode = "deterministic" if a.deterministic else "stochastic"
+    print(f"{out['method']} on {out['map']}: {out['episodes']} held-out episodes (env seed "
+          f"{out['seed']}), {mode} policy; mean ± 95 % interval")
+    print(format_table(out))
+    if a.json:
+        print(f"wrote {write_json(a.json, out)}")
     if a.render:
         print(f"wrote {a.render}")

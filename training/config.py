@@ -33,28 +33,48 @@ class TrainConfig:
     """A run folder (or its checkpoint.pt) to continue from its last checkpoint."""
     checkpoint_every: int = 10
     """Iterations between checkpoints (one is always written at the end)."""
-    lr_ugv: float = 1e-3
-    """Adam step size of the UGV policy (ours)."""
-    lr_uav: float = 1e-3
-    """Adam step size of the UAV policy (ours)."""
-    gamma: float = 0.99
-    """Discount per decision (ours)."""
+    lr_ugv: float = 2.5e-4
+    """Adam step size of the UGV policy (the authors')."""
+    lr_uav: float = 2.5e-4
+    """Adam step size of the UAV policy (the authors')."""
+    weight_decay: float = 1e-6
+    """Adam weight decay (the authors')."""
+    gamma: float = 0.8
+    """Discount per decision: per UGV decision and per UAV flying slot (the authors' KAIST
+    value; theirs for UCLA is 0.7)."""
     gae_lambda: float = 0.95
-    """GAE lambda (ours)."""
-    clip: float = 0.2
-    """epsilon_1, the ratio clip of eq. 15 (ours)."""
-    value_clip: float = 0.2
-    """epsilon_2, the value clip of eq. 16 (ours)."""
+    """GAE lambda (the authors')."""
+    bootstrap_end: bool = True
+    """Bootstrap the episode's end with V(s_T) rather than treating it as terminal (the
+    authors')."""
+    uav_flight_segments: bool = True
+    """Each UAV flight is its own segment, bootstrapped with the value at its recall, so a
+    flight's moves are not credited with the next flight's data (the authors')."""
+    clip: float = 0.1
+    """epsilon_1, the ratio clip of eq. 15 (the authors')."""
+    value_clip: float = 0.1
+    """epsilon_2, the value clip of eq. 16, in normalised return units (the authors' 0.1;
+    theirs applies to raw returns); 0 = no value clip."""
+    value_norm_decay: float = 0.9
+    """Weight of the old return statistics per iteration; the critics predict returns in
+    those standard units (ours: raw returns are far beyond any value clip)."""
     vf_coef: float = 0.5
-    """c_1 of eq. 2 (ours)."""
-    ent_coef: float = 0.001
-    """c_2 of eq. 2 (ours; larger values keep the UAVs' moves random and beta high)."""
-    epochs: int = 4
-    """J, passes over each batch (ours)."""
-    minibatches: int = 4
-    """Minibatches per pass (ours)."""
+    """c_1 of eq. 2, on normalised returns (ours: the authors' 0.05 was for raw returns)."""
+    ent_coef: float = 0.01
+    """c_2 of eq. 2 (the authors')."""
+    epochs: int = 2
+    """J, passes over each batch (the authors')."""
+    minibatch_size: int = 400
+    """Samples (agent decisions) per minibatch (the authors'); the minibatch count follows
+    the batch: ceil(samples / minibatch_size), at most ``max_minibatches``."""
+    max_minibatches: int = 32
+    """Cap on minibatches per pass, so thousands of worlds make larger minibatches rather
+    than thousands of optimiser steps (ours)."""
+    target_kl: float = 0.01
+    """Stop an agent type's epochs once a minibatch's approximate KL to the rollout policy
+    exceeds 1.5 x this (ours); 0 = never stop early."""
     max_grad_norm: float = 0.5
-    """Gradient norm clip (ours)."""
+    """Gradient norm clip (the authors')."""
     hidden: int = 64
     """Feature size of the UGV networks (ours)."""
     mc_layers: int = 3
@@ -63,6 +83,12 @@ class TrainConfig:
     """L^E (paper Table II best: 3)."""
     threshold: float = 500.0
     """q of eq. 19, metres (ours)."""
+    uav_dist: str = "beta"
+    """UAV move distribution: beta (ours) | normal (the authors': tanh mean, std in
+    [1/e, e]); see ``garl_warp.models.uav_policy``."""
+    best_window: int = 10
+    """Iterations in the running mean of lambda that picks ``best.pt`` (the authors keep
+    the best running mean over 50 of their 1e4 iterations; ours are fewer)."""
     amp: bool = True
     """bfloat16 autocast for the forward passes on CUDA (ignored on the CPU)."""
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -89,9 +115,24 @@ class TrainConfig:
             out.iterations = 300 if cuda else 150
         if out.max_minutes is None and not cuda:
             out.max_minutes = 12.0
-        for name in ("num_worlds", "iterations", "epochs", "minibatches", "checkpoint_every"):
+        from garl_warp.models.uav_policy import UAV_DISTS
+
+        if self.uav_dist not in UAV_DISTS:
+            raise ValueError(f"TrainConfig.uav_dist {self.uav_dist!r} is not one of {UAV_DISTS}")
+        for name in ("num_worlds", "iterations", "epochs", "minibatch_size", "max_minibatches",
+                     "checkpoint_every", "best_window"):
             v = getattr(out, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= 1, got {v!r}")
+        for name in ("clip", "value_clip", "target_kl", "ent_coef", "vf_coef", "weight_decay"):
+            v = getattr(out, name)
+            if not isinstance(v, int | float) or not v >= 0:
+                raise ValueError(f"TrainConfig.{name} must be a number >= 0, got {v!r}")
+        if not 0 < out.gamma <= 1 or not 0 <= out.gae_lambda <= 1:
+            raise ValueError(f"TrainConfig.gamma ({out.gamma}) must be in (0, 1] and gae_lambda "
+                             f"({out.gae_lambda}) in [0, 1]")
+        if not 0 <= out.value_norm_decay < 1:
+            raise ValueError(f"TrainConfig.value_norm_decay must be in [0, 1), got "
+                             f"{out.value_norm_decay!r}")
         self.env.validate()
         return out

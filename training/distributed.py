@@ -66,6 +66,21 @@ def sum_over_ranks(x: int, device) -> int:
     return int(t.item())
 
 
+def sum_tensor(t: torch.Tensor) -> torch.Tensor:
+    """The element-wise sum of ``t`` over the ranks (``t`` itself in a single process)."""
+    if not active():
+        return t
+    t = t.clone()
+    dist.all_reduce(t)
+    return t
+
+
+def mean_scalar(x: torch.Tensor) -> float:
+    """A scalar tensor's mean over the ranks, as a float (one host sync)."""
+    return float(sum_tensor(x.detach().float().reshape(1))) / (dist.get_world_size()
+                                                               if active() else 1)
+
+
 def broadcast_object(obj):
     """Rank 0's value of ``obj`` on every rank."""
     if not active():

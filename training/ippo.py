@@ -1,11 +1,13 @@
 """IPPO for UGVs and UAVs (paper eq. 2, 15, 16; Algorithm 1), everything on the device.
 
 One iteration = one T-slot episode in every world (the worlds reset together inside the
-last step): rollout, GAE, then J epochs of minibatch updates with separate optimisers
-for the UGV and UAV parameters (shared within each agent type). A UGV contributes a
-transition only where it decided (it was idle); the data its UAVs bring back (eq. 12)
-arrives when they return and is credited to that release decision by the masked GAE
-below. Likewise a UAV contributes only the slots it flew.
+last step): rollout, GAE, then up to J epochs of minibatch updates with separate
+optimisers for the UGV and UAV parameters (shared within each agent type). A UGV
+contributes a transition only where it decided (it was idle); the data its UAVs bring
+back (eq. 12) arrives when they return and is credited to that release decision by the
+masked GAE below. Likewise a UAV contributes only the slots it flew, and each of its
+flights is its own segment. The critics predict returns in running standard units
+(:mod:`.value_norm`); advantages are normalised over the whole batch.
 """
 
 from __future__ import annotations
@@ -21,73 +23,105 @@ from torch import nn
 
 from garl_warp.env import make_env
 from garl_warp.env.base import METRIC_KEYS
-from garl_warp.io import write_json
+from garl_warp.io import atomic_write, write_json
 from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
 
 from . import distributed as ddp
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
+from .value_norm import ReturnNormaliser
+
+BEST_CHECKPOINT = "best.pt"
 
 
 def masked_gae(rewards: torch.Tensor, values: torch.Tensor, acted: torch.Tensor,
-               gamma: float, lam: float) -> tuple[torch.Tensor, torch.Tensor]:
+               last_value: torch.Tensor, gamma: float, lam: float,
+               segment_end: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """GAE over each agent's own decisions, for one whole episode.
 
     The reward an agent receives at slot t belongs to its latest decision at or before t,
-    so rewards are accumulated backwards until a decision is met; the episode's end is
-    terminal (the task has T slots).
+    so rewards are accumulated backwards until a decision is met. The last decision
+    bootstraps from ``last_value`` (the value of the observation after slot T; zeros make
+    the end terminal). A decision with ``segment_end`` set ends its segment: it bootstraps
+    from the value of the next slot's observation (``values[t + 1]``, or ``last_value``
+    after the last slot) instead of the agent's next decision, and no advantage flows back
+    across it.
 
-    Shapes: rewards, values, acted (T, ...) -> advantages, returns (T, ...), zero where
-    the agent did not act.
+    Shapes: rewards, values, acted, segment_end (T, ...); last_value (...) -> advantages,
+    returns (T, ...), zero where the agent did not act.
     """
     adv = torch.zeros_like(values)
     acc = torch.zeros_like(values[0])
-    next_v = torch.zeros_like(values[0])
+    next_v = last_value.to(values.dtype)
     next_adv = torch.zeros_like(values[0])
-    for t in range(rewards.shape[0] - 1, -1, -1):
+    zero = torch.zeros_like(values[0])
+    T = rewards.shape[0]
+    for t in range(T - 1, -1, -1):
         acc = acc + rewards[t]
         m = acted[t]
-        delta = acc + gamma * next_v - values[t]
-        a = delta + gamma * lam * next_adv
-        adv[t] = torch.where(m, a, torch.zeros_like(a))
+        nv, na = next_v, next_adv
+        if segment_end is not None:
+            after = values[t + 1] if t + 1 < T else last_value.to(values.dtype)
+            nv = torch.where(segment_end[t], after, nv)
+            na = torch.where(segment_end[t], zero, na)
+        delta = acc + gamma * nv - values[t]
+        a = delta + gamma * lam * na
+        adv[t] = torch.where(m, a, zero)
         next_v = torch.where(m, values[t], next_v)
         next_adv = torch.where(m, a, next_adv)
-        acc = torch.where(m, torch.zeros_like(acc), acc)
-    return adv, adv + values
+        acc = torch.where(m, zero, acc)
+    return adv, torch.where(acted, adv + values, torch.zeros_like(values))
+
+
+def flight_ends(acted: torch.Tensor) -> torch.Tensor:
+    """Slots where a UAV flew and does not fly in the next one (the last slot counts when
+    it flew). Shapes: acted (T, W, N) bool -> (T, W, N) bool."""
+    nxt = torch.cat([acted[1:], torch.zeros_like(acted[:1])])
+    return acted & ~nxt
 
 
 def ppo_loss(logp: torch.Tensor, old_logp: torch.Tensor, adv: torch.Tensor,
              value: torch.Tensor, old_value: torch.Tensor, ret: torch.Tensor,
              entropy: torch.Tensor, weight: torch.Tensor, cfg: TrainConfig) -> dict:
     """Eq. 2 with the clipped ratio (eq. 15) and clipped value loss (eq. 16), averaged over
-    the entries where ``weight`` is 1."""
+    the entries where ``weight`` is 1. ``value``, ``old_value`` and ``ret`` are in the
+    same (normalised) units; ``adv`` is already normalised."""
     n = weight.sum().clamp(min=1.0)
     ratio = (logp - old_logp).exp()
     pg = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv)
-    v_clip = old_value + (value - old_value).clamp(-cfg.value_clip, cfg.value_clip)
-    vf = torch.max((value - ret) ** 2, (v_clip - ret) ** 2)
+    vf = (value - ret) ** 2
+    if cfg.value_clip > 0:
+        v_clip = old_value + (value - old_value).clamp(-cfg.value_clip, cfg.value_clip)
+        vf = torch.max(vf, (v_clip - ret) ** 2)
     pol = (pg * weight).sum() / n
     val = (vf * weight).sum() / n
     ent = (entropy * weight).sum() / n
     with torch.no_grad():
         kl = (((ratio - 1) - (logp - old_logp)) * weight).sum() / n
         clipfrac = (((ratio - 1).abs() > cfg.clip).float() * weight).sum() / n
+        var = (((ret - (ret * weight).sum() / n) ** 2) * weight).sum() / n
+        explained = 1 - (((ret - value) ** 2) * weight).sum() / n / var.clamp(min=1e-8)
     return {"loss": pol + cfg.vf_coef * val - cfg.ent_coef * ent, "policy": pol, "value": val,
-            "entropy": ent, "kl": kl, "clipfrac": clipfrac}
+            "entropy": ent, "kl": kl, "clipfrac": clipfrac, "explained_var": explained}
 
 
 def _normalise(adv: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    n = weight.sum().clamp(min=1.0)
-    mean = (adv * weight).sum() / n
-    std = (((adv - mean) ** 2 * weight).sum() / n).sqrt()
-    return (adv - mean) / (std + 1e-8)
+    """Advantages in standard units over the entries where ``weight`` is 1 (pooled over
+    ranks when distributed); the others are left as zeros."""
+    s = ddp.sum_tensor(torch.stack([(adv * weight).sum(), (adv ** 2 * weight).sum(),
+                                    weight.sum()]))
+    n = s[2].clamp(min=1.0)
+    mean = s[0] / n
+    std = (s[1] / n - mean ** 2).clamp(min=0.0).sqrt()
+    return torch.where(weight > 0, (adv - mean) / (std + 1e-8), torch.zeros_like(adv))
 
 
 def make_policies(env, cfg: TrainConfig) -> tuple[UGVPolicy, UAVPolicy]:
     """The UGV and UAV policies of ``cfg.method`` for ``env``, on the env's device."""
     ugv = UGVPolicy(UGVGraph.from_env(env), cfg.method, cfg.hidden, cfg.mc_layers,
                     cfg.e_layers, cfg.threshold).to(env.device)
-    uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max).to(env.device)
+    uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max,
+                    dist=cfg.uav_dist).to(env.device)
     return ugv, uav
 
 
@@ -120,13 +154,21 @@ class Trainer:
         env = self.env
         self.ugv, self.uav = make_policies(env, cfg)
         ddp.broadcast_parameters([self.ugv, self.uav])
-        self.opt_ugv = torch.optim.Adam(self.ugv.parameters(), lr=cfg.lr_ugv, eps=1e-5)
-        self.opt_uav = torch.optim.Adam(self.uav.parameters(), lr=cfg.lr_uav, eps=1e-5)
+        self.opt_ugv = torch.optim.Adam(self.ugv.parameters(), lr=cfg.lr_ugv, eps=1e-5,
+                                        weight_decay=cfg.weight_decay)
+        self.opt_uav = torch.optim.Adam(self.uav.parameters(), lr=cfg.lr_uav, eps=1e-5,
+                                        weight_decay=cfg.weight_decay)
+        self.ugv_norm = ReturnNormaliser(cfg.value_norm_decay).to(self.device)
+        self.uav_norm = ReturnNormaliser(cfg.value_norm_decay).to(self.device)
         self.iteration = 0
         self.history: list[dict] = []
+        self.best_lambda = -math.inf
         if resume_state is not None:
             self.ugv.load_state_dict(resume_state["ugv"])
             self.uav.load_state_dict(resume_state["uav"])
+            self.ugv_norm.load_state_dict(resume_state["ugv_norm"])
+            self.uav_norm.load_state_dict(resume_state["uav_norm"])
+            self.best_lambda = float(resume_state["best_lambda"])
             self.opt_ugv.load_state_dict(resume_state["opt_ugv"])
             self.opt_uav.load_state_dict(resume_state["opt_uav"])
             self.iteration = int(resume_state["iteration"])
@@ -143,7 +185,10 @@ class Trainer:
         def z(*shape, dtype=torch.float32):
             return torch.zeros(shape, dtype=dtype, device=dev)
 
+        # A dict of (T, W, agents, ...) tensors: a policy with extra per-agent inputs or
+        # state adds its own keys here and in ``rollout``.
         self.buf = {
+            "time_left": z(T, W), "ugv_last_value": z(W, U), "uav_last_value": z(W, N),
             "ugv_memory": z(T, W, U, B), "ugv_stop": z(T, W, U, dtype=torch.int32),
             "ugv_pos": z(T, W, U, 2), "ugv_can_release": z(T, W, U, dtype=torch.bool),
             "ugv_release": z(T, W, U, dtype=torch.long), "ugv_target": z(T, W, U,
@@ -167,7 +212,7 @@ class Trainer:
         obs = env.reset(episode=self.iteration)
         for t in range(T):
             can_release = env.info["ugv_can_release"]
-            for k in ("ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec"):
+            for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec"):
                 b[k][t].copy_(obs[k])
             b["ugv_can_release"][t].copy_(can_release)
             with self._autocast():
@@ -175,11 +220,12 @@ class Trainer:
                 move, lp_uav, v_uav = self.uav.act(obs["uav_crop"].flatten(0, 1),
                                                    obs["uav_vec"].flatten(0, 1))
             b["ugv_release"][t], b["ugv_target"][t] = a_ugv["release"], a_ugv["target"]
-            b["ugv_logp"][t], b["ugv_value"][t] = lp_ugv.float(), v_ugv.float()
+            b["ugv_logp"][t] = lp_ugv.float()
+            b["ugv_value"][t] = self.ugv_norm.denormalise(v_ugv.float())
             move = move.float().view(W, N, 2)
             b["uav_move"][t] = move
-            b["uav_logp"][t], b["uav_value"][t] = lp_uav.float().view(W, N), v_uav.float().view(
-                W, N)
+            b["uav_logp"][t] = lp_uav.float().view(W, N)
+            b["uav_value"][t] = self.uav_norm.denormalise(v_uav.float().view(W, N))
             obs, rew, term, _, info = env.step({"ugv_release": a_ugv["release"],
                                                 "ugv_target": a_ugv["target"],
                                                 "uav_move": move})
@@ -187,16 +233,34 @@ class Trainer:
             b["uav_reward"][t].copy_(rew["uav"])
             b["ugv_acted"][t].copy_(info["ugv_acted"])
             b["uav_acted"][t].copy_(info["uav_acted"])
-        # The last step ended every world's episode: its metrics are in info["episode"].
+        # The last step ended every world's episode: its metrics are in info["episode"] and
+        # the observation each world ended in (before the automatic reset) in final_obs.
+        if self.cfg.bootstrap_end:
+            final = info["final_obs"]
+            with self._autocast():
+                _, _, v_ugv = self.ugv.act(final, torch.zeros_like(can_release))
+                _, _, v_uav = self.uav.act(final["uav_crop"].flatten(0, 1),
+                                           final["uav_vec"].flatten(0, 1))
+            b["ugv_last_value"].copy_(self.ugv_norm.denormalise(v_ugv.float()))
+            b["uav_last_value"].copy_(self.uav_norm.denormalise(v_uav.float().view(W, N)))
+        else:
+            b["ugv_last_value"].zero_()
+            b["uav_last_value"].zero_()
         return {k: v.clone() for k, v in info["episode"].items()}
 
     # ------------------------------------------------------------------- update
-    def _minibatches(self, n: int, gen: torch.Generator):
-        """Exactly ``cfg.minibatches`` index sets (some may be empty when n is small), so
-        every rank takes the same number of optimiser steps."""
+    def _minibatch_count(self, samples: int) -> int:
+        """ceil(all ranks' samples / minibatch_size), within [1, max_minibatches]: the same
+        on every rank, so every rank takes the same number of optimiser steps."""
+        total = ddp.sum_over_ranks(samples, self.device)
+        return max(1, min(self.cfg.max_minibatches, math.ceil(total / self.cfg.minibatch_size)))
+
+    def _minibatches(self, n: int, count: int, gen: torch.Generator):
+        """``count`` disjoint random index sets over ``n`` rows (some may be empty when n
+        is small)."""
         perm = torch.randperm(n, generator=gen, device="cpu").to(self.device)
-        size = max(1, math.ceil(n / self.cfg.minibatches))
-        for i in range(self.cfg.minibatches):
+        size = max(1, math.ceil(n / count))
+        for i in range(count):
             yield perm[i * size:(i + 1) * size]
 
     def _step(self, opt, params, loss) -> torch.Tensor:
@@ -208,85 +272,125 @@ class Trainer:
         opt.step()
         return norm
 
-    def _skip_empty(self, idx: torch.Tensor, opt, model: nn.Module) -> bool:
-        """An empty minibatch is skipped; under several ranks this one still joins the
-        gradient all-reduce (with zero gradients) so that every rank steps alike."""
-        if idx.numel():
-            return False
-        if self.world_size > 1:
-            self._step(opt, model.parameters(), sum((p * 0).sum() for p in model.parameters()))
-        return True
+    def _fit(self, prefix: str, model: nn.Module, opt, data: dict, rows: int, samples: int,
+             loss_of, gen: torch.Generator, logs: dict) -> None:
+        """Up to ``cfg.epochs`` passes of minibatch steps over ``data`` (a dict of tensors
+        with ``rows`` rows); stops early once a minibatch's KL (before its step, averaged
+        over ranks) exceeds 1.5 x ``cfg.target_kl``. ``loss_of(minibatch)`` -> ppo_loss."""
+        cfg = self.cfg
+        if ddp.sum_over_ranks(rows, self.device) == 0:
+            return
+        count = self._minibatch_count(samples)
+        steps, stopped = 0, False
+        for _ in range(cfg.epochs):
+            for idx in self._minibatches(rows, count, gen):
+                d = loss_of({k: v[idx] for k, v in data.items()}) if idx.numel() else None
+                if cfg.target_kl > 0:
+                    kl = d["kl"] if d is not None else torch.zeros((), device=self.device)
+                    if ddp.mean_scalar(kl) > 1.5 * cfg.target_kl:
+                        stopped = True
+                        break
+                if d is None:
+                    # An empty minibatch still joins the gradient all-reduce (with zero
+                    # gradients) under several ranks, so that every rank steps alike.
+                    if self.world_size > 1:
+                        self._step(opt, model.parameters(),
+                                   sum((p * 0).sum() for p in model.parameters()))
+                    continue
+                gn = self._step(opt, model.parameters(), d["loss"])
+                steps += 1
+                for k, v in d.items():
+                    if k != "loss":
+                        logs.setdefault(f"{prefix}_{k}", []).append(v.detach())
+                logs.setdefault(f"{prefix}_grad_norm", []).append(gn.detach())
+            if stopped:
+                break
+        logs[f"{prefix}_steps"] = [torch.tensor(float(steps))]
+        logs[f"{prefix}_minibatches"] = [torch.tensor(float(count))]
+        logs[f"{prefix}_early_stop"] = [torch.tensor(float(stopped))]
 
     def update(self, gen: torch.Generator) -> dict:
         cfg, b = self.cfg, self.buf
-        adv_u, ret_u = masked_gae(b["ugv_reward"], b["ugv_value"], b["ugv_acted"], cfg.gamma,
-                                  cfg.gae_lambda)
-        adv_v, ret_v = masked_gae(b["uav_reward"], b["uav_value"], b["uav_acted"], cfg.gamma,
-                                  cfg.gae_lambda)
+        ugv_acted, uav_acted = b["ugv_acted"], b["uav_acted"]
+        adv_u, ret_u = masked_gae(b["ugv_reward"], b["ugv_value"], ugv_acted,
+                                  b["ugv_last_value"], cfg.gamma, cfg.gae_lambda)
+        ends = flight_ends(uav_acted) if cfg.uav_flight_segments else None
+        adv_v, ret_v = masked_gae(b["uav_reward"], b["uav_value"], uav_acted,
+                                  b["uav_last_value"], cfg.gamma, cfg.gae_lambda, ends)
+        # Value targets in running standard units (statistics updated with this batch);
+        # advantages normalised over the whole batch, as the authors do.
+        self.ugv_norm.update(ret_u[ugv_acted])
+        self.uav_norm.update(ret_v[uav_acted])
+        adv_u = _normalise(adv_u, ugv_acted.float())
+        adv_v = _normalise(adv_v, uav_acted.float())
         # UGV samples are whole (slot, world) pairs, since E-Comm needs every UGV of the
-        # world; the loss is weighted by which UGVs decided. One host sync per iteration.
+        # world; the loss is weighted by which UGVs decided.
         flat = lambda x: x.flatten(0, 1)  # noqa: E731
-        ugv_rows = flat(b["ugv_acted"]).any(dim=1).nonzero().squeeze(1)
-        uav_rows = flat(b["uav_acted"]).flatten(0, 1).nonzero().squeeze(1)
-        ugv = {k: flat(b[k])[ugv_rows] for k in ("ugv_memory", "ugv_stop", "ugv_pos",
-                                                   "ugv_can_release", "ugv_release",
-                                                   "ugv_target", "ugv_logp", "ugv_value",
-                                                   "ugv_acted")}
-        ugv["adv"], ugv["ret"] = flat(adv_u)[ugv_rows], flat(ret_u)[ugv_rows]
+        ugv_rows = flat(ugv_acted).any(dim=1).nonzero().squeeze(1)
+        uav_rows = flat(uav_acted).flatten(0, 1).nonzero().squeeze(1)
+        ugv = {k: flat(b[k])[ugv_rows] for k in ("time_left", "ugv_memory", "ugv_stop",
+                                                   "ugv_pos", "ugv_can_release", "ugv_release",
+                                                   "ugv_target", "ugv_logp", "ugv_acted")}
+        ugv["adv"] = flat(adv_u)[ugv_rows]
+        ugv["ret"] = self.ugv_norm.normalise(flat(ret_u)[ugv_rows])
+        ugv["old_value"] = self.ugv_norm.normalise(flat(b["ugv_value"])[ugv_rows])
         fl2 = lambda x: x.flatten(0, 2)  # noqa: E731
-        uav = {k: fl2(b[k])[uav_rows] for k in ("uav_crop", "uav_vec", "uav_move", "uav_logp",
-                                                  "uav_value")}
-        uav["adv"], uav["ret"] = fl2(adv_v)[uav_rows], fl2(ret_v)[uav_rows]
+        uav = {k: fl2(b[k])[uav_rows] for k in ("uav_crop", "uav_vec", "uav_move", "uav_logp")}
+        uav["adv"] = fl2(adv_v)[uav_rows]
+        uav["ret"] = self.uav_norm.normalise(fl2(ret_v)[uav_rows])
+        uav["old_value"] = self.uav_norm.normalise(fl2(b["uav_value"])[uav_rows])
+
+        def ugv_loss(mb: dict) -> dict:
+            obs = {k: mb[k] for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
+            with self._autocast():
+                logp, ent, value = self.ugv.evaluate(obs, mb["ugv_can_release"],
+                                                     mb["ugv_release"], mb["ugv_target"])
+            return ppo_loss(logp.float(), mb["ugv_logp"], mb["adv"], value.float(),
+                            mb["old_value"], mb["ret"], ent.float(), mb["ugv_acted"].float(), cfg)
+
+        def uav_loss(mb: dict) -> dict:
+            with self._autocast():
+                logp, ent, value = self.uav.evaluate(mb["uav_crop"], mb["uav_vec"], mb["uav_move"])
+            return ppo_loss(logp.float(), mb["uav_logp"], mb["adv"], value.float(),
+                            mb["old_value"], mb["ret"], ent.float(),
+                            torch.ones_like(mb["uav_logp"]), cfg)
+
         logs: dict[str, list[torch.Tensor]] = {}
-
-        def log(prefix: str, d: dict, gn: torch.Tensor) -> None:
-            for k, v in d.items():
-                if k != "loss":
-                    logs.setdefault(f"{prefix}_{k}", []).append(v.detach())
-            logs.setdefault(f"{prefix}_grad_norm", []).append(gn.detach())
-
-        any_ugv = ddp.sum_over_ranks(int(ugv_rows.numel()), self.device) > 0
-        any_uav = ddp.sum_over_ranks(int(uav_rows.numel()), self.device) > 0
-        for _ in range(cfg.epochs):
-            if any_ugv:
-                for idx in self._minibatches(ugv_rows.numel(), gen):
-                    if self._skip_empty(idx, self.opt_ugv, self.ugv):
-                        continue
-                    mb = {k: v[idx] for k, v in ugv.items()}
-                    weight = mb["ugv_acted"].float()
-                    obs = {"ugv_memory": mb["ugv_memory"], "ugv_stop": mb["ugv_stop"],
-                           "ugv_pos": mb["ugv_pos"]}
-                    with self._autocast():
-                        logp, ent, value = self.ugv.evaluate(obs, mb["ugv_can_release"],
-                                                             mb["ugv_release"], mb["ugv_target"])
-                    d = ppo_loss(logp.float(), mb["ugv_logp"], _normalise(mb["adv"], weight),
-                                 value.float(), mb["ugv_value"], mb["ret"], ent.float(), weight,
-                                 cfg)
-                    log("ugv", d, self._step(self.opt_ugv, self.ugv.parameters(), d["loss"]))
-            if any_uav:
-                for idx in self._minibatches(uav_rows.numel(), gen):
-                    if self._skip_empty(idx, self.opt_uav, self.uav):
-                        continue
-                    mb = {k: v[idx] for k, v in uav.items()}
-                    weight = torch.ones_like(mb["uav_logp"])
-                    with self._autocast():
-                        logp, ent, value = self.uav.evaluate(mb["uav_crop"], mb["uav_vec"],
-                                                             mb["uav_move"])
-                    d = ppo_loss(logp.float(), mb["uav_logp"], _normalise(mb["adv"], weight),
-                                 value.float(), mb["uav_value"], mb["ret"], ent.float(), weight,
-                                 cfg)
-                    log("uav", d, self._step(self.opt_uav, self.uav.parameters(), d["loss"]))
-        out = {k: torch.stack(v).mean() for k, v in logs.items()}
-        out["ugv_samples"] = torch.tensor(float(b["ugv_acted"].sum()))
+        n_ugv = int(ugv_acted.sum())
+        self._fit("ugv", self.ugv, self.opt_ugv, ugv, int(ugv_rows.numel()), n_ugv, ugv_loss,
+                  gen, logs)
+        self._fit("uav", self.uav, self.opt_uav, uav, int(uav_rows.numel()),
+                  int(uav_rows.numel()), uav_loss, gen, logs)
+        out = {k: torch.stack(v).float().mean() for k, v in logs.items()}
+        out["ugv_samples"] = torch.tensor(float(n_ugv))
         out["uav_samples"] = torch.tensor(float(uav_rows.numel()))
+        out["ugv_return_std"], out["uav_return_std"] = self.ugv_norm.std, self.uav_norm.std
         return out
 
     # --------------------------------------------------------------------- loop
     def state(self) -> dict:
         return {"ugv": self.ugv.state_dict(), "uav": self.uav.state_dict(),
                 "opt_ugv": self.opt_ugv.state_dict(), "opt_uav": self.opt_uav.state_dict(),
-                "iteration": self.iteration, "config": _jsonable(self.cfg),
-                "history": self.history}
+                "ugv_norm": self.ugv_norm.state_dict(), "uav_norm": self.uav_norm.state_dict(),
+                "best_lambda": self.best_lambda, "iteration": self.iteration,
+                "config": _jsonable(self.cfg), "history": self.history}
+
+    def keep_best(self) -> Path | None:
+        """Write ``best.pt`` beside the checkpoint when the running mean of lambda over the
+        last ``cfg.best_window`` iterations is the best so far (rank 0 writes)."""
+        k = self.cfg.best_window
+        if len(self.history) < k:
+            return None
+        running = sum(r["efficiency"] for r in self.history[-k:]) / k
+        self.history[-1]["efficiency_running"] = running
+        if running <= self.best_lambda:
+            return None
+        self.best_lambda = running
+        if self.rank != 0:
+            return None
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        state = self.state()
+        return atomic_write(self.run_dir / BEST_CHECKPOINT, lambda tmp: torch.save(state, tmp))
 
     def save(self) -> Path | None:
         """Write the checkpoint (rank 0 only)."""
@@ -336,6 +440,7 @@ class Trainer:
                     row["world_size"] = self.world_size
                     row["param_spread"] = ddp.parameter_spread([self.ugv, self.uav], self.device)
                 self.history.append(row)
+                self.keep_best()
                 if lead:
                     self._log(writer, row, agents)
                 self.iteration = it + 1

@@ -1,11 +1,26 @@
-"""The UAV actor-critic (eq. 17): a CNN over the local crop plus the vector, a 2-D
-Gaussian move and a value."""
+"""The UAV actor-critic (eq. 17): a CNN over the local crop plus the vector, a bounded 2-D
+move distribution and a value.
+
+Two move distributions (``dist``), both with every move of length 0 to delta_max reachable
+(a hover included):
+
+- ``beta`` (ours, the default): per axis ``(move + 1) / 2 ~ Beta(a, b)`` with
+  ``a, b = 1 + softplus(head)``, so moves stay in [-1, 1] and the density can concentrate
+  anywhere in it, on 0 as well as at the edge.
+- ``normal`` (the authors'): per axis ``N(tanh(mu), exp(tanh(s)))`` with ``s`` a learned
+  vector, so the std stays within [1/e, e]; the env clips the move's norm to 1.
+"""
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
-from torch.distributions import Normal
+from torch.distributions import Beta, Normal
+
+UAV_DISTS = ("beta", "normal")
+_EDGE = 1e-5  # Beta samples are kept this far inside (0, 1), so log-probs stay finite
 
 
 class UAVPolicy(nn.Module):
@@ -14,15 +29,19 @@ class UAVPolicy(nn.Module):
     Args:
         crop_cells: S, cells a side of the crop. vec_dim: size of the vector.
         data_norm: GB per unit of the data channel. hidden: feature size.
+        dist: the move distribution, one of :data:`UAV_DISTS` (module docstring).
 
     Shapes (M UAV samples):
-        crop (M, 3, S, S), vec (M, vec_dim) -> move (M, 2), logp (M,), value (M,).
+        crop (M, 3, S, S), vec (M, vec_dim) -> move (M, 2) in [-1, 1] per axis for
+        ``beta``, logp (M,), value (M,) (in the trainer's normalised return units).
     """
 
     def __init__(self, crop_cells: int = 16, vec_dim: int = 6, data_norm: float = 1.5,
-                 hidden: int = 128):
+                 hidden: int = 128, dist: str = "beta"):
         super().__init__()
-        self.data_norm = data_norm
+        if dist not in UAV_DISTS:
+            raise ValueError(f"UAVPolicy: unknown dist {dist!r}; choose from {UAV_DISTS}")
+        self.data_norm, self.dist_kind = data_norm, dist
         self.cnn = nn.Sequential(
             nn.Conv2d(3, 16, 3, padding=1), nn.ReLU(),
             nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
@@ -30,26 +49,52 @@ class UAVPolicy(nn.Module):
         with torch.no_grad():
             n = self.cnn(torch.zeros(1, 3, crop_cells, crop_cells)).shape[1]
         self.body = nn.Sequential(nn.Linear(n + vec_dim, hidden), nn.ReLU())  # phi_v
-        self.mean = nn.Linear(hidden, 2)
-        self.log_std = nn.Parameter(torch.full((2,), -0.5))
+        # beta: 4 outputs (a and b per axis); normal: 2 (the mean per axis).
+        self.head = nn.Linear(hidden, 4 if dist == "beta" else 2)
+        # normal: exp(tanh(-0.55)) = 0.61, a start as broad as the beta head's (std 0.48).
+        self.std_param = nn.Parameter(torch.full((2,), -0.55)) if dist == "normal" else None
         self.value = nn.Linear(hidden, 1)
-        nn.init.zeros_(self.mean.bias)
-        nn.init.orthogonal_(self.mean.weight, gain=0.01)
+        nn.init.zeros_(self.head.bias)
+        nn.init.orthogonal_(self.head.weight, gain=0.01)
 
     def features(self, crop: torch.Tensor, vec: torch.Tensor) -> torch.Tensor:
         c = crop.float()
         c = torch.cat([c[:, :1], c[:, 1:2] / self.data_norm, c[:, 2:]], dim=1)
         return self.body(torch.cat([self.cnn(c), vec.float()], dim=-1))
 
-    def dist(self, crop: torch.Tensor, vec: torch.Tensor) -> tuple[Normal, torch.Tensor]:
+    def dist(self, crop: torch.Tensor, vec: torch.Tensor):
+        """The move distribution (over x in (0, 1)^2 for beta, over the move for normal)
+        and the value."""
         h = self.features(crop, vec)
-        return Normal(self.mean(h), self.log_std.exp()), self.value(h).squeeze(-1)
+        out = self.head(h).float()
+        if self.dist_kind == "beta":
+            ab = 1.0 + nn.functional.softplus(out)
+            d = Beta(ab[:, :2], ab[:, 2:])
+        else:
+            d = Normal(torch.tanh(out), torch.tanh(self.std_param).exp().expand_as(out))
+        return d, self.value(h).squeeze(-1)
+
+    def _logp(self, d, move: torch.Tensor) -> torch.Tensor:
+        if self.dist_kind == "beta":
+            x = ((move.float() + 1) / 2).clamp(_EDGE, 1 - _EDGE)
+            return (d.log_prob(x) - math.log(2.0)).sum(-1)  # density of move = 2x - 1
+        return d.log_prob(move.float()).sum(-1)
+
+    def _entropy(self, d) -> torch.Tensor:
+        ent = d.entropy()
+        return (ent + math.log(2.0) if self.dist_kind == "beta" else ent).sum(-1)
 
     def act(self, crop: torch.Tensor, vec: torch.Tensor, deterministic: bool = False):
+        """Moves, their log-probs and the values, each per sample."""
         d, value = self.dist(crop, vec)
-        move = d.mean if deterministic else d.sample()
-        return move, d.log_prob(move).sum(-1), value
+        if self.dist_kind == "beta":
+            x = d.mean if deterministic else d.sample()
+            move = 2 * x.clamp(_EDGE, 1 - _EDGE) - 1
+        else:
+            move = d.mean if deterministic else d.sample()
+        return move, self._logp(d, move), value
 
     def evaluate(self, crop: torch.Tensor, vec: torch.Tensor, move: torch.Tensor):
+        """Log-prob, entropy and value of given moves, each (M,)."""
         d, value = self.dist(crop, vec)
-        return d.log_prob(move).sum(-1), d.entropy().sum(-1), value
+        return self._logp(d, move), self._entropy(d), value

@@ -58,8 +58,11 @@ class UGVPolicy(nn.Module):
             distance in eq. 20 (ours: 100, one stop spacing).
 
     Shapes (W worlds, U UGVs, B stops):
-        obs: ``ugv_memory`` (W, U, B), ``ugv_stop`` (W, U), ``ugv_pos`` (W, U, 2);
-        can_release: (W, U) bool. Actions: release (W, U) long, target (W, U) long.
+        obs: ``ugv_memory`` (W, U, B), ``ugv_stop`` (W, U), ``ugv_pos`` (W, U, 2),
+        ``time_left`` (W,) (fraction of the episode left: the task has a fixed number of
+        slots, so what a release is worth depends on it); can_release: (W, U) bool.
+        Actions: release (W, U) long, target (W, U) long. Values are in the trainer's
+        normalised return units.
     """
 
     def __init__(self, graph: UGVGraph, method: str = "garl", hidden: int = 64,
@@ -77,7 +80,7 @@ class UGVPolicy(nn.Module):
         self.scale, self.data_norm = graph.scale, graph.data_norm
         enc = MCGCN if self.use_mc else GCN
         self.encoder = enc(3, hidden, mc_layers)
-        self.readout = nn.Linear(2 * hidden, hidden)  # phi_H (eq. 23)
+        self.readout = nn.Linear(2 * hidden + 1, hidden)  # phi_H (eq. 23), plus time left
         self.ecomm = EComm(hidden, e_layers) if self.use_e else None
         self.release_head = _mlp(hidden, hidden, 1)
         self.target_head = _mlp(2 * hidden + 1, hidden, 1)
@@ -96,7 +99,8 @@ class UGVPolicy(nn.Module):
         H = self.encoder(x, self.laplacian, structure, stops_m, own)  # (W*U, B, D)
         D = H.shape[-1]
         at_own = H.gather(1, stops.reshape(-1, 1, 1).expand(-1, 1, D)).squeeze(1)
-        h = torch.relu(self.readout(torch.cat([at_own, H.mean(dim=1)], -1))).view(W, U, D)
+        left = obs["time_left"].float().view(W, 1, 1).expand(W, U, 1).reshape(W * U, 1)
+        h = torch.relu(self.readout(torch.cat([at_own, H.mean(dim=1), left], -1))).view(W, U, D)
         if self.ecomm is not None:
             h, z, _ = self.ecomm(h, obs["ugv_pos"].float() / self.scale, self.stop_pos)
         else:

@@ -1,0 +1,186 @@
+"""The evaluation protocol (SPEC §5): held-out env seeds, the stochastic policy, >= 50
+episodes, 95 % intervals; random, greedy and the UGV/UAV swaps on the same episodes.
+
+Every policy is run on a fresh reset of one env (same seed, same world indices, episode
+numbers from 0), so all of them meet the same d0 draws. Training runs use the env seed
+of their run (small integers); :data:`EVAL_SEED` is far from those.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import fields
+
+import numpy as np
+import torch
+
+from garl_warp.env import make_env
+from garl_warp.env.base import METRIC_KEYS, RETURN_KEYS, BatchedEnvBase
+from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
+from garl_warp.rollout import rollout
+
+from .checkpoint import load_checkpoint
+from .config import TrainConfig
+
+EVAL_SEED = 1_000_000
+"""Env seed of the held-out evaluation episodes."""
+
+Policy = Callable[[dict, dict | None], dict]
+
+
+def interval(x) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % t-interval (0 for fewer than two values)."""
+    from scipy.stats import t as student_t
+
+    x = np.asarray(x, dtype=np.float64)
+    if x.size == 0:
+        return math.nan, math.nan
+    if x.size < 2:
+        return float(x.mean()), 0.0
+    half = student_t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
+    return float(x.mean()), float(half)
+
+
+def summarise(metrics: dict[str, np.ndarray]) -> dict:
+    """{key: {"mean", "ci95", "n"}} over the episodes of one policy."""
+    out = {}
+    for k in METRIC_KEYS + RETURN_KEYS:
+        v = metrics.get(k)
+        if v is None:
+            continue
+        m, h = interval(v)
+        out[k] = {"mean": m, "ci95": h, "n": int(len(v))}
+    return out
+
+
+def normalised_score(lam: float, lam_random: float, lam_greedy: float) -> float:
+    """(lambda - lambda_random) / (lambda_greedy - lambda_random): 0 = random, 1 = greedy."""
+    return (lam - lam_random) / (lam_greedy - lam_random)
+
+
+def train_config_of(state: dict) -> TrainConfig:
+    """The TrainConfig a checkpoint was trained with (world fields left at the defaults:
+    they travel separately as ``state["config"]["env"]``)."""
+    c = state["config"]
+    known = {f.name for f in fields(TrainConfig)}
+    return TrainConfig(**{k: v for k, v in c.items() if k in known and k != "env"})
+
+
+def learned_policy(ugv, uav, env: BatchedEnvBase, deterministic: bool = False) -> Policy:
+    """The trained UGV and UAV policies as one ``policy(obs, info)``."""
+    W, N = env.num_worlds, env.num_uavs
+
+    @torch.no_grad()
+    def policy(obs: dict, info: dict | None) -> dict:
+        can = (info or env.info)["ugv_can_release"]
+        a, _, _ = ugv.act(obs, can, deterministic)
+        move, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1),
+                             deterministic)
+        return {"ugv_release": a["release"], "ugv_target": a["target"],
+                "uav_move": move.float().view(W, N, 2)}
+
+    return policy
+
+
+def mixed_policy(ugv_from: Policy, uav_from: Policy) -> Policy:
+    """UGV actions of one policy, UAV moves of another (both are called every slot, so
+    stateful ones such as the greedy heuristic keep their state)."""
+
+    def policy(obs: dict, info: dict | None) -> dict:
+        a, b = ugv_from(obs, info), uav_from(obs, info)
+        return {"ugv_release": a["ugv_release"], "ugv_target": a["ugv_target"],
+                "uav_move": b["uav_move"]}
+
+    return policy
+
+
+def run_policy(env: BatchedEnvBase, make: Callable[[BatchedEnvBase], Policy], episodes_per_world: int,
+               sample_seed: int) -> dict[str, np.ndarray]:
+    """Per-episode metrics of ``make(env)`` from a fresh reset to episode 0."""
+    torch.manual_seed(sample_seed)
+    env.reset(episode=0)
+    return rollout(env, make(env), episodes=episodes_per_world)["metrics"]
+
+
+def eval_env(map_name: str, env_cfg: dict, episodes: int, worlds: int | None, device: str,
+             seed: int) -> tuple[BatchedEnvBase, int]:
+    """The env of the held-out episodes and the episodes each of its worlds runs."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    w = min(episodes, worlds or 64)
+    env = make_env(map_name, num_worlds=w, device=device, seed=seed, validate=False, **env_cfg)
+    return env, math.ceil(episodes / w)
+
+
+def compare(env: BatchedEnvBase, per_world: int, learned: dict[str, Callable],
+            sample_seed: int = 0, baselines: bool = True, swaps: bool = True) -> dict:
+    """Run every policy of ``learned`` ({name: make(env) -> policy}) and, with
+    ``baselines``, random and greedy, on the same episodes; with ``swaps``, each learned
+    policy's UGVs with greedy UAVs and greedy UGVs with its UAVs. Returns
+    {name: summary} plus ``normalised_score`` {name: value} when baselines run."""
+    makers: dict[str, Callable] = dict(learned)
+    if baselines:
+        makers["random"] = lambda e: RandomPolicy(e, seed=sample_seed)
+        makers["greedy"] = GreedyPolicy
+    if swaps:
+        for name, make in learned.items():
+            makers[f"{name}_ugv+greedy_uav"] = (
+                lambda e, m=make: mixed_policy(m(e), GreedyPolicy(e)))
+            makers[f"greedy_ugv+{name}_uav"] = (
+                lambda e, m=make: mixed_policy(GreedyPolicy(e), m(e)))
+    out: dict = {"policies": {}}
+    for name, make in makers.items():
+        out["policies"][name] = summarise(run_policy(env, make, per_world, sample_seed))
+    if baselines:
+        pol = out["policies"]
+        lr, lg = pol["random"]["efficiency"]["mean"], pol["greedy"]["efficiency"]["mean"]
+        out["normalised_score"] = {n: normalised_score(p["efficiency"]["mean"], lr, lg)
+                                   for n, p in pol.items()}
+    out["episodes"] = per_world * env.num_worlds
+    return out
+
+
+def load_learned(checkpoint: str, env: BatchedEnvBase):
+    """(ugv, uav, TrainConfig) of a checkpoint, on ``env``'s device, in eval mode."""
+    from .ippo import make_policies
+
+    state = load_checkpoint(checkpoint, str(env.device))
+    tc = train_config_of(state)
+    ugv, uav = make_policies(env, tc)
+    ugv.load_state_dict(state["ugv"])
+    uav.load_state_dict(state["uav"])
+    return ugv.eval(), uav.eval(), tc
+
+
+def evaluate_checkpoint(checkpoint: str, episodes: int = 50, worlds: int | None = None,
+                        device: str = "cpu", seed: int = EVAL_SEED, deterministic: bool = False,
+                        baselines: bool = True, swaps: bool = True) -> dict:
+    """The protocol for one checkpoint (module docstring). Returns :func:`compare`'s dict
+    with ``map``, ``method``, ``seed`` and ``deterministic`` added."""
+    state = load_checkpoint(checkpoint, device)
+    c = state["config"]
+    env, per_world = eval_env(c["map"], c["env"], episodes, worlds, device, seed)
+    ugv, uav, tc = load_learned(checkpoint, env)
+    out = compare(env, per_world, {tc.method: lambda e: learned_policy(ugv, uav, e, deterministic)},
+                  baselines=baselines, swaps=swaps)
+    out.update({"map": env.map.name, "method": tc.method, "seed": seed,
+                "deterministic": deterministic, "checkpoint": str(checkpoint)})
+    return out
+
+
+def format_table(result: dict) -> str:
+    """One line per policy: λ ψ ξ ζ β as mean ± 95 % half-width, and the normalised score."""
+    names = (("efficiency", "λ"), ("collection_ratio", "ψ"), ("fairness", "ξ"),
+             ("cooperation", "ζ"), ("energy_ratio", "β"))
+    width = max(len(n) for n in result["policies"]) + 2
+    head = f"{'policy':<{width}}" + "".join(f"{s:>17}" for _, s in names) + "     score"
+    lines = [head]
+    for name, summ in result["policies"].items():
+        row = f"{name:<{width}}"
+        for k, _ in names:
+            row += f"{summ[k]['mean']:>9.4f} ± {summ[k]['ci95']:.4f}"
+        score = result.get("normalised_score", {}).get(name)
+        row += f"  {score:8.3f}" if score is not None else ""
+        lines.append(row)
+    return "\n".join(lines)
