@@ -67,6 +67,14 @@ def _bench(a: argparse.Namespace) -> None:
         run_env_bench(a.map, worlds=worlds, devices=devices, quick=a.quick, out=a.out,
                       budget_s=1.0 if a.quick else 5.0)
         print(f"wrote {a.out}")
+    elif a.what == "learn":
+        from .bench.learn_bench import parse_overrides, run_learn_bench
+
+        seeds = tuple(range(a.seeds)) if a.seeds.isdigit() else tuple(
+            int(x) for x in a.seeds.split(",") if x)
+        run_learn_bench(tuple(a.methods.split(",")), seeds, int(float(a.world_steps)),
+                        a.learn_worlds, a.map, a.device, a.eval_episodes,
+                        parse_overrides(a.set), a.out, a.plot)
     elif a.what == "train":
         from .bench.train_bench import run_train_bench
 
@@ -109,9 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--render", help="write world 0's trajectories to this image")
 
     bp = sub.add_parser("bench", help="throughput benchmarks (tables + JSON)")
-    bp.add_argument("what", nargs="?", choices=("all", "env", "train"), default="all",
+    bp.add_argument("what", nargs="?", choices=("all", "env", "train", "learn"), default="all",
                     help="all: every part in one run (default); env: env throughput only; "
-                         "train: training iterations only")
+                         "train: training iterations only; learn: methods x seeds trained "
+                         "to a world-step budget and evaluated on held-out episodes")
     bp.add_argument("--quick", action="store_true", help="a < 1 minute run on the CPU")
     bp.add_argument("--map", default="kaist-like")
     bp.add_argument("--worlds", help="comma-separated world counts")
@@ -121,6 +130,17 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with 'all': comma-separated subset of backends,scaling,policy,table4,train")
     bp.add_argument("--train-worlds", type=int, default=2048)
     bp.add_argument("--train-iterations", type=int, default=10)
+    lg = bp.add_argument_group("learn")
+    lg.add_argument("--methods", default="garl,garl-no-mc,garl-no-e,garl-no-mc-e")
+    lg.add_argument("--seeds", default="5", help="a count N (seeds 0..N-1) or a comma list")
+    lg.add_argument("--world-steps", default="2e5", help="world-steps per run (worlds x slots "
+                    "x iterations)")
+    lg.add_argument("--learn-worlds", type=int, default=16, help="worlds per training run")
+    lg.add_argument("--eval-episodes", type=int, default=50)
+    lg.add_argument("--device", default="auto", help="training and evaluation device")
+    lg.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                    help="a TrainConfig field for every run (repeatable), e.g. hidden=32")
+    lg.add_argument("--plot", help="write the learning curves to this image")
 
     tp = sub.add_parser("train", help="train GARL or an ablation with IPPO", add_help=False)
     tp.add_argument("rest", nargs=argparse.REMAINDER)

@@ -109,7 +109,8 @@ def test_masked_gae_credits_delayed_reward_to_the_decision():
     r = torch.tensor([0.0, 0.0, 5.0, 0.0, 1.0])[:, None]
     v = torch.zeros(5, 1)
     acted = torch.tensor([True, False, False, True, False])[:, None]
-    adv, ret = masked_gae(r, v, acted, gamma=1.0, lam=1.0)
+    end = torch.zeros(1)
+    adv, ret = masked_gae(r, v, acted, end, gamma=1.0, lam=1.0)
     assert adv[:, 0].tolist() == [6.0, 0.0, 0.0, 1.0, 0.0]
-    adv, _ = masked_gae(r, v, acted, gamma=0.5, lam=1.0)
+    adv, _ = masked_gae(r, v, acted, end, gamma=0.5, lam=1.0)
     assert adv[0, 0].item() == pytest.approx(5.0 + 0.5 * 1.0)

@@ -5,7 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-SMALL = ["--num-worlds", "2", "--hidden", "8", "--epochs", "1", "--minibatches", "2",
+SMALL = ["--num-worlds", "2", "--hidden", "8", "--epochs", "1", "--minibatch-size", "100",
          "--env.episode-slots", "8", "--checkpoint-every", "1", "--seed", "3"]
 
 
@@ -38,11 +38,15 @@ def test_train_resume_and_eval(tmp_path):
     for key in ("efficiency", "collection_ratio", "return_uav", "loss_uav_policy"):
         assert h_part[2][key] == h_full[2][key], key  # same seed -> same next iteration
 
-    r = subprocess.run([sys.executable, "-m", "garl_warp", "eval", str(run_full), "--worlds",
-                        "2", "--render", str(tmp_path / "t.png")],
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "eval", str(run_full), "--episodes",
+                        "2", "--json", str(tmp_path / "e.json"), "--render", str(tmp_path / "t.png")],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "λ efficiency" in r.stdout and (tmp_path / "t.png").stat().st_size > 10_000
+    assert "greedy_ugv+garl_uav" in r.stdout and (tmp_path / "t.png").stat().st_size > 10_000
+    res = json.loads((tmp_path / "e.json").read_text())
+    assert res["episodes"] == 2 and res["normalised_score"]["greedy"] == 1.0
+    assert set(res["policies"]) == {"garl", "random", "greedy", "garl_ugv+greedy_uav",
+                                    "greedy_ugv+garl_uav"}
 
 
 def test_train_bad_input_is_one_line(tmp_path):
@@ -70,7 +74,7 @@ def test_one_update_changes_both_policies(tmp_path):
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
 
-    tr = Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, minibatches=2, iterations=1,
+    tr = Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, minibatch_size=100, iterations=1,
                              run_dir=str(tmp_path), env=EnvConfig(episode_slots=8)))
     before = [p.detach().clone() for p in list(tr.ugv.parameters()) + list(tr.uav.parameters())]
     tr.rollout()

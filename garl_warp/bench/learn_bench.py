@@ -1,0 +1,255 @@
+"""The learning benchmark: methods x seeds at a fixed world-step budget, paired by seed.
+
+Every (method, seed) run trains from scratch for ``ceil(world_steps / (worlds * T))``
+iterations, then its last checkpoint and its ``best.pt`` (best running mean of the
+training lambda) are evaluated on the held-out episodes of ``training.evaluation``
+(stochastic policy), where random and greedy are run once on the same episodes. Per run:
+final and best lambda with psi xi zeta beta, the area under the training curve, the
+world-steps at which the running training lambda first passes the random and the greedy
+lambda, the normalised score (lambda - lambda_random) / (lambda_greedy - lambda_random),
+the UGV/UAV swap test (learned UGVs with greedy UAVs and the reverse), wall time. Per
+method: means with 95 % intervals over seeds; per pair of methods: the seed-paired
+difference of the final lambda. JSON plus a plot of the curves.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..io import write_json
+from .env_bench import device_name, machine_info
+
+METRICS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio")
+
+
+def parse_overrides(items: list[str] | None) -> dict:
+    """``["key=value", ...]`` -> TrainConfig overrides, typed by the field's default."""
+    from garl_warp.training.config import TrainConfig
+
+    known = {f.name: f for f in fields(TrainConfig)}
+    out = {}
+    for item in items or ():
+        key, sep, raw = item.partition("=")
+        if not sep or key not in known or key == "env":
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of "
+                             f"{sorted(k for k in known if k != 'env')}")
+        default = known[key].default
+        if isinstance(default, bool):
+            if raw not in ("true", "false"):
+                raise ValueError(f"--set {item!r}: {key} takes true or false")
+            out[key] = raw == "true"
+        elif isinstance(default, int | float) and not isinstance(default, bool):
+            try:
+                out[key] = type(default)(float(raw)) if isinstance(default, int) else float(raw)
+            except ValueError:
+                raise ValueError(f"--set {item!r}: {key} takes a number") from None
+        else:
+            out[key] = raw
+    return out
+
+
+def _first_pass(steps: list[int], running: list[float], level: float) -> int | None:
+    for s, r in zip(steps, running, strict=True):
+        if r > level:
+            return s
+    return None
+
+
+def _interval_dict(values: list[float]) -> dict:
+    from garl_warp.training.evaluation import interval
+
+    vals = [v for v in values if v is not None and math.isfinite(v)]
+    m, h = interval(vals)
+    return {"mean": m, "ci95": h, "n": len(vals)}
+
+
+def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: int,
+            device: str, overrides: dict, run_dir: str, env, per_world: int,
+            lam_random: float, lam_greedy: float) -> dict:
+    """Train one (method, seed) and evaluate it; see the module docstring."""
+    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.evaluation import compare, learned_policy, load_learned
+    from garl_warp.training.ippo import BEST_CHECKPOINT, Trainer, _jsonable
+
+    cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
+                      iterations=iterations, device=device, seed=seed, run_dir=run_dir,
+                      checkpoint_every=iterations, max_minutes=None, **overrides)
+    t0 = time.perf_counter()
+    tr = Trainer(cfg)
+    hist = tr.train(progress=False)
+    wall = time.perf_counter() - t0
+    T = tr.env.cfg.episode_slots
+    steps = [r["iteration"] * num_worlds * T for r in hist]
+    lam = [r["efficiency"] for r in hist]
+    k = tr.cfg.best_window
+    running = [float(np.mean(lam[max(0, i - k + 1):i + 1])) for i in range(len(lam))]
+    rec = {"method": method, "seed": seed, "iterations": len(hist), "world_steps": steps[-1],
+           "wall_s": wall, "device": device_name(tr.device), "config": _jsonable(tr.cfg),
+           "curve": {"world_steps": steps, "efficiency": lam, "running": running,
+                     **{m: [r[m] for r in hist] for m in METRICS if m != "efficiency"}},
+           "auc": float(np.mean(lam)),
+           "world_steps_to_random": _first_pass(steps, running, lam_random),
+           "world_steps_to_greedy": _first_pass(steps, running, lam_greedy)}
+    ckpts = {"final": tr.run_dir / "checkpoint.pt", "best": tr.run_dir / BEST_CHECKPOINT}
+    del tr
+    for which, path in ckpts.items():
+        if not path.is_file():  # fewer iterations than the best window
+            path = ckpts["final"]
+        ugv, uav, _ = load_learned(str(path), env)
+        res = compare(env, per_world, {"learned": lambda e, a=ugv, b=uav: learned_policy(a, b, e)},
+                      baselines=False, swaps=which == "final")
+        pol = res["policies"]
+        rec[which] = {m: pol["learned"][m]["mean"] for m in METRICS}
+        rec[which]["normalised_score"] = ((pol["learned"]["efficiency"]["mean"] - lam_random)
+                                          / (lam_greedy - lam_random))
+        if which == "final":
+            rec["swap"] = {n: pol[n]["efficiency"]["mean"] for n in pol if n != "learned"}
+    return rec
+
+
+def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e",
+                                                "garl-no-mc-e"),
+                    seeds: tuple[int, ...] = (0, 1, 2, 3, 4), world_steps: int = 200_000,
+                    num_worlds: int = 16, map_name: str = "kaist-like", device: str = "auto",
+                    eval_episodes: int = 50, overrides: dict | None = None,
+                    out: str | None = None, plot: str | None = None,
+                    run_dir: str | None = None) -> dict:
+    """Run the benchmark (module docstring); returns the JSON-ready dict."""
+    from garl_warp.training.evaluation import EVAL_SEED, compare, eval_env
+
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    overrides = dict(overrides or {})
+    if world_steps < 1 or num_worlds < 1 or not seeds or not methods:
+        raise ValueError("bench learn needs world_steps >= 1, worlds >= 1, and at least one "
+                         "seed and method")
+    from garl_warp.env import make_env
+
+    T = make_env(map_name, num_worlds=1, device="cpu", validate=False).cfg.episode_slots
+    iterations = max(1, math.ceil(world_steps / (num_worlds * T)))
+    env, per_world = eval_env(map_name, {}, eval_episodes, None, device, EVAL_SEED)
+    base = compare(env, per_world, {}, baselines=True, swaps=False)["policies"]
+    lam_random, lam_greedy = base["random"]["efficiency"]["mean"], base["greedy"]["efficiency"]["mean"]
+    print(f"held-out episodes: {per_world * env.num_worlds}; random λ {lam_random:.4f}, "
+          f"greedy λ {lam_greedy:.4f}; {iterations} iterations x {num_worlds} worlds x {T} "
+          f"slots per run", flush=True)
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for method in methods:
+            for seed in seeds:
+                rec = run_one(method, seed, map_name, num_worlds, iterations, device, overrides,
+                              run_dir or tmp, env, per_world, lam_random, lam_greedy)
+                runs.append(rec)
+                f, b = rec["final"], rec["best"]
+                print(f"{method:<13} seed {seed}: λ final {f['efficiency']:.4f} "
+                      f"(score {f['normalised_score']:.3f}) best {b['efficiency']:.4f} "
+                      f"(score {b['normalised_score']:.3f}); swap {rec['swap']}; "
+                      f"{rec['wall_s']:.0f} s", flush=True)
+    summary = {}
+    for method in methods:
+        rs = [r for r in runs if r["method"] == method]
+        s = {f"{which}_{m}": _interval_dict([r[which][m] for r in rs])
+             for which in ("final", "best") for m in (*METRICS, "normalised_score")}
+        s["auc"] = _interval_dict([r["auc"] for r in rs])
+        s["wall_s"] = _interval_dict([r["wall_s"] for r in rs])
+        for name in rs[0]["swap"]:
+            s[f"swap_{name}"] = _interval_dict([r["swap"][name] for r in rs])
+        for key in ("world_steps_to_random", "world_steps_to_greedy"):
+            hit = [r[key] for r in rs if r[key] is not None]
+            s[key] = {"median": float(np.median(hit)) if hit else None, "reached": len(hit),
+                      "of": len(rs)}
+        summary[method] = s
+    paired = {}
+    for i, a in enumerate(methods):
+        for b in methods[i + 1:]:
+            diff = [ra["final"]["efficiency"] - rb["final"]["efficiency"]
+                    for ra in runs if ra["method"] == a
+                    for rb in runs if rb["method"] == b and rb["seed"] == ra["seed"]]
+            paired[f"{a} - {b}"] = _interval_dict(diff)
+    result = {"machine": machine_info(), "device": device, "map": map_name,
+              "worlds": num_worlds, "world_steps": iterations * num_worlds * T,
+              "iterations": iterations, "seeds": list(seeds), "methods": list(methods),
+              "overrides": overrides, "eval": {"seed": EVAL_SEED,
+                                               "episodes": per_world * env.num_worlds,
+                                               "random": base["random"], "greedy": base["greedy"]},
+              "summary": summary, "paired_final_lambda": paired, "runs": runs}
+    print(format_summary(result))
+    if out:
+        print(f"wrote {write_json(out, result)}")
+    if plot:
+        print(f"wrote {plot_curves(result, plot)}")
+    return result
+
+
+def format_summary(result: dict) -> str:
+    """A markdown table: one row per method, mean ± 95 % interval over seeds."""
+    cols = (("final_efficiency", "λ final"), ("best_efficiency", "λ best"),
+            ("final_normalised_score", "score final"), ("best_normalised_score", "score best"),
+            ("final_collection_ratio", "ψ"), ("final_fairness", "ξ"),
+            ("final_cooperation", "ζ"), ("final_energy_ratio", "β"), ("auc", "AUC"))
+    lines = ["| method | " + " | ".join(c for _, c in cols) + " | to random | to greedy | "
+             "learned UGV × greedy UAV | greedy UGV × learned UAV | wall s |",
+             "|---" * (len(cols) + 6) + "|"]
+    for method, s in result["summary"].items():
+        row = [f"{s[k]['mean']:.3f} ± {s[k]['ci95']:.3f}" for k, _ in cols]
+        for key in ("world_steps_to_random", "world_steps_to_greedy"):
+            r = s[key]
+            row.append(f"{r['median']:.3g} ({r['reached']}/{r['of']})" if r["median"] is not None
+                       else f"– (0/{r['of']})")
+        for key in ("swap_learned_ugv+greedy_uav", "swap_greedy_ugv+learned_uav"):
+            row.append(f"{s[key]['mean']:.3f} ± {s[key]['ci95']:.3f}")
+        row.append(f"{s['wall_s']['mean']:.0f}")
+        lines.append(f"| {method} | " + " | ".join(row) + " |")
+    ev = result["eval"]
+    lines.append(f"\nrandom λ {ev['random']['efficiency']['mean']:.4f}, greedy λ "
+                 f"{ev['greedy']['efficiency']['mean']:.4f} on {ev['episodes']} held-out "
+                 f"episodes; {len(result['seeds'])} seeds, {result['world_steps']:.3g} "
+                 f"world-steps per run ({result['iterations']} iterations x "
+                 f"{result['worlds']} worlds).")
+    for pair, d in result["paired_final_lambda"].items():
+        lines.append(f"paired by seed, final λ {pair}: {d['mean']:+.4f} ± {d['ci95']:.4f}")
+    return "\n".join(lines)
+
+
+def plot_curves(result: dict, path: str) -> Path:
+    """Running training λ against world-steps: mean and 95 % band over seeds per method,
+    with the held-out random and greedy levels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from scipy.stats import t as student_t
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for method in result["methods"]:
+        rs = [r for r in result["runs"] if r["method"] == method]
+        n = min(len(r["curve"]["running"]) for r in rs)
+        x = np.asarray(rs[0]["curve"]["world_steps"][:n])
+        y = np.asarray([r["curve"]["running"][:n] for r in rs])
+        m = y.mean(0)
+        line, = ax.plot(x, m, label=f"{method} ({len(rs)} seeds)")
+        if len(rs) > 1:
+            h = student_t.ppf(0.975, len(rs) - 1) * y.std(0, ddof=1) / math.sqrt(len(rs))
+            ax.fill_between(x, m - h, m + h, color=line.get_color(), alpha=0.2)
+    ev = result["eval"]
+    for name, style in (("random", ":"), ("greedy", "--")):
+        ax.axhline(ev[name]["efficiency"]["mean"], color="k", ls=style, lw=1,
+                   label=f"{name} (held-out)")
+    ax.set_xlabel("world-steps")
+    ax.set_ylabel("λ, running mean of the training episodes")
+    ax.set_title(f"{result['map']}: {result['worlds']} worlds, {result['device']}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    return p

@@ -1,0 +1,124 @@
+"""Learning pieces: GAE bootstraps and segments, return normalisation, the UAV move
+distributions, the time-left input, minibatch sizing with the KL stop, the evaluation
+protocol and the learning benchmark."""
+
+import json
+import math
+
+import pytest
+import torch
+
+from garl_warp.env import make_env
+from garl_warp.env.config import EnvConfig
+from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
+from garl_warp.training.config import TrainConfig
+from garl_warp.training.evaluation import interval, normalised_score
+from garl_warp.training.ippo import Trainer, flight_ends, masked_gae
+from garl_warp.training.value_norm import ReturnNormaliser
+
+
+def test_gae_bootstraps_the_end_and_cuts_flights():
+    # Decisions at t=0, 1 (a flight) and t=3 (the next flight); rewards 1 each slot.
+    r = torch.ones(5, 1)
+    v = torch.tensor([0.0, 0.0, 7.0, 0.0, 0.0])[:, None]  # 7: the value at the recall slot
+    acted = torch.tensor([True, True, False, True, True])[:, None]
+    last = torch.tensor([10.0])
+    adv, ret = masked_gae(r, v, acted, last, gamma=0.5, lam=1.0)
+    # One chain: t=4 bootstraps with V(s_T) = 10; the flight at t=0..1 sees t=3's return.
+    assert ret[4, 0].item() == pytest.approx(1 + 0.5 * 10)
+    assert ret[3, 0].item() == pytest.approx(1 + 0.5 * 6)
+    assert ret[1, 0].item() == pytest.approx(2 + 0.5 * 4)
+    ends = flight_ends(acted)
+    assert ends[:, 0].tolist() == [False, True, False, False, True]
+    adv, ret = masked_gae(r, v, acted, last, gamma=0.5, lam=1.0, segment_end=ends)
+    # Segments: t=1 bootstraps from the recall slot's value (7), not from t=3.
+    assert ret[1, 0].item() == pytest.approx(2 + 0.5 * 7)
+    assert ret[0, 0].item() == pytest.approx(1 + 0.5 * ret[1, 0].item())
+    assert ret[2, 0].item() == 0.0 and adv[2, 0].item() == 0.0
+
+
+def test_return_normaliser():
+    n = ReturnNormaliser(decay=0.5)
+    n.update(torch.tensor([1.0, 3.0]))
+    assert n.mean.item() == 2.0 and n.std.item() == pytest.approx(1.0)
+    n.update(torch.tensor([6.0, 6.0]))
+    assert n.mean.item() == pytest.approx(4.0)
+    x = torch.tensor([0.5, 9.0])
+    torch.testing.assert_close(n.denormalise(n.normalise(x)), x)
+    n.update(torch.zeros(0))  # an empty batch changes nothing
+    assert n.mean.item() == pytest.approx(4.0)
+
+
+@pytest.mark.parametrize("dist", ["beta", "normal"])
+def test_uav_dist_reaches_hover(dist):
+    torch.manual_seed(0)
+    p = UAVPolicy(16, dist=dist)
+    crop, vec = torch.zeros(64, 3, 16, 16), torch.zeros(64, 6)
+    move, logp, _ = p.act(crop, vec)
+    lp2, ent, _ = p.evaluate(crop, vec, move)
+    torch.testing.assert_close(lp2, logp)
+    assert torch.isfinite(ent).all()
+    det, _, _ = p.act(crop, vec, deterministic=True)
+    assert det.abs().max() < 0.05  # the initial mean is (almost) a hover
+    if dist == "beta":
+        assert move.abs().max() <= 1
+        # A sharper head puts the moves near 0: hovering is reachable, not only on average.
+        with torch.no_grad():
+            p.head.bias.fill_(6.0)
+        m, _, _ = p.act(crop, vec)
+        assert m.abs().mean() < 0.1
+
+
+def test_ugv_policy_reads_time_left():
+    env = make_env("kaist-like", num_worlds=2, seed=0)
+    obs = {k: v.clone() for k, v in env.reset().items()}
+    torch.manual_seed(0)
+    p = UGVPolicy(UGVGraph.from_env(env), "garl", hidden=16)
+    can = torch.ones(2, env.num_ugvs, dtype=torch.bool)
+    _, _, v1 = p.act(obs, can)
+    obs["time_left"] = torch.zeros_like(obs["time_left"])
+    _, _, v0 = p.act(obs, can)
+    assert not torch.allclose(v0, v1)
+
+
+def test_minibatches_follow_the_batch_and_kl_stops(tmp_path):
+    def trainer(**kw):
+        torch.manual_seed(0)
+        return Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=2, iterations=1,
+                                   run_dir=str(tmp_path), env=EnvConfig(episode_slots=12), **kw))
+
+    tr = trainer(minibatch_size=50, target_kl=0.0)
+    tr.rollout()
+    logs = tr.update(torch.Generator().manual_seed(0))
+    want = min(32, math.ceil(float(logs["uav_samples"]) / 50))
+    assert logs["uav_minibatches"].item() == want
+    assert logs["uav_steps"].item() == 2 * want and logs["uav_early_stop"].item() == 0
+    # A tiny KL target ends the epochs after the first step (the first minibatch's KL is 0).
+    tr = trainer(minibatch_size=50, target_kl=1e-9, lr_uav=1e-2)
+    tr.rollout()
+    logs = tr.update(torch.Generator().manual_seed(0))
+    assert logs["uav_early_stop"].item() == 1 and logs["uav_steps"].item() < 2 * want
+
+
+def test_interval_and_score():
+    m, h = interval([1.0, 2.0, 3.0])
+    assert m == 2.0 and h == pytest.approx(4.302653 * 1.0 / math.sqrt(3), rel=1e-5)
+    assert normalised_score(0.5, 0.2, 0.8) == pytest.approx(0.5)
+
+
+def test_bench_learn_smoke(tmp_path):
+    from garl_warp.cli import main
+
+    out, png = tmp_path / "learn.json", tmp_path / "learn.png"
+    rc = main(["bench", "learn", "--methods", "garl-no-mc-e", "--seeds", "2",
+               "--world-steps", "16", "--learn-worlds", "2", "--eval-episodes", "2",
+               "--device", "cpu", "--set", "hidden=8", "--set", "best_window=1",
+               "--out", str(out), "--plot", str(png)])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert res["iterations"] == 1 and len(res["runs"]) == 2
+    s = res["summary"]["garl-no-mc-e"]
+    for key in ("final_efficiency", "best_efficiency", "final_normalised_score", "auc",
+                "swap_learned_ugv+greedy_uav", "world_steps_to_greedy"):
+        assert key in s
+    assert res["machine"]["git_commit"] and png.stat().st_size > 5_000
