@@ -57,7 +57,7 @@ def test_torchrun_train_two_ranks_in_sync(tmp_path):
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2",
            "--master-port", str(_free_port()), "-m", "garl_warp", "train",
            "--run-dir", str(tmp_path), "--num-worlds", "2", "--hidden", "8", "--epochs", "1",
-           "--minibatch-size", "100", "--env.episode-slots", "8", "--iterations", "2",
+           "--uav-minibatch-size", "100", "--env.episode-slots", "8", "--iterations", "2",
            "--checkpoint-every", "1"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
     assert r.returncode == 0, r.stderr[-3000:]

@@ -5,7 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-SMALL = ["--num-worlds", "2", "--hidden", "8", "--epochs", "1", "--minibatch-size", "100",
+SMALL = ["--num-worlds", "2", "--hidden", "8", "--epochs", "1", "--uav-minibatch-size", "100",
          "--env.episode-slots", "8", "--checkpoint-every", "1", "--seed", "3"]
 
 
@@ -74,7 +74,7 @@ def test_one_update_changes_both_policies(tmp_path):
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
 
-    tr = Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, minibatch_size=100, iterations=1,
+    tr = Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, uav_minibatch_size=100, iterations=1,
                              run_dir=str(tmp_path), env=EnvConfig(episode_slots=8)))
     before = [p.detach().clone() for p in list(tr.ugv.parameters()) + list(tr.uav.parameters())]
     tr.rollout()

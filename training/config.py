@@ -33,10 +33,11 @@ class TrainConfig:
     """A run folder (or its checkpoint.pt) to continue from its last checkpoint."""
     checkpoint_every: int = 10
     """Iterations between checkpoints (one is always written at the end)."""
-    lr_ugv: float = 2.5e-4
-    """Adam step size of the UGV policy (the authors')."""
-    lr_uav: float = 2.5e-4
-    """Adam step size of the UAV policy (the authors')."""
+    lr_ugv: float = 1e-3
+    """Adam step size of the UGV policy (ours: the authors' 2.5e-4 was for 1e4 iterations;
+    at 1e-3 lambda rises about twice as fast, docs/learning.md)."""
+    lr_uav: float = 1e-3
+    """Adam step size of the UAV policy (ours, likewise)."""
     weight_decay: float = 1e-6
     """Adam weight decay (the authors')."""
     gamma: float = 0.8
@@ -64,9 +65,11 @@ class TrainConfig:
     """c_2 of eq. 2 (the authors')."""
     epochs: int = 2
     """J, passes over each batch (the authors')."""
-    minibatch_size: int = 400
-    """Samples (agent decisions) per minibatch (the authors'); the minibatch count follows
-    the batch: ceil(samples / minibatch_size), at most ``max_minibatches``."""
+    ugv_minibatch_size: int = 400
+    """UGV decisions per minibatch (the authors' 400); the minibatch count follows the
+    batch: ceil(decisions / size), at most ``max_minibatches``."""
+    uav_minibatch_size: int = 400
+    """UAV decisions per minibatch (the authors' 400), likewise."""
     max_minibatches: int = 32
     """Cap on minibatches per pass, so thousands of worlds make larger minibatches rather
     than thousands of optimiser steps (ours)."""
@@ -89,6 +92,9 @@ class TrainConfig:
     best_window: int = 10
     """Iterations in the running mean of lambda that picks ``best.pt`` (the authors keep
     the best running mean over 50 of their 1e4 iterations; ours are fewer)."""
+    eval_episodes: int = 0
+    """After training, evaluate the kept model on this many held-out episodes with random
+    and greedy on the same ones (``garl-warp eval``), into ``eval.json``; 0 = skip."""
     amp: bool = True
     """bfloat16 autocast for the forward passes on CUDA (ignored on the CPU)."""
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -119,12 +125,14 @@ class TrainConfig:
 
         if self.uav_dist not in UAV_DISTS:
             raise ValueError(f"TrainConfig.uav_dist {self.uav_dist!r} is not one of {UAV_DISTS}")
-        for name in ("num_worlds", "iterations", "epochs", "minibatch_size", "max_minibatches",
+        for name in ("num_worlds", "iterations", "epochs", "ugv_minibatch_size",
+                     "uav_minibatch_size", "max_minibatches",
                      "checkpoint_every", "best_window"):
             v = getattr(out, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= 1, got {v!r}")
-        for name in ("clip", "value_clip", "target_kl", "ent_coef", "vf_coef", "weight_decay"):
+        for name in ("clip", "value_clip", "target_kl", "ent_coef", "vf_coef", "weight_decay",
+                     "eval_episodes"):
             v = getattr(out, name)
             if not isinstance(v, int | float) or not v >= 0:
                 raise ValueError(f"TrainConfig.{name} must be a number >= 0, got {v!r}")

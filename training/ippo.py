@@ -249,11 +249,11 @@ class Trainer:
         return {k: v.clone() for k, v in info["episode"].items()}
 
     # ------------------------------------------------------------------- update
-    def _minibatch_count(self, samples: int) -> int:
-        """ceil(all ranks' samples / minibatch_size), within [1, max_minibatches]: the same
-        on every rank, so every rank takes the same number of optimiser steps."""
+    def _minibatch_count(self, samples: int, size: int) -> int:
+        """ceil(all ranks' samples / size), within [1, max_minibatches]: the same on every
+        rank, so every rank takes the same number of optimiser steps."""
         total = ddp.sum_over_ranks(samples, self.device)
-        return max(1, min(self.cfg.max_minibatches, math.ceil(total / self.cfg.minibatch_size)))
+        return max(1, min(self.cfg.max_minibatches, math.ceil(total / size)))
 
     def _minibatches(self, n: int, count: int, gen: torch.Generator):
         """``count`` disjoint random index sets over ``n`` rows (some may be empty when n
@@ -280,7 +280,7 @@ class Trainer:
         cfg = self.cfg
         if ddp.sum_over_ranks(rows, self.device) == 0:
             return
-        count = self._minibatch_count(samples)
+        count = self._minibatch_count(samples, getattr(cfg, f"{prefix}_minibatch_size"))
         steps, stopped = 0, False
         for _ in range(cfg.epochs):
             for idx in self._minibatches(rows, count, gen):

@@ -27,6 +27,8 @@ from ..io import write_json
 from .env_bench import device_name, machine_info
 
 METRICS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio")
+AUTHORS_BUDGET = 2_000_000
+"""World-steps of one of the authors' training runs (1e4 iterations x 2 envs x 100 slots)."""
 
 
 def parse_overrides(items: list[str] | None) -> dict:
@@ -66,6 +68,8 @@ def _interval_dict(values: list[float]) -> dict:
     from garl_warp.training.evaluation import interval
 
     vals = [v for v in values if v is not None and math.isfinite(v)]
+    if not vals:
+        return {"mean": None, "ci95": None, "n": 0}
     m, h = interval(vals)
     return {"mean": m, "ci95": h, "n": len(vals)}
 
@@ -96,7 +100,9 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
                      **{m: [r[m] for r in hist] for m in METRICS if m != "efficiency"}},
            "auc": float(np.mean(lam)),
            "world_steps_to_random": _first_pass(steps, running, lam_random),
-           "world_steps_to_greedy": _first_pass(steps, running, lam_greedy)}
+           "world_steps_to_greedy": _first_pass(steps, running, lam_greedy),
+           "running_at_authors_budget": next((r for st, r in zip(steps, running, strict=True)
+                                              if st >= AUTHORS_BUDGET), None)}
     ckpts = {"final": tr.run_dir / "checkpoint.pt", "best": tr.run_dir / BEST_CHECKPOINT}
     del tr
     for which, path in ckpts.items():
@@ -140,24 +146,48 @@ def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
     print(f"held-out episodes: {per_world * env.num_worlds}; random λ {lam_random:.4f}, "
           f"greedy λ {lam_greedy:.4f}; {iterations} iterations x {num_worlds} worlds x {T} "
           f"slots per run", flush=True)
-    runs = []
+    result = {"machine": machine_info(), "device": device, "map": map_name,
+              "worlds": num_worlds, "world_steps": iterations * num_worlds * T,
+              "iterations": iterations, "seeds": list(seeds), "methods": list(methods),
+              "overrides": overrides, "eval": {"seed": EVAL_SEED,
+                                               "episodes": per_world * env.num_worlds,
+                                               "random": base["random"], "greedy": base["greedy"]},
+              "runs": []}
     with tempfile.TemporaryDirectory() as tmp:
         for method in methods:
             for seed in seeds:
                 rec = run_one(method, seed, map_name, num_worlds, iterations, device, overrides,
                               run_dir or tmp, env, per_world, lam_random, lam_greedy)
-                runs.append(rec)
+                result["runs"].append(rec)
                 f, b = rec["final"], rec["best"]
                 print(f"{method:<13} seed {seed}: λ final {f['efficiency']:.4f} "
                       f"(score {f['normalised_score']:.3f}) best {b['efficiency']:.4f} "
                       f"(score {b['normalised_score']:.3f}); swap {rec['swap']}; "
                       f"{rec['wall_s']:.0f} s", flush=True)
+                if out:  # the runs so far, so that a long benchmark cut short keeps them
+                    write_json(out, summarise_runs({**result, "methods": list(dict.fromkeys(
+                        r["method"] for r in result["runs"]))}))
+    summarise_runs(result)
+    print(format_summary(result))
+    if out:
+        print(f"wrote {write_json(out, result)}")
+    if plot:
+        print(f"wrote {plot_curves(result, plot)}")
+    return result
+
+
+def summarise_runs(result: dict) -> dict:
+    """Fill ``summary`` (per method, over seeds) and ``paired_final_lambda`` (per pair of
+    methods, over the seeds both ran) from ``result["runs"]``; returns ``result``."""
+    runs, methods = result["runs"], result["methods"]
     summary = {}
     for method in methods:
         rs = [r for r in runs if r["method"] == method]
         s = {f"{which}_{m}": _interval_dict([r[which][m] for r in rs])
              for which in ("final", "best") for m in (*METRICS, "normalised_score")}
         s["auc"] = _interval_dict([r["auc"] for r in rs])
+        s["running_at_authors_budget"] = _interval_dict([r["running_at_authors_budget"]
+                                                         for r in rs])
         s["wall_s"] = _interval_dict([r["wall_s"] for r in rs])
         for name in rs[0]["swap"]:
             s[f"swap_{name}"] = _interval_dict([r["swap"][name] for r in rs])
@@ -173,19 +203,30 @@ def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
                     for ra in runs if ra["method"] == a
                     for rb in runs if rb["method"] == b and rb["seed"] == ra["seed"]]
             paired[f"{a} - {b}"] = _interval_dict(diff)
-    result = {"machine": machine_info(), "device": device, "map": map_name,
-              "worlds": num_worlds, "world_steps": iterations * num_worlds * T,
-              "iterations": iterations, "seeds": list(seeds), "methods": list(methods),
-              "overrides": overrides, "eval": {"seed": EVAL_SEED,
-                                               "episodes": per_world * env.num_worlds,
-                                               "random": base["random"], "greedy": base["greedy"]},
-              "summary": summary, "paired_final_lambda": paired, "runs": runs}
-    print(format_summary(result))
-    if out:
-        print(f"wrote {write_json(out, result)}")
-    if plot:
-        print(f"wrote {plot_curves(result, plot)}")
+    result["summary"], result["paired_final_lambda"] = summary, paired
     return result
+
+
+def combine(paths: list[str]) -> dict:
+    """One result from several runs of the same benchmark (same map, worlds, budget,
+    overrides and held-out episodes) over different seeds or methods."""
+    import json
+
+    parts = [json.loads(Path(p).read_text()) for p in paths]
+    first = parts[0]
+    for p, other in zip(paths[1:], parts[1:], strict=True):
+        for key in ("map", "worlds", "world_steps", "overrides", "device"):
+            if other[key] != first[key]:
+                raise ValueError(f"{p}: {key} {other[key]!r} differs from {paths[0]}'s "
+                                 f"{first[key]!r}")
+        if other["eval"]["greedy"] != first["eval"]["greedy"]:
+            raise ValueError(f"{p}: its held-out greedy result differs from {paths[0]}'s")
+    out = {k: v for k, v in first.items() if k not in ("summary", "paired_final_lambda")}
+    out["runs"] = [r for p in parts for r in p["runs"]]
+    out["seeds"] = sorted({r["seed"] for r in out["runs"]})
+    out["methods"] = list(dict.fromkeys(r["method"] for r in out["runs"]))
+    out["machine"] = [p["machine"] for p in parts] if len(parts) > 1 else first["machine"]
+    return summarise_runs(out)
 
 
 def format_summary(result: dict) -> str:
@@ -198,13 +239,15 @@ def format_summary(result: dict) -> str:
              "learned UGV × greedy UAV | greedy UGV × learned UAV | wall s |",
              "|---" * (len(cols) + 6) + "|"]
     for method, s in result["summary"].items():
-        row = [f"{s[k]['mean']:.3f} ± {s[k]['ci95']:.3f}" for k, _ in cols]
+        row = [f"{s[k]['mean']:.3f} ± {s[k]['ci95']:.3f}" if s[k]["n"] else "–" for k, _ in cols]
         for key in ("world_steps_to_random", "world_steps_to_greedy"):
             r = s[key]
             row.append(f"{r['median']:.3g} ({r['reached']}/{r['of']})" if r["median"] is not None
                        else f"– (0/{r['of']})")
         for key in ("swap_learned_ugv+greedy_uav", "swap_greedy_ugv+learned_uav"):
             row.append(f"{s[key]['mean']:.3f} ± {s[key]['ci95']:.3f}")
+        b = s["running_at_authors_budget"]
+        row[-1] += f" (at 2e6: {b['mean']:.3f})" if b["n"] else ""
         row.append(f"{s['wall_s']['mean']:.0f}")
         lines.append(f"| {method} | " + " | ".join(row) + " |")
     ev = result["eval"]
@@ -214,8 +257,31 @@ def format_summary(result: dict) -> str:
                  f"world-steps per run ({result['iterations']} iterations x "
                  f"{result['worlds']} worlds).")
     for pair, d in result["paired_final_lambda"].items():
-        lines.append(f"paired by seed, final λ {pair}: {d['mean']:+.4f} ± {d['ci95']:.4f}")
+        if d["n"]:
+            lines.append(f"paired by seed, final λ {pair}: {d['mean']:+.4f} ± {d['ci95']:.4f} "
+                         f"({d['n']} seeds)")
     return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m garl_warp.bench.learn_bench OUT.json IN.json [IN.json ...] [--plot P]``:
+    combine runs of one benchmark made in pieces."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=combine.__doc__)
+    ap.add_argument("out")
+    ap.add_argument("inputs", nargs="+")
+    ap.add_argument("--plot")
+    a = ap.parse_args(argv)
+    result = combine(a.inputs)
+    print(format_summary(result))
+    print(f"wrote {write_json(a.out, result)}")
+    if a.plot:
+        print(f"wrote {plot_curves(result, a.plot)}")
+
+
+if __name__ == "__main__":
+    main()
 
 
 def plot_curves(result: dict, path: str) -> Path:
