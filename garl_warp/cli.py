@@ -70,11 +70,13 @@ def _bench(a: argparse.Namespace) -> None:
     elif a.what == "learn":
         from .bench.learn_bench import parse_overrides, run_learn_bench
 
-        seeds = tuple(range(a.seeds)) if a.seeds.isdigit() else tuple(
-            int(x) for x in a.seeds.split(",") if x)
+        if a.seeds < 1 or a.seed_start < 0:
+            raise ValueError(f"--seeds must be >= 1 and --seed-start >= 0, got {a.seeds}, "
+                             f"{a.seed_start}")
+        seeds = tuple(range(a.seed_start, a.seed_start + a.seeds))
         run_learn_bench(tuple(a.methods.split(",")), seeds, int(float(a.world_steps)),
                         a.learn_worlds, a.map, a.device, a.eval_episodes,
-                        parse_overrides(a.set), a.out, a.plot)
+                        parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot)
     elif a.what == "train":
         from .bench.train_bench import run_train_bench
 
@@ -132,7 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--train-iterations", type=int, default=10)
     lg = bp.add_argument_group("learn")
     lg.add_argument("--methods", default="garl,garl-no-mc,garl-no-e,garl-no-mc-e")
-    lg.add_argument("--seeds", default="5", help="a count N (seeds 0..N-1) or a comma list")
+    lg.add_argument("--seeds", type=int, default=5, help="runs per method (seeds "
+                    "seed-start ... seed-start + N - 1)")
+    lg.add_argument("--seed-start", type=int, default=0)
     lg.add_argument("--world-steps", default="2e5", help="world-steps per run (worlds x slots "
                     "x iterations)")
     lg.add_argument("--learn-worlds", type=int, default=16, help="worlds per training run")
@@ -140,6 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
     lg.add_argument("--device", default="auto", help="training and evaluation device")
     lg.add_argument("--set", action="append", metavar="FIELD=VALUE",
                     help="a TrainConfig field for every run (repeatable), e.g. hidden=32")
+    lg.add_argument("--env", action="append", metavar="FIELD=VALUE",
+                    help="an EnvConfig field for training and evaluation (repeatable), e.g. "
+                         "num_ugvs=8")
     lg.add_argument("--plot", help="write the learning curves to this image")
 
     tp = sub.add_parser("train", help="train GARL or an ablation with IPPO", add_help=False)

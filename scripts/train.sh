@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-# Set up .venv (first run only) and train GARL on kaist-like. Extra arguments pass through
-# to `garl-warp train` (e.g. --method garl-no-e --num-worlds 64 --iterations 50).
+# Set up .venv (first run only), train GARL on kaist-like, then evaluate the kept model
+# (best.pt) on 50 held-out episodes with random and greedy on the same episodes. Extra
+# arguments pass through to `garl-warp train` (e.g. --method garl-no-e --seed 1).
 source "$(dirname "${BASH_SOURCE[0]}")/_venv.sh"
 if python -c "import torch, sys; sys.exit(0 if torch.cuda.is_available() else 1)"; then
     budget=()  # GPU: the defaults (4096 worlds, 300 iterations)
 else
-    # A 2-core CPU: a budget that ends within 15 minutes, set-up included.
-    budget=(--num-worlds 16 --hidden 32 --epochs 2 --iterations 400 --max-minutes 11)
+    # A 2-core CPU: 100 iterations x 16 worlds (160k world-steps), about 10 minutes, with
+    # a 12-minute cap, so the whole script ends within 15 (docs/learning.md).
+    budget=(--num-worlds 16 --hidden 32 --epochs 4 --iterations 100 --max-minutes 12)
 fi
-exec garl-warp train --method garl --map kaist-like "${budget[@]}" "$@"
+exec garl-warp train --method garl --map kaist-like --eval-episodes 50 "${budget[@]}" "$@"

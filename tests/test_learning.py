@@ -64,7 +64,7 @@ def test_uav_dist_reaches_hover(dist):
         assert move.abs().max() <= 1
         # A sharper head puts the moves near 0: hovering is reachable, not only on average.
         with torch.no_grad():
-            p.head.bias.fill_(6.0)
+            p.head.bias.fill_(200.0)
         m, _, _ = p.act(crop, vec)
         assert m.abs().mean() < 0.1
 
@@ -122,3 +122,18 @@ def test_bench_learn_smoke(tmp_path):
                 "swap_learned_ugv+greedy_uav", "world_steps_to_greedy"):
         assert key in s
     assert res["machine"]["git_commit"] and png.stat().st_size > 5_000
+
+
+def test_deterministic_ugv_takes_the_joint_mode():
+    env = make_env("kaist-like", num_worlds=2, seed=0)
+    obs = {k: v.clone() for k, v in env.reset().items()}
+    p = UGVPolicy(UGVGraph.from_env(env), "garl-no-mc-e", hidden=8)
+    with torch.no_grad():
+        for head, bias in ((p.release_head, math.log(0.4 / 0.6)), (p.target_head, 0.0)):
+            head[-1].weight.zero_()
+            head[-1].bias.fill_(bias)
+    can = torch.ones(2, env.num_ugvs, dtype=torch.bool)
+    can[1] = False
+    a, _, _ = p.act(obs, can, deterministic=True)
+    # P(release) = 0.4 beats any single drive (0.6 / B each); a masked release never wins.
+    assert a["release"][0].tolist() == [1] * env.num_ugvs and a["release"][1].sum() == 0

@@ -65,9 +65,10 @@ class TrainConfig:
     """c_2 of eq. 2 (the authors')."""
     epochs: int = 2
     """J, passes over each batch (the authors')."""
-    ugv_minibatch_size: int = 400
-    """UGV decisions per minibatch (the authors' 400); the minibatch count follows the
-    batch: ceil(decisions / size), at most ``max_minibatches``."""
+    ugv_minibatch_size: int = 100
+    """UGV decisions per minibatch (ours: 4x more UGV steps than the authors' 400 lift
+    lambda, docs/learning.md); the minibatch count follows the batch: ceil(decisions /
+    size), at most ``max_minibatches``."""
     uav_minibatch_size: int = 400
     """UAV decisions per minibatch (the authors' 400), likewise."""
     max_minibatches: int = 32

@@ -31,27 +31,30 @@ AUTHORS_BUDGET = 2_000_000
 """World-steps of one of the authors' training runs (1e4 iterations x 2 envs x 100 slots)."""
 
 
-def parse_overrides(items: list[str] | None) -> dict:
-    """``["key=value", ...]`` -> TrainConfig overrides, typed by the field's default."""
+def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
+    """``["key=value", ...]`` -> TrainConfig (or, with ``env``, EnvConfig) overrides, typed
+    by the field's default."""
+    from garl_warp.env.config import EnvConfig
     from garl_warp.training.config import TrainConfig
 
-    known = {f.name: f for f in fields(TrainConfig)}
+    known = {f.name: f for f in fields(EnvConfig if env else TrainConfig)}
+    flag = "--env" if env else "--set"
     out = {}
     for item in items or ():
         key, sep, raw = item.partition("=")
         if not sep or key not in known or key == "env":
-            raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of "
+            raise ValueError(f"{flag} {item!r}: expected FIELD=VALUE with FIELD one of "
                              f"{sorted(k for k in known if k != 'env')}")
         default = known[key].default
         if isinstance(default, bool):
             if raw not in ("true", "false"):
-                raise ValueError(f"--set {item!r}: {key} takes true or false")
+                raise ValueError(f"{flag} {item!r}: {key} takes true or false")
             out[key] = raw == "true"
         elif isinstance(default, int | float) and not isinstance(default, bool):
             try:
                 out[key] = type(default)(float(raw)) if isinstance(default, int) else float(raw)
             except ValueError:
-                raise ValueError(f"--set {item!r}: {key} takes a number") from None
+                raise ValueError(f"{flag} {item!r}: {key} takes a number") from None
         else:
             out[key] = raw
     return out
@@ -75,16 +78,18 @@ def _interval_dict(values: list[float]) -> dict:
 
 
 def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: int,
-            device: str, overrides: dict, run_dir: str, env, per_world: int,
-            lam_random: float, lam_greedy: float) -> dict:
+            device: str, overrides: dict, env_overrides: dict, run_dir: str, env,
+            per_world: int, lam_random: float, lam_greedy: float) -> dict:
     """Train one (method, seed) and evaluate it; see the module docstring."""
+    from garl_warp.env.config import EnvConfig
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.evaluation import compare, learned_policy, load_learned
     from garl_warp.training.ippo import BEST_CHECKPOINT, Trainer, _jsonable
 
     cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                       iterations=iterations, device=device, seed=seed, run_dir=run_dir,
-                      checkpoint_every=iterations, max_minutes=None, **overrides)
+                      checkpoint_every=iterations, max_minutes=None,
+                      env=EnvConfig.from_kwargs(**env_overrides), **overrides)
     t0 = time.perf_counter()
     tr = Trainer(cfg)
     hist = tr.train(progress=False)
@@ -125,22 +130,23 @@ def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
                     seeds: tuple[int, ...] = (0, 1, 2, 3, 4), world_steps: int = 200_000,
                     num_worlds: int = 16, map_name: str = "kaist-like", device: str = "auto",
                     eval_episodes: int = 50, overrides: dict | None = None,
-                    out: str | None = None, plot: str | None = None,
+                    env_overrides: dict | None = None, out: str | None = None, plot: str | None = None,
                     run_dir: str | None = None) -> dict:
     """Run the benchmark (module docstring); returns the JSON-ready dict."""
     from garl_warp.training.evaluation import EVAL_SEED, compare, eval_env
 
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
-    overrides = dict(overrides or {})
+    overrides, env_overrides = dict(overrides or {}), dict(env_overrides or {})
     if world_steps < 1 or num_worlds < 1 or not seeds or not methods:
         raise ValueError("bench learn needs world_steps >= 1, worlds >= 1, and at least one "
                          "seed and method")
     from garl_warp.env import make_env
 
-    T = make_env(map_name, num_worlds=1, device="cpu", validate=False).cfg.episode_slots
+    T = make_env(map_name, num_worlds=1, device="cpu", validate=False,
+                 **env_overrides).cfg.episode_slots
     iterations = max(1, math.ceil(world_steps / (num_worlds * T)))
-    env, per_world = eval_env(map_name, {}, eval_episodes, None, device, EVAL_SEED)
+    env, per_world = eval_env(map_name, env_overrides, eval_episodes, None, device, EVAL_SEED)
     base = compare(env, per_world, {}, baselines=True, swaps=False)["policies"]
     lam_random, lam_greedy = base["random"]["efficiency"]["mean"], base["greedy"]["efficiency"]["mean"]
     print(f"held-out episodes: {per_world * env.num_worlds}; random λ {lam_random:.4f}, "
@@ -149,7 +155,8 @@ def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
     result = {"machine": machine_info(), "device": device, "map": map_name,
               "worlds": num_worlds, "world_steps": iterations * num_worlds * T,
               "iterations": iterations, "seeds": list(seeds), "methods": list(methods),
-              "overrides": overrides, "eval": {"seed": EVAL_SEED,
+              "overrides": overrides, "env_overrides": env_overrides,
+              "eval": {"seed": EVAL_SEED,
                                                "episodes": per_world * env.num_worlds,
                                                "random": base["random"], "greedy": base["greedy"]},
               "runs": []}
@@ -157,7 +164,8 @@ def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
         for method in methods:
             for seed in seeds:
                 rec = run_one(method, seed, map_name, num_worlds, iterations, device, overrides,
-                              run_dir or tmp, env, per_world, lam_random, lam_greedy)
+                              env_overrides, run_dir or tmp, env, per_world, lam_random,
+                              lam_greedy)
                 result["runs"].append(rec)
                 f, b = rec["final"], rec["best"]
                 print(f"{method:<13} seed {seed}: λ final {f['efficiency']:.4f} "
@@ -215,7 +223,7 @@ def combine(paths: list[str]) -> dict:
     parts = [json.loads(Path(p).read_text()) for p in paths]
     first = parts[0]
     for p, other in zip(paths[1:], parts[1:], strict=True):
-        for key in ("map", "worlds", "world_steps", "overrides", "device"):
+        for key in ("map", "worlds", "world_steps", "overrides", "env_overrides", "device"):
             if other[key] != first[key]:
                 raise ValueError(f"{p}: {key} {other[key]!r} differs from {paths[0]}'s "
                                  f"{first[key]!r}")
@@ -236,8 +244,8 @@ def format_summary(result: dict) -> str:
             ("final_collection_ratio", "ψ"), ("final_fairness", "ξ"),
             ("final_cooperation", "ζ"), ("final_energy_ratio", "β"), ("auc", "AUC"))
     lines = ["| method | " + " | ".join(c for _, c in cols) + " | to random | to greedy | "
-             "learned UGV × greedy UAV | greedy UGV × learned UAV | wall s |",
-             "|---" * (len(cols) + 6) + "|"]
+             "learned UGV × greedy UAV | greedy UGV × learned UAV | train λ at 2e6 | wall s |",
+             "|---" * (len(cols) + 7) + "|"]
     for method, s in result["summary"].items():
         row = [f"{s[k]['mean']:.3f} ± {s[k]['ci95']:.3f}" if s[k]["n"] else "–" for k, _ in cols]
         for key in ("world_steps_to_random", "world_steps_to_greedy"):
@@ -247,7 +255,7 @@ def format_summary(result: dict) -> str:
         for key in ("swap_learned_ugv+greedy_uav", "swap_greedy_ugv+learned_uav"):
             row.append(f"{s[key]['mean']:.3f} ± {s[key]['ci95']:.3f}")
         b = s["running_at_authors_budget"]
-        row[-1] += f" (at 2e6: {b['mean']:.3f})" if b["n"] else ""
+        row.append(f"{b['mean']:.3f} ± {b['ci95']:.3f}" if b["n"] else "not reached")
         row.append(f"{s['wall_s']['mean']:.0f}")
         lines.append(f"| {method} | " + " | ".join(row) + " |")
     ev = result["eval"]

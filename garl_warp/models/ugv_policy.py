@@ -118,11 +118,16 @@ class UGVPolicy(nn.Module):
                 self.value_head(h).squeeze(-1))
 
     def act(self, obs: dict, can_release: torch.Tensor, deterministic: bool = False):
-        """Sample actions. Returns ({release, target}, logp (W, U), value (W, U))."""
+        """Sample actions (or, ``deterministic``, take the most likely joint action).
+        Returns ({release, target}, logp (W, U), value (W, U))."""
         rel_d, tgt_d, value = self.heads(*self.features(obs), can_release)
         if deterministic:
-            release = (rel_d.probs > 0.5).float()
-            target = tgt_d.probs.argmax(-1)
+            # The mode of the joint action {release} U {drive to b}: release when
+            # p > (1 - p) * max_b q_b. (p > 1/2 alone never releases while p stays below
+            # one half, however spread the drive over targets is.)
+            p = rel_d.probs
+            q, target = tgt_d.probs.max(-1)
+            release = (p > (1 - p) * q).float()
         else:
             release, target = rel_d.sample(), tgt_d.sample()
         logp = rel_d.log_prob(release) + (1 - release) * tgt_d.log_prob(target)
