@@ -106,22 +106,32 @@ def test_interval_and_score():
     assert normalised_score(0.5, 0.2, 0.8) == pytest.approx(0.5)
 
 
-def test_bench_learn_smoke(tmp_path):
+def test_bench_learn_smoke_and_combine(tmp_path):
+    from garl_warp.bench.learn_bench import combine
     from garl_warp.cli import main
 
-    out, png = tmp_path / "learn.json", tmp_path / "learn.png"
-    rc = main(["bench", "learn", "--methods", "garl-no-mc-e", "--seeds", "2",
-               "--world-steps", "16", "--learn-worlds", "2", "--eval-episodes", "2",
-               "--device", "cpu", "--set", "hidden=8", "--set", "best_window=1",
-               "--out", str(out), "--plot", str(png)])
-    assert rc == 0
-    res = json.loads(out.read_text())
-    assert res["iterations"] == 1 and len(res["runs"]) == 2
+    outs = []
+    for start in (0, 1):
+        out, png = tmp_path / f"learn{start}.json", tmp_path / "learn.png"
+        rc = main(["bench", "learn", "--methods", "garl-no-mc-e", "--seeds", "1",
+                   "--seed-start", str(start), "--world-steps", "32", "--learn-worlds", "2",
+                   "--eval-episodes", "2", "--device", "cpu", "--set", "hidden=8",
+                   "--set", "best_window=1", "--env", "episode_slots=8",
+                   "--out", str(out), "--plot", str(png)])
+        assert rc == 0
+        outs.append(str(out))
+    res = json.loads(open(outs[0]).read())
+    assert res["iterations"] == 2 and len(res["runs"]) == 1  # ceil(32 / (2 worlds x 8 slots))
     s = res["summary"]["garl-no-mc-e"]
     for key in ("final_efficiency", "best_efficiency", "final_normalised_score", "auc",
                 "swap_learned_ugv+greedy_uav", "world_steps_to_greedy"):
         assert key in s
     assert res["machine"]["git_commit"] and png.stat().st_size > 5_000
+    both = combine(outs)
+    assert both["seeds"] == [0, 1] and both["summary"]["garl-no-mc-e"]["final_efficiency"]["n"] == 2
+    with pytest.raises(ValueError, match="more than once"):
+        combine([outs[0], outs[0]])
+    assert main(["bench", "learn", "--seeds", "1", "--set", "nope=1"]) == 2
 
 
 def test_deterministic_ugv_takes_the_joint_mode():

@@ -231,6 +231,9 @@ def combine(paths: list[str]) -> dict:
             raise ValueError(f"{p}: its held-out greedy result differs from {paths[0]}'s")
     out = {k: v for k, v in first.items() if k not in ("summary", "paired_final_lambda")}
     out["runs"] = [r for p in parts for r in p["runs"]]
+    keys = [(r["method"], r["seed"]) for r in out["runs"]]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"{paths}: a (method, seed) run appears more than once")
     out["seeds"] = sorted({r["seed"] for r in out["runs"]})
     out["methods"] = list(dict.fromkeys(r["method"] for r in out["runs"]))
     out["machine"] = [p["machine"] for p in parts] if len(parts) > 1 else first["machine"]
