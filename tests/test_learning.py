@@ -93,7 +93,7 @@ def test_minibatches_follow_the_batch_and_kl_stops(tmp_path):
     want = min(32, math.ceil(float(logs["uav_samples"]) / 50))
     assert logs["uav_minibatches"].item() == want
     assert logs["uav_steps"].item() == 2 * want and logs["uav_early_stop"].item() == 0
-    # A tiny KL target ends the epochs after the first step (the first minibatch's KL is 0).
+    # A tiny KL target ends the epochs early (once the policy has moved at all).
     tr = trainer(uav_minibatch_size=50, target_kl=1e-9, lr_uav=1e-2)
     tr.rollout()
     logs = tr.update(torch.Generator().manual_seed(0))
