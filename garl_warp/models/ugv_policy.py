@@ -10,11 +10,11 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
-from torch.distributions import Bernoulli, Categorical
 
 from .ecomm import EComm
 from .gcn import GCN, normalized_laplacian
 from .mcgcn import MCGCN, structure_features
+from .ugv_base import Encoding, UGVActorCritic
 
 METHODS = ("garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e")
 
@@ -43,11 +43,7 @@ class UGVGraph:
                    float(max(st.width, st.height)), cfg.data_max * per_stop)
 
 
-def _mlp(i: int, h: int, o: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(i, h), nn.ReLU(), nn.Linear(h, o))
-
-
-class UGVPolicy(nn.Module):
+class UGVPolicy(UGVActorCritic):
     """Actor-critic for all UGVs of a batch of worlds (parameters shared by the UGVs).
 
     Args:
@@ -79,9 +75,7 @@ class UGVPolicy(nn.Module):
         self.encoder = enc(3, hidden, mc_layers)
         self.readout = nn.Linear(2 * hidden, hidden)  # phi_H (eq. 23)
         self.ecomm = EComm(hidden, e_layers) if self.use_e else None
-        self.release_head = _mlp(hidden, hidden, 1)
-        self.target_head = _mlp(2 * hidden + 1, hidden, 1)
-        self.value_head = _mlp(hidden, hidden, 1)
+        self.build_heads(hidden)
 
     def features(self, obs: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Encode. Returns h (W, U, D), per-stop features (W, U, B, D), z (W, U, B)."""
@@ -103,33 +97,6 @@ class UGVPolicy(nn.Module):
             z = torch.zeros(W, U, B, device=mem.device)
         return h, H.view(W, U, B, D), z
 
-    def heads(self, h: torch.Tensor, nodes: torch.Tensor, z: torch.Tensor,
-              can_release: torch.Tensor) -> tuple[Bernoulli, Categorical, torch.Tensor]:
-        release_logit = self.release_head(h).squeeze(-1)
-        release_logit = release_logit.masked_fill(~can_release, -1e9)
-        W, U, B, D = nodes.shape
-        per_stop = torch.cat([nodes, h.unsqueeze(2).expand(W, U, B, D), z.unsqueeze(-1)], -1)
-        target_logits = self.target_head(per_stop).squeeze(-1)
-        return (Bernoulli(logits=release_logit), Categorical(logits=target_logits),
-                self.value_head(h).squeeze(-1))
-
-    def act(self, obs: dict, can_release: torch.Tensor, deterministic: bool = False):
-        """Sample actions. Returns ({release, target}, logp (W, U), value (W, U))."""
-        rel_d, tgt_d, value = self.heads(*self.features(obs), can_release)
-        if deterministic:
-            release = (rel_d.probs > 0.5).float()
-            target = tgt_d.probs.argmax(-1)
-        else:
-            release, target = rel_d.sample(), tgt_d.sample()
-        logp = rel_d.log_prob(release) + (1 - release) * tgt_d.log_prob(target)
-        return {"release": release.long(), "target": target}, logp, value
-
-    def evaluate(self, obs: dict, can_release: torch.Tensor, release: torch.Tensor,
-                 target: torch.Tensor):
-        """Log-prob, entropy and value of given actions, each (W, U). The target only
-        matters when the UGV drives, so it enters the log-prob (and entropy) then."""
-        rel_d, tgt_d, value = self.heads(*self.features(obs), can_release)
-        r = release.float()
-        logp = rel_d.log_prob(r) + (1 - r) * tgt_d.log_prob(target)
-        entropy = rel_d.entropy() + (1 - rel_d.probs) * tgt_d.entropy()
-        return logp, entropy, value
+    def encode(self, obs: dict, state: dict[str, torch.Tensor]) -> Encoding:
+        h, nodes, z = self.features(obs)
+        return Encoding(h, nodes, z if self.ecomm is not None else None)

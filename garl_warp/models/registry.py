@@ -1,0 +1,147 @@
+"""Every method ``garl-warp train --method`` knows: name -> how to build it, what it
+replaces in GARL and where it comes from. Train, eval, the tests and the benchmarks
+all read this table.
+
+An entry is either ``kind="ippo"``: a UGV-policy factory ``build(graph, num_ugvs, cfg)``
+(the UAV keeps its CNN policy and both learn by the shared IPPO), or
+``kind="trainer"``: a method with a learner of its own (MADDPG), named by
+``trainer = "module:Class"``; that class is built as ``Class(cfg)`` and has ``train()``
+and ``run_dir`` like :class:`garl_warp.training.ippo.Trainer`. Add such an entry with
+:func:`register`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from .baselines import (
+    AECommPolicy,
+    CubicMapPolicy,
+    DGNPolicy,
+    GAMPolicy,
+    GATPolicy,
+    IC3NetPolicy,
+)
+from .ugv_base import UGVActorCritic
+from .ugv_policy import UGVGraph, UGVPolicy
+
+
+@dataclass(frozen=True)
+class Method:
+    """One registered method.
+
+    Attributes:
+        name: the ``--method`` value. kind: ``"ippo"`` or ``"trainer"``.
+        description: what it computes. replaces: the part of GARL it stands in for.
+        source: the original paper (and reference code).
+        build: (graph, num_ugvs, cfg) -> UGV policy, for ``kind="ippo"``.
+        trainer: ``"module:Class"`` of its own trainer, for ``kind="trainer"``.
+    """
+
+    name: str
+    kind: str
+    description: str
+    replaces: str
+    source: str
+    build: Callable[[UGVGraph, int, object], UGVActorCritic] | None = None
+    trainer: str | None = None
+
+    def trainer_class(self) -> type:
+        """The trainer class of a ``kind="trainer"`` entry (imported on demand)."""
+        if self.trainer is None:
+            raise ValueError(f"method {self.name!r} trains with the shared IPPO, not a trainer")
+        module, _, cls = self.trainer.partition(":")
+        return getattr(importlib.import_module(module), cls)
+
+
+def _garl(method: str):
+    def build(graph: UGVGraph, num_ugvs: int, cfg) -> UGVActorCritic:
+        return UGVPolicy(graph, method, cfg.hidden, cfg.mc_layers, cfg.e_layers, cfg.threshold)
+    return build
+
+
+_REGISTRY: dict[str, Method] = {}
+
+
+def register(method: Method) -> None:
+    """Add (or replace) a method; ``kind`` must be ``"ippo"`` with ``build`` or
+    ``"trainer"`` with ``trainer``."""
+    if method.kind == "ippo" and method.build is None:
+        raise ValueError(f"register: ippo method {method.name!r} needs build")
+    if method.kind == "trainer" and not method.trainer:
+        raise ValueError(f"register: trainer method {method.name!r} needs trainer")
+    if method.kind not in ("ippo", "trainer"):
+        raise ValueError(f"register: method {method.name!r} has unknown kind {method.kind!r}")
+    _REGISTRY[method.name] = method
+
+
+def get_method(name: str) -> Method:
+    """The registered method called ``name``; a ValueError listing them otherwise."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; choose from {method_names()}") from None
+
+
+def method_names(kind: str | None = None) -> tuple[str, ...]:
+    """Registered names in registration order, optionally only those of one kind."""
+    return tuple(n for n, m in _REGISTRY.items() if kind is None or m.kind == kind)
+
+
+def build_ugv_policy(name: str, graph: UGVGraph, num_ugvs: int, cfg) -> UGVActorCritic:
+    """The UGV policy of IPPO method ``name`` (``cfg``: a TrainConfig, for the sizes)."""
+    m = get_method(name)
+    if m.kind != "ippo":
+        raise ValueError(f"method {name!r} has its own trainer ({m.trainer}); no IPPO UGV policy")
+    return m.build(graph, num_ugvs, cfg)
+
+
+_GARL_SRC = "this paper (eq. 14-30)"
+for _name, _desc, _repl in (
+        ("garl", "MC-GCN (eq. 18-23) + E-Comm (eq. 24-30)", "-"),
+        ("garl-no-mc", "plain GCN (eq. 1) + E-Comm", "MC-GCN by a plain GCN"),
+        ("garl-no-e", "MC-GCN, no communication", "E-Comm by nothing"),
+        ("garl-no-mc-e", "plain GCN, no communication", "MC-GCN and E-Comm")):
+    register(Method(_name, "ippo", _desc, _repl, _GARL_SRC, build=_garl(_name)))
+
+register(Method(
+    "cubicmap", "ippo",
+    "CNN of an ego raster of the stop map + per-UGV 3-D memory, ConvGRU cubic write at "
+    "the UGV's window, correlation read",
+    "UGV encoder and E-Comm",
+    "Wang et al., ICDE 2022 (FD-MAPPO Cubic Map); BIT-MCS/human_drone_SC",
+    build=lambda g, u, c: CubicMapPolicy(g, c.hidden)))
+register(Method(
+    "gam", "ippo",
+    "attention-guided walk over the stops in order of importance, LSTM over the walk",
+    "MC-GCN; no communication",
+    "Lee, Rossi, Kong, KDD 2018 (Graph Attention Model); benedekrozemberczki/GAM",
+    build=lambda g, u, c: GAMPolicy(g, c.hidden)))
+register(Method(
+    "gat", "ippo",
+    "3 multi-head GAT layers over the stop graph (padded neighbour table)",
+    "MC-GCN; no communication",
+    "Velickovic et al., ICLR 2018",
+    build=lambda g, u, c: GATPolicy(g, c.hidden, c.mc_layers)))
+register(Method(
+    "ae-comm", "ippo",
+    "plain GCN + messages from an autoencoder of each UGV's features (reconstruction "
+    "loss), decoded by the receivers",
+    "E-Comm (and MC-GCN by the plain GCN of garl-no-mc)",
+    "Lin et al., NeurIPS 2021; ToruOwO/marl-ae-comm",
+    build=lambda g, u, c: AECommPolicy(g, u, c.hidden, c.mc_layers)))
+register(Method(
+    "dgn", "ippo",
+    "plain GCN + 2 multi-head relation kernels over self and the K=3 nearest UGVs",
+    "E-Comm (and MC-GCN by the plain GCN of garl-no-mc)",
+    "Jiang et al., ICLR 2020; PKU-RL/DGN, jiechuanjiang/pytorch_DGN",
+    build=lambda g, u, c: DGNPolicy(g, c.hidden, c.mc_layers)))
+register(Method(
+    "ic3net", "ippo",
+    "plain GCN + LSTM cell over features and the mean of gated neighbours' hidden "
+    "states; the gate is a learned binary action applied next slot",
+    "E-Comm (and MC-GCN by the plain GCN of garl-no-mc)",
+    "Singh et al., ICLR 2019; IC3Net/IC3Net",
+    build=lambda g, u, c: IC3NetPolicy(g, c.hidden, c.mc_layers)))
