@@ -7,6 +7,7 @@ import torch
 
 from garl_warp.env import make_env
 from garl_warp.models import METHODS, EComm, UAVPolicy, UGVGraph, UGVPolicy, structure_features
+from garl_warp.models.ugv_base import Encoding
 from garl_warp.training.config import TrainConfig
 from garl_warp.training.ippo import masked_gae, ppo_loss
 
@@ -28,14 +29,15 @@ def test_ugv_policy_shapes_and_masks(env, method):
     obs = {k: v.clone() for k, v in env.obs.items()}
     can = torch.ones(3, 4, dtype=torch.bool)
     can[0, 1] = False
-    a, logp, value = p.act(obs, can)
+    a, logp, value, state = p.act(obs, can, p.initial_state(3, 4))
+    assert state == {}
     assert a["release"].shape == (3, 4) and a["target"].shape == (3, 4)
     assert logp.shape == value.shape == (3, 4)
     assert a["release"][0, 1] == 0  # masked release is never sampled
     assert ((a["target"] >= 0) & (a["target"] < env.num_stops)).all()
-    lp2, ent, v2 = p.evaluate(obs, can, a["release"], a["target"])
+    lp2, ent, v2, aux = p.evaluate(obs, can, a, state)
     torch.testing.assert_close(lp2, logp)
-    assert (ent >= 0).all()
+    assert (ent >= 0).all() and float(aux) == 0.0
 
 
 def test_uav_policy_shapes(env):
@@ -86,8 +88,8 @@ def test_ugv_action_distribution_invariant_given_encoder_features(env):
     can = torch.ones(W, U, dtype=torch.bool)
     ha, za, _ = p.ecomm(h, g, p.stop_pos)
     hb, zb, _ = p.ecomm(h, g @ R.T + t, p.stop_pos @ R.T + t)
-    ra, ta, va = p.heads(ha, nodes, za, can)
-    rb, tb, vb = p.heads(hb, nodes, zb, can)
+    ra, ta, _, va = p.distributions(Encoding(ha, nodes, za), can, None)
+    rb, tb, _, vb = p.distributions(Encoding(hb, nodes, zb), can, None)
     torch.testing.assert_close(ra.probs, rb.probs, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(ta.probs, tb.probs, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(va, vb, atol=1e-5, rtol=1e-5)

@@ -92,7 +92,7 @@ class UGVActorCritic(nn.Module):
     def encode(self, obs: dict, state: dict[str, torch.Tensor]) -> Encoding:
         raise NotImplementedError(f"{type(self).__name__} must implement encode()")
 
-    def _dists(self, enc: Encoding, can_release: torch.Tensor,
+    def distributions(self, enc: Encoding, can_release: torch.Tensor,
                target_mask: torch.Tensor | None):
         h, nodes = enc.h, enc.nodes
         W, U, B, D = nodes.shape
@@ -110,7 +110,7 @@ class UGVActorCritic(nn.Module):
             deterministic: bool = False, target_mask: torch.Tensor | None = None):
         """Sample actions. Returns (actions, logp (W, U), value (W, U), next state)."""
         enc = self.encode(obs, state)
-        rel_d, tgt_d, gate_d, value = self._dists(enc, can_release, target_mask)
+        rel_d, tgt_d, gate_d, value = self.distributions(enc, can_release, target_mask)
         if deterministic:
             release = (rel_d.probs > 0.5).to(rel_d.probs.dtype)
             target = tgt_d.probs.argmax(-1)
@@ -131,7 +131,7 @@ class UGVActorCritic(nn.Module):
         """Log-prob, entropy, value (each (W, U)) of given actions in the given state, and
         the auxiliary loss (a scalar; zero for most methods)."""
         enc = self.encode(obs, state)
-        rel_d, tgt_d, gate_d, value = self._dists(enc, can_release, target_mask)
+        rel_d, tgt_d, gate_d, value = self.distributions(enc, can_release, target_mask)
         r = actions["release"].to(rel_d.probs.dtype)
         logp = rel_d.log_prob(r) + (1 - r) * tgt_d.log_prob(actions["target"])
         entropy = rel_d.entropy() + (1 - rel_d.probs) * tgt_d.entropy()
