@@ -8,11 +8,13 @@ import argparse
 def train_main(argv: list[str]) -> None:
     import tyro
 
+    from garl_warp.models.registry import get_method
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
 
     cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
-    trainer = Trainer(cfg)
+    method = get_method(cfg.method)
+    trainer = method.trainer_class()(cfg) if method.kind == "trainer" else Trainer(cfg)
     print(f"run folder: {trainer.run_dir}")
     hist = trainer.train()
     if hist:

@@ -63,6 +63,10 @@ def test_registry_lists_every_method():
         get_method("nope")
     with pytest.raises(ValueError, match="needs trainer"):
         register(Method("x", "trainer", "d", "r", "s"))
+    m = get_method("maddpg")
+    assert m.kind == "trainer" and "maddpg" not in IPPO
+    with pytest.raises(ValueError, match="has its own trainer"):
+        build_ugv_policy("maddpg", None, U, TrainConfig())
 
 
 @pytest.mark.parametrize("method", IPPO)
@@ -197,3 +201,63 @@ def test_dgn_neighbours_are_self_then_nearest():
     idx = nearest_ugvs(pos, 2)
     assert idx[0].tolist() == [[0, 2, 3], [1, 2, 0], [2, 0, 3], [3, 0, 2]]
     assert nearest_ugvs(pos, 10).shape == (1, 4, 4)
+
+
+def _trainer(tmp_path, method):
+    from garl_warp.env.config import EnvConfig
+    from garl_warp.training.ippo import Trainer
+
+    return Trainer(TrainConfig(method=method, num_worlds=2, hidden=16, epochs=1, iterations=2,
+                               minibatch_size=64, run_dir=str(tmp_path), device="cpu",
+                               env=EnvConfig(episode_slots=8)))
+
+
+@pytest.mark.parametrize("method", IPPO)
+def test_trainer_replays_the_rollout_exactly(tmp_path, method):
+    """The stored state and actions give back the rollout's log-probs and values in the
+    update; the state enters every episode at zero; a short training run works."""
+    tr = _trainer(tmp_path, method)
+    tr.rollout()
+    b, ugv = tr.buf, tr.ugv
+    T, Wb, Ub = b["ugv_logp"].shape
+    keys = [k for k in b if k.startswith("ugv_state_")]
+    assert len(keys) == len(ugv.state_shapes())
+    for k in keys:
+        assert not b[k][0].any(), k  # reset at the episode start
+        if method in RECURRENT and k != "ugv_state_gate":
+            assert b[k][1:].abs().sum() > 0, k  # and carried afterwards
+    flat = lambda x: x.flatten(0, 1)  # noqa: E731
+    obs = {k: flat(b[k]) for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
+    actions = {k: flat(b[f"ugv_{k}"]) for k in ugv.action_keys()}
+    state = {k[len("ugv_state_"):]: flat(b[k]) for k in keys}
+    with torch.no_grad():
+        logp, _, value, aux = ugv.evaluate(obs, flat(b["ugv_can_release"]), actions, state)
+    acted = flat(b["ugv_acted"])
+    torch.testing.assert_close(logp[acted], flat(b["ugv_logp"])[acted], atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(tr.ugv_norm.denormalise(value), flat(b["ugv_value"]),
+                               atol=1e-4, rtol=1e-4)
+    assert (float(aux) > 0) == (method == "ae-comm")
+    hist = tr.train(progress=False)
+    assert [r["iteration"] for r in hist] == [1, 2]
+    assert all(torch.isfinite(torch.tensor(r["loss_ugv_policy"])) for r in hist)
+    assert (hist[-1]["loss_ugv_aux"] > 0) == (method == "ae-comm")
+
+
+def test_train_and_eval_a_baseline_from_the_cli(tmp_path):
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "garl_warp", "train", "--method", "ic3net", "--run-dir",
+           str(tmp_path), "--num-worlds", "2", "--hidden", "8", "--epochs", "1",
+           "--iterations", "1", "--env.episode-slots", "8", "--device", "cpu"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    (run,) = tmp_path.iterdir()
+    assert "__ic3net__" in run.name
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "eval", str(run), "--episodes", "2",
+                        "--no-swaps", "--device", "cpu"], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "ic3net" in r.stdout and "greedy" in r.stdout
+    r = subprocess.run(cmd[:4] + ["--method", "nope"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "unknown method 'nope'" in r.stderr

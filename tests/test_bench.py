@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+from garl_warp.models.registry import method_names
+
 KEYS = {"kind", "backend", "device", "worlds", "world_steps_per_s", "agent_steps_per_s"}
 
 
@@ -33,5 +35,6 @@ def test_bench_all_parts(tmp_path):
          "--out", str(out))
     recs = json.loads(out.read_text())["records"]
     assert {r["backend"] for r in recs if r["kind"] == "env"} == {"warp", "torch", "numpy"}
-    assert sorted(r["method"] for r in recs if r["kind"] == "inference") == sorted(
-        ["garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e"])
+    table4 = [r for r in recs if r["kind"] == "inference"]
+    assert {r["method"] for r in table4} >= set(method_names("ippo"))
+    assert all(r["latency_ms"] > 0 and r["per_ugv_ms"] > 0 and r["params"] > 0 for r in table4)

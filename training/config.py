@@ -12,7 +12,8 @@ class TrainConfig:
     """IPPO training of GARL or one of its ablations (paper Algorithm 1)."""
 
     method: str = "garl"
-    """garl | garl-no-mc | garl-no-e | garl-no-mc-e (paper Table III)."""
+    """garl | garl-no-mc | garl-no-e | garl-no-mc-e (paper Table III) | cubicmap | gam |
+    gat | ae-comm | dgn | ic3net (the baselines of §V-D; ``garl-warp methods`` lists them)."""
     map: str = "kaist-like"
     """Built-in map name, map file or folder (see ``garl-warp maps``)."""
     num_worlds: int | None = None
@@ -98,10 +99,10 @@ class TrainConfig:
         """Fill the device-dependent defaults."""
         import torch
 
-        from garl_warp.models.ugv_policy import METHODS
+        from garl_warp.models.registry import method_names
 
-        if self.method not in METHODS:
-            raise ValueError(f"TrainConfig.method {self.method!r} is not one of {METHODS}")
+        if self.method not in method_names():
+            raise ValueError(f"TrainConfig.method {self.method!r} is not one of {method_names()}")
         dev = self.device
         if dev == "auto":
             dev = "cuda" if torch.cuda.is_available() else "cpu"

@@ -17,6 +17,7 @@ import torch
 
 from garl_warp.env import make_env
 from garl_warp.env.base import METRIC_KEYS, RETURN_KEYS, BatchedEnvBase
+from garl_warp.models.registry import get_method
 from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
 from garl_warp.rollout import rollout
 
@@ -68,13 +69,21 @@ def train_config_of(state: dict) -> TrainConfig:
 
 
 def learned_policy(ugv, uav, env: BatchedEnvBase, deterministic: bool = False) -> Policy:
-    """The trained UGV and UAV policies as one ``policy(obs, info)``."""
+    """The trained UGV and UAV policies as one ``policy(obs, info)``. The UGV policy's
+    recurrent state (if any) starts afresh on the first call and in every world whose
+    episode ended (``info["done"]``)."""
     W, N = env.num_worlds, env.num_uavs
+    state = ugv.initial_state(W, env.num_ugvs)
 
     @torch.no_grad()
     def policy(obs: dict, info: dict | None) -> dict:
+        nonlocal state
+        if info is None:
+            state = ugv.initial_state(W, env.num_ugvs)
+        else:
+            state = ugv.reset_state(state, info["done"])
         can = (info or env.info)["ugv_can_release"]
-        a, _, _ = ugv.act(obs, can, deterministic)
+        a, _, _, state = ugv.act(obs, can, state, deterministic)
         move, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1),
                              deterministic)
         return {"ugv_release": a["release"], "ugv_target": a["target"],
@@ -161,9 +170,15 @@ def evaluate_checkpoint(checkpoint: str, episodes: int = 50, worlds: int | None 
     state = load_checkpoint(checkpoint, device)
     c = state["config"]
     env, per_world = eval_env(c["map"], c["env"], episodes, worlds, device, seed)
-    ugv, uav, tc = load_learned(checkpoint, env)
-    out = compare(env, per_world, {tc.method: lambda e: learned_policy(ugv, uav, e, deterministic)},
-                  baselines=baselines, swaps=swaps)
+    method = get_method(c["method"])
+    if method.kind == "trainer":  # a method with its own learner builds its own policy
+        tc = train_config_of(state)
+        loader = method.policy_loader()
+        make = lambda e: loader(e, state, deterministic)  # noqa: E731
+    else:
+        ugv, uav, tc = load_learned(checkpoint, env)
+        make = lambda e: learned_policy(ugv, uav, e, deterministic)  # noqa: E731
+    out = compare(env, per_world, {tc.method: make}, baselines=baselines, swaps=swaps)
     out.update({"map": env.map.name, "method": tc.method, "seed": seed,
                 "deterministic": deterministic, "checkpoint": str(checkpoint)})
     return out

@@ -24,7 +24,9 @@ from torch import nn
 from garl_warp.env import make_env
 from garl_warp.env.base import METRIC_KEYS
 from garl_warp.io import atomic_write, write_json
-from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
+from garl_warp.models import UAVPolicy, UGVGraph
+from garl_warp.models.registry import build_ugv_policy
+from garl_warp.models.ugv_base import UGVActorCritic
 
 from . import distributed as ddp
 from .checkpoint import load_checkpoint, save_checkpoint
@@ -116,10 +118,10 @@ def _normalise(adv: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     return torch.where(weight > 0, (adv - mean) / (std + 1e-8), torch.zeros_like(adv))
 
 
-def make_policies(env, cfg: TrainConfig) -> tuple[UGVPolicy, UAVPolicy]:
-    """The UGV and UAV policies of ``cfg.method`` for ``env``, on the env's device."""
-    ugv = UGVPolicy(UGVGraph.from_env(env), cfg.method, cfg.hidden, cfg.mc_layers,
-                    cfg.e_layers, cfg.threshold).to(env.device)
+def make_policies(env, cfg: TrainConfig) -> tuple[UGVActorCritic, UAVPolicy]:
+    """The UGV policy of ``cfg.method`` (from the method registry) and the UAV policy for
+    ``env``, on the env's device."""
+    ugv = build_ugv_policy(cfg.method, UGVGraph.from_env(env), env.num_ugvs, cfg).to(env.device)
     uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max,
                     dist=cfg.uav_dist).to(env.device)
     return ugv, uav
@@ -191,14 +193,18 @@ class Trainer:
             "time_left": z(T, W), "ugv_last_value": z(W, U), "uav_last_value": z(W, N),
             "ugv_memory": z(T, W, U, B), "ugv_stop": z(T, W, U, dtype=torch.int32),
             "ugv_pos": z(T, W, U, 2), "ugv_can_release": z(T, W, U, dtype=torch.bool),
-            "ugv_release": z(T, W, U, dtype=torch.long), "ugv_target": z(T, W, U,
-                                                                         dtype=torch.long),
             "ugv_logp": z(T, W, U), "ugv_value": z(T, W, U), "ugv_reward": z(T, W, U),
             "ugv_acted": z(T, W, U, dtype=torch.bool),
             "uav_crop": z(T, W, N, 3, S, S, dtype=crop_dtype), "uav_vec": z(T, W, N, 6),
             "uav_move": z(T, W, N, 2), "uav_logp": z(T, W, N), "uav_value": z(T, W, N),
             "uav_reward": z(T, W, N), "uav_acted": z(T, W, N, dtype=torch.bool),
         }
+        # The UGV policy's actions and its recurrent state entering each slot (none for a
+        # feed-forward policy): whatever the method, the trainer stores and replays them.
+        for k in self.ugv.action_keys():
+            self.buf[f"ugv_{k}"] = z(T, W, U, dtype=torch.long)
+        for k, shape in self.ugv.state_shapes().items():
+            self.buf[f"ugv_state_{k}"] = z(T, W, U, *shape)
 
     def _autocast(self):
         use = self.cfg.amp and self.device.type == "cuda"
@@ -210,16 +216,20 @@ class Trainer:
         env, b, T = self.env, self.buf, self.env.cfg.episode_slots
         W, N = env.num_worlds, env.num_uavs
         obs = env.reset(episode=self.iteration)
+        state = self.ugv.initial_state(W, env.num_ugvs)
         for t in range(T):
             can_release = env.info["ugv_can_release"]
             for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec"):
                 b[k][t].copy_(obs[k])
             b["ugv_can_release"][t].copy_(can_release)
+            for k, v in state.items():
+                b[f"ugv_state_{k}"][t].copy_(v)
             with self._autocast():
-                a_ugv, lp_ugv, v_ugv = self.ugv.act(obs, can_release)
+                a_ugv, lp_ugv, v_ugv, carried = self.ugv.act(obs, can_release, state)
                 move, lp_uav, v_uav = self.uav.act(obs["uav_crop"].flatten(0, 1),
                                                    obs["uav_vec"].flatten(0, 1))
-            b["ugv_release"][t], b["ugv_target"][t] = a_ugv["release"], a_ugv["target"]
+            for k, v in a_ugv.items():
+                b[f"ugv_{k}"][t] = v
             b["ugv_logp"][t] = lp_ugv.float()
             b["ugv_value"][t] = self.ugv_norm.denormalise(v_ugv.float())
             move = move.float().view(W, N, 2)
@@ -233,12 +243,13 @@ class Trainer:
             b["uav_reward"][t].copy_(rew["uav"])
             b["ugv_acted"][t].copy_(info["ugv_acted"])
             b["uav_acted"][t].copy_(info["uav_acted"])
+            state = self.ugv.reset_state(carried, info["done"])  # worlds that reset start afresh
         # The last step ended every world's episode: its metrics are in info["episode"] and
         # the observation each world ended in (before the automatic reset) in final_obs.
         if self.cfg.bootstrap_end:
             final = info["final_obs"]
             with self._autocast():
-                _, _, v_ugv = self.ugv.act(final, torch.zeros_like(can_release))
+                _, _, v_ugv, _ = self.ugv.act(final, torch.zeros_like(can_release), carried)
                 _, _, v_uav = self.uav.act(final["uav_crop"].flatten(0, 1),
                                            final["uav_vec"].flatten(0, 1))
             b["ugv_last_value"].copy_(self.ugv_norm.denormalise(v_ugv.float()))
@@ -328,9 +339,11 @@ class Trainer:
         flat = lambda x: x.flatten(0, 1)  # noqa: E731
         ugv_rows = flat(ugv_acted).any(dim=1).nonzero().squeeze(1)
         uav_rows = flat(uav_acted).flatten(0, 1).nonzero().squeeze(1)
-        ugv = {k: flat(b[k])[ugv_rows] for k in ("time_left", "ugv_memory", "ugv_stop",
-                                                   "ugv_pos", "ugv_can_release", "ugv_release",
-                                                   "ugv_target", "ugv_logp", "ugv_acted")}
+        ugv_keys = ["time_left", "ugv_memory", "ugv_stop", "ugv_pos", "ugv_can_release",
+                    "ugv_logp", "ugv_acted"]
+        ugv_keys += [k for k in b if k.startswith("ugv_state_")]
+        ugv_keys += [f"ugv_{k}" for k in self.ugv.action_keys()]
+        ugv = {k: flat(b[k])[ugv_rows] for k in ugv_keys}
         ugv["adv"] = flat(adv_u)[ugv_rows]
         ugv["ret"] = self.ugv_norm.normalise(flat(ret_u)[ugv_rows])
         ugv["old_value"] = self.ugv_norm.normalise(flat(b["ugv_value"])[ugv_rows])
@@ -342,11 +355,17 @@ class Trainer:
 
         def ugv_loss(mb: dict) -> dict:
             obs = {k: mb[k] for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
+            actions = {k: mb[f"ugv_{k}"] for k in self.ugv.action_keys()}
+            state = {k[len("ugv_state_"):]: v for k, v in mb.items() if k.startswith("ugv_state_")}
             with self._autocast():
-                logp, ent, value = self.ugv.evaluate(obs, mb["ugv_can_release"],
-                                                     mb["ugv_release"], mb["ugv_target"])
-            return ppo_loss(logp.float(), mb["ugv_logp"], mb["adv"], value.float(),
-                            mb["old_value"], mb["ret"], ent.float(), mb["ugv_acted"].float(), cfg)
+                logp, ent, value, aux = self.ugv.evaluate(obs, mb["ugv_can_release"], actions,
+                                                          state)
+            d = ppo_loss(logp.float(), mb["ugv_logp"], mb["adv"], value.float(),
+                         mb["old_value"], mb["ret"], ent.float(), mb["ugv_acted"].float(), cfg)
+            # A method's own auxiliary loss (AE-Comm's reconstruction; zero for the others).
+            d["aux"] = aux.float()
+            d["loss"] = d["loss"] + d["aux"]
+            return d
 
         def uav_loss(mb: dict) -> dict:
             with self._autocast():

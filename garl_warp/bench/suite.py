@@ -12,7 +12,9 @@ import torch
 
 from ..env import make_env
 from ..io import write_json
-from ..models import METHODS, UAVPolicy, UGVPolicy
+from ..models import METHODS, UAVPolicy, UGVGraph
+from ..models.registry import build_ugv_policy, get_method, method_names
+from ..models.ugv_base import UGVActorCritic
 from .env_bench import (
     DEFAULT_WORLDS,
     _sync,
@@ -73,7 +75,7 @@ def bench_scaling(device: str, worlds: int, quick: bool, budget_s: float) -> lis
     return recs
 
 
-def _policies(env, method: str) -> tuple[UGVPolicy, UAVPolicy]:
+def _policies(env, method: str) -> tuple[UGVActorCritic, UAVPolicy]:
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import make_policies
 
@@ -82,11 +84,12 @@ def _policies(env, method: str) -> tuple[UGVPolicy, UAVPolicy]:
 
 
 @torch.no_grad()
-def _policy_step(env, ugv: UGVPolicy, uav: UAVPolicy) -> None:
-    """One step of env + GARL inference (actions sampled from both policies)."""
+def _policy_step(env, ugv: UGVActorCritic, uav: UAVPolicy) -> None:
+    """One step of env + GARL inference (actions sampled from both policies; GARL has no
+    recurrent state)."""
     obs, W, N = env.obs, env.num_worlds, env.num_uavs
     with torch.autocast("cuda", dtype=torch.bfloat16, enabled=env.device.type == "cuda"):
-        a, _, _ = ugv.act(obs, env.info["ugv_can_release"])
+        a, _, _, _ = ugv.act(obs, env.info["ugv_can_release"], {})
         m, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1))
     env.step({"ugv_release": a["release"], "ugv_target": a["target"],
               "uav_move": m.float().view(W, N, 2)})
@@ -120,40 +123,83 @@ def bench_policy(device: str, worlds_list, budget_s: float) -> list[dict]:
     return recs
 
 
-def bench_table4(device: str, worlds: int) -> list[dict]:
-    """Per-UGV inference time and memory of each method (paper Table IV layout)."""
-    recs = []
-    env = make_env("kaist-like", num_worlds=worlds, device=device, validate=False)
-    obs = env.reset()
-    for method in METHODS:
-        ugv, _ = _policies(env, method)
-        dev = env.device
-        if dev.type == "cuda":
-            torch.cuda.synchronize(dev)
-            torch.cuda.reset_peak_memory_stats(dev)
-            base = torch.cuda.memory_allocated(dev)
-        with torch.no_grad():
-            for _ in range(3):
-                ugv.act(obs, env.info["ugv_can_release"])
+def _ugv_step(name: str, env, cfg):
+    """(module, step(obs, can_release)) of method ``name``'s UGV policy on ``env``: the
+    computation from a UGV observation to its action, recurrent state carried along."""
+    m = get_method(name)
+    if m.kind == "trainer":
+        return m.ugv_actor_builder()(env, cfg)
+    ugv = build_ugv_policy(name, UGVGraph.from_env(env), env.num_ugvs, cfg).to(env.device).eval()
+    state = ugv.initial_state(env.num_worlds, env.num_ugvs)
+
+    def step(obs, can):
+        nonlocal state
+        a, _, _, state = ugv.act(obs, can, state)
+        return a
+
+    return ugv, step
+
+
+def _time(step, obs, can, dev, repeats: int) -> float:
+    """Median seconds of one ``step`` call (after 3 warm-up calls)."""
+    with torch.no_grad(), torch.autocast("cuda", dtype=torch.bfloat16,
+                                         enabled=dev.type == "cuda"):
+        for _ in range(3):
+            step(obs, can)
+        _sync(dev)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            step(obs, can)
             _sync(dev)
-            times = []
-            for _ in range(10):
-                t0 = time.perf_counter()
-                ugv.act(obs, env.info["ugv_can_release"])
-                _sync(dev)
-                times.append(time.perf_counter() - t0)
-        per_ugv_ms = statistics.median(times) / (worlds * env.num_ugvs) * 1e3
-        rec = {"kind": "inference", "method": method, "backend": "torch",
-               "device": device_name(dev), "worlds": worlds, "num_ugvs": env.num_ugvs,
-               "per_ugv_ms": per_ugv_ms, "batch_ms": statistics.median(times) * 1e3,
-               "params": sum(p.numel() for p in ugv.parameters())}
-        if dev.type == "cuda":
-            rec["peak_mem_bytes"] = torch.cuda.max_memory_allocated(dev) - base
-        recs.append(rec)
-        mem = f"{rec.get('peak_mem_bytes', 0) / 2**20:8.1f} MiB" if dev.type == "cuda" else ""
-        print(f"table4 {method:<13} {per_ugv_ms * 1e3:9.3f} us/UGV (batch of {worlds * 4}) "
-              f"{rec['params']:>7} params {mem}", flush=True)
-        del ugv
+            times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def bench_table4(device: str, worlds: int, maps: tuple[str, ...] = ("kaist-like", "ucla-like"),
+                 methods: tuple[str, ...] | None = None, repeats: int = 10) -> list[dict]:
+    """Paper Table IV for every registered method on each map: per-UGV latency from
+    observation to action (one world, its U UGVs decided together, time / U), the
+    amortised time per UGV over a batch of ``worlds`` worlds, parameters, and on CUDA
+    the peak memory of the batched step above what was allocated before it."""
+    from garl_warp.training.config import TrainConfig
+
+    recs = []
+    methods = method_names() if methods is None else methods
+    cfg = TrainConfig()
+    for map_name in maps:
+        one = make_env(map_name, num_worlds=1, device=device, validate=False)
+        many = make_env(map_name, num_worlds=worlds, device=device, validate=False)
+        obs1, obs = one.reset(), many.reset()
+        dev, U = many.device, many.num_ugvs
+        for method in methods:
+            try:
+                module, step1 = _ugv_step(method, one, cfg)
+            except ValueError as e:  # a method whose actor is not available here
+                print(f"table4 {map_name:<10} {method:<13} skipped: {e}", flush=True)
+                continue
+            latency = _time(step1, obs1, one.info["ugv_can_release"], dev, repeats) / U
+            del module, step1
+            if dev.type == "cuda":
+                torch.cuda.synchronize(dev)
+                torch.cuda.empty_cache()
+                base = torch.cuda.memory_allocated(dev)
+                torch.cuda.reset_peak_memory_stats(dev)
+            module, step = _ugv_step(method, many, cfg)
+            batch = _time(step, obs, many.info["ugv_can_release"], dev, repeats)
+            rec = {"kind": "inference", "method": method, "map": map_name, "backend": "torch",
+                   "device": device_name(dev), "worlds": worlds, "num_ugvs": U,
+                   "stops": many.num_stops, "latency_ms": latency * 1e3,
+                   "per_ugv_ms": batch / (worlds * U) * 1e3, "batch_ms": batch * 1e3,
+                   "params": sum(p.numel() for p in module.parameters())}
+            if dev.type == "cuda":
+                rec["peak_mem_bytes"] = torch.cuda.max_memory_allocated(dev) - base
+            recs.append(rec)
+            mem = f"{rec['peak_mem_bytes'] / 2**20:8.1f} MiB" if dev.type == "cuda" else ""
+            print(f"table4 {map_name:<10} {method:<13} {rec['latency_ms']:8.3f} ms/UGV "
+                  f"(1 world)  {rec['per_ugv_ms'] * 1e3:9.3f} us/UGV (batch of {worlds * U}) "
+                  f"{rec['params']:>8} params {mem}", flush=True)
+            del module, step
     return recs
 
 
@@ -181,7 +227,9 @@ def run_suite(a, worlds=DEFAULT_WORLDS, devices=None) -> dict:
         recs += bench_policy(main, (16, 64) if main == "cpu" else (256, 4096, 16384), budget)
     if "table4" in parts:
         print("== per-UGV inference (Table IV layout) ==")
-        recs += bench_table4(main, 16 if main == "cpu" else 1024)
+        recs += bench_table4(main, 16 if main == "cpu" else 1024,
+                             maps=("kaist-like",) if quick else ("kaist-like", "ucla-like"),
+                             repeats=3 if quick else 10)
     if "train" in parts:
         print("== training iterations ==")
         recs += run_train_bench(methods=("garl",) if quick else METHODS,

@@ -6,8 +6,12 @@ An entry is either ``kind="ippo"``: a UGV-policy factory ``build(graph, num_ugvs
 (the UAV keeps its CNN policy and both learn by the shared IPPO), or
 ``kind="trainer"``: a method with a learner of its own (MADDPG), named by
 ``trainer = "module:Class"``; that class is built as ``Class(cfg)`` and has ``train()``
-and ``run_dir`` like :class:`garl_warp.training.ippo.Trainer`. Add such an entry with
-:func:`register`.
+and ``run_dir`` like :class:`garl_warp.training.ippo.Trainer`; its ``loader =
+"module:function"``, called as ``function(env, checkpoint_state, deterministic)``, gives
+the ``policy(obs, info)`` that ``eval`` runs; its optional ``ugv_actor =
+"module:function"``, called as ``function(env, cfg)``, returns ``(module, step)`` with
+``step(obs, can_release)`` computing the UGV actions, which ``bench table4`` times. All are
+imported only when used.
 """
 
 from __future__ import annotations
@@ -38,6 +42,9 @@ class Method:
         source: the original paper (and reference code).
         build: (graph, num_ugvs, cfg) -> UGV policy, for ``kind="ippo"``.
         trainer: ``"module:Class"`` of its own trainer, for ``kind="trainer"``.
+        loader: ``"module:function"`` building its evaluation policy, for ``kind="trainer"``.
+        ugv_actor: ``"module:function"`` building its UGV actor for timing, for
+        ``kind="trainer"`` (optional).
     """
 
     name: str
@@ -47,13 +54,30 @@ class Method:
     source: str
     build: Callable[[UGVGraph, int, object], UGVActorCritic] | None = None
     trainer: str | None = None
+    loader: str | None = None
+    ugv_actor: str | None = None
 
     def trainer_class(self) -> type:
         """The trainer class of a ``kind="trainer"`` entry (imported on demand)."""
-        if self.trainer is None:
-            raise ValueError(f"method {self.name!r} trains with the shared IPPO, not a trainer")
-        module, _, cls = self.trainer.partition(":")
-        return getattr(importlib.import_module(module), cls)
+        return self._load(self.trainer, "trainer")
+
+    def policy_loader(self) -> Callable:
+        """The evaluation-policy builder of a ``kind="trainer"`` entry."""
+        return self._load(self.loader, "loader")
+
+    def ugv_actor_builder(self) -> Callable:
+        """The UGV-actor builder of a ``kind="trainer"`` entry (for ``bench table4``)."""
+        return self._load(self.ugv_actor, "ugv_actor")
+
+    def _load(self, where: str | None, what: str):
+        if where is None:
+            raise ValueError(f"method {self.name!r} has no {what} (it trains with the shared IPPO)")
+        module, _, attr = where.partition(":")
+        try:
+            return getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as e:
+            raise ValueError(f"method {self.name!r}: its {what} {where} is not available ({e})"
+                             ) from None
 
 
 def _garl(method: str):
@@ -70,8 +94,8 @@ def register(method: Method) -> None:
     ``"trainer"`` with ``trainer``."""
     if method.kind == "ippo" and method.build is None:
         raise ValueError(f"register: ippo method {method.name!r} needs build")
-    if method.kind == "trainer" and not method.trainer:
-        raise ValueError(f"register: trainer method {method.name!r} needs trainer")
+    if method.kind == "trainer" and not (method.trainer and method.loader):
+        raise ValueError(f"register: trainer method {method.name!r} needs trainer and loader")
     if method.kind not in ("ippo", "trainer"):
         raise ValueError(f"register: method {method.name!r} has unknown kind {method.kind!r}")
     _REGISTRY[method.name] = method
@@ -145,3 +169,12 @@ register(Method(
     "E-Comm (and MC-GCN by the plain GCN of garl-no-mc)",
     "Singh et al., ICLR 2019; IC3Net/IC3Net",
     build=lambda g, u, c: IC3NetPolicy(g, c.hidden, c.mc_layers)))
+register(Method(
+    "maddpg", "trainer",
+    "off-policy: decentralised actors, centralised critics on the joint state and actions, "
+    "target networks, prioritised replay",
+    "the learner (UGV and UAV policies and IPPO)",
+    "Lowe et al., NeurIPS 2017; openai/maddpg",
+    trainer="garl_warp.training.maddpg:MADDPGTrainer",
+    loader="garl_warp.training.maddpg:load_policy",
+    ugv_actor="garl_warp.training.maddpg:ugv_actor"))

@@ -68,22 +68,30 @@ class GCNReadout(nn.Module):
         self.inputs = StopInputs(graph)
         self.register_buffer("laplacian", normalized_laplacian(graph.adjacency))
         self.encoder = GCN(3, hidden, layers)
-        self.readout = nn.Linear(2 * hidden, hidden)
+        self.readout = nn.Linear(2 * hidden + 1, hidden)
 
     def forward(self, obs: dict) -> tuple[torch.Tensor, torch.Tensor]:
         x, _ = self.inputs(obs)
         stops = obs["ugv_stop"].long()
         W, U = stops.shape
         H = self.encoder(x, self.laplacian)
-        return readout(self.readout, H, stops), H.view(W, U, H.shape[1], H.shape[2])
+        return readout(self.readout, H, obs), H.view(W, U, H.shape[1], H.shape[2])
 
 
-def readout(layer: nn.Linear, H: torch.Tensor, stops: torch.Tensor) -> torch.Tensor:
-    """relu(layer([H at the UGV's own stop; mean of H over stops])) (eq. 23).
+def time_left(obs: dict, num_ugvs: int) -> torch.Tensor:
+    """The fraction of the episode left, once per UGV sample: (W,) -> (W*U, 1)."""
+    return obs["time_left"].float().repeat_interleave(num_ugvs).unsqueeze(-1)
 
-    Shapes: H (W*U, B, D), stops (W, U) -> (W, U, D).
+
+def readout(layer: nn.Linear, H: torch.Tensor, obs: dict) -> torch.Tensor:
+    """relu(layer([H at the UGV's own stop; mean of H over stops; time left])) (eq. 23,
+    with the time-left input every UGV policy here has).
+
+    Shapes: H (W*U, B, D), obs ``ugv_stop`` (W, U), ``time_left`` (W,) -> (W, U, D).
     """
+    stops = obs["ugv_stop"].long()
     W, U = stops.shape
     D = H.shape[-1]
     at_own = H.gather(1, stops.reshape(-1, 1, 1).expand(-1, 1, D)).squeeze(1)
-    return torch.relu(layer(torch.cat([at_own, H.mean(dim=1)], -1))).view(W, U, -1)
+    cat = torch.cat([at_own, H.mean(dim=1), time_left(obs, U)], -1)
+    return torch.relu(layer(cat)).view(W, U, -1)

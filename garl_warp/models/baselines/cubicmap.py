@@ -10,7 +10,7 @@ from torch.nn import functional as F
 
 from ..ugv_base import Encoding, UGVActorCritic
 from ..ugv_policy import UGVGraph
-from .common import StopInputs
+from .common import StopInputs, time_left
 
 
 class ConvGRUCell(nn.Module):
@@ -52,7 +52,7 @@ class CubicMapPolicy(UGVActorCritic):
        slid over the memory), the score map weights M and c = CNN(score * M);
     4. cubic write: conv(x) is placed at the 3 x 3 memory cells around the UGV and a
        ConvGRU updates those cells of M (the rest is kept);
-    5. h = conv([x; r; c]) (3x3 -> 1x1); the target head scores per stop
+    5. h = phi([conv([x; r; c]) (3x3 -> 1x1); time left]); the target head scores per stop
        phi([x_b, y_b, d^_b; M'[cell of b]]).
 
     Sizes follow the reference code (memory 16 x 16 cells, a 3 x 3 agent window) except
@@ -88,6 +88,7 @@ class CubicMapPolicy(UGVActorCritic):
         self.write_in = nn.Sequential(nn.Conv2d(2 * C, C, 3, padding=1), nn.ReLU())
         self.gru = ConvGRUCell(C)
         self.output = nn.Sequential(nn.Conv2d(6 * C, hidden, 3), nn.ReLU(), nn.Flatten())
+        self.fuse = nn.Linear(hidden + 1, hidden)
         self.node = nn.Linear(3 + C, hidden)
         self.build_heads(hidden)
 
@@ -144,7 +145,8 @@ class CubicMapPolicy(UGVActorCritic):
         canvas, inside = canvas[:, 1:-1, 1:-1].permute(0, 3, 1, 2), inside[:, None, 1:-1, 1:-1]
         new_mem = torch.where(inside, self.gru(canvas, mem), mem)
         # 5. Output and per-stop features.
-        h = self.output(torch.cat([x, r, c], 1)).view(W, U, -1)
+        h = self.output(torch.cat([x, r, c], 1))
+        h = torch.relu(self.fuse(torch.cat([h, time_left(obs, U)], -1))).view(W, U, -1)
         at_stop = new_mem.flatten(2)[:, :, self.stop_cell].transpose(1, 2)  # (M, B, C)
         nodes = torch.relu(self.node(torch.cat([x_in, at_stop], -1))).view(W, U, B, -1)
         return Encoding(h, nodes, state={"memory": new_mem.view(W, U, C, G, G).float()})

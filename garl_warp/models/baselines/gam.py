@@ -8,7 +8,7 @@ from torch import nn
 
 from ..ugv_base import Encoding, UGVActorCritic
 from ..ugv_policy import UGVGraph
-from .common import StopInputs, neighbour_table
+from .common import StopInputs, neighbour_table, time_left
 
 
 class GAMPolicy(UGVActorCritic):
@@ -43,7 +43,7 @@ class GAMPolicy(UGVActorCritic):
         self.q = nn.Linear(hidden, hidden, bias=False)
         self.k = nn.Linear(hidden, hidden, bias=False)
         self.core = nn.LSTMCell(2 * hidden, hidden)
-        self.out = nn.Linear(2 * hidden, hidden)
+        self.out = nn.Linear(2 * hidden + 1, hidden)
         self.build_heads(hidden)
 
     def node_observations(self, x: torch.Tensor) -> torch.Tensor:
@@ -91,5 +91,6 @@ class GAMPolicy(UGVActorCritic):
         W, U = stops.shape
         o = self.node_observations(x)
         h, last, _ = self.walk(o, stops.reshape(-1))
-        h = torch.relu(self.out(torch.cat([h, last[:, :h.shape[1]]], -1))).view(W, U, -1)
+        h = torch.relu(self.out(torch.cat([h, last[:, :h.shape[1]], time_left(obs, U)], -1)))
+        h = h.view(W, U, -1)
         return Encoding(h, o.view(W, U, *o.shape[1:]))

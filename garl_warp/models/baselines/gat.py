@@ -74,7 +74,7 @@ class GATPolicy(UGVActorCritic):
         dims = [3] + [hidden] * layers
         self.layers = nn.ModuleList(GATLayer(a, b, heads) for a, b in zip(dims[:-1], dims[1:],
                                                                           strict=True))
-        self.readout = nn.Linear(2 * hidden, hidden)
+        self.readout = nn.Linear(2 * hidden + 1, hidden)
         self.build_heads(hidden)
 
     def encode(self, obs: dict, state: dict[str, torch.Tensor]) -> Encoding:
@@ -84,4 +84,4 @@ class GATPolicy(UGVActorCritic):
         H = x
         for layer in self.layers:
             H = layer(H, self.nbr_index, self.nbr_valid)
-        return Encoding(readout(self.readout, H, stops), H.view(W, U, *H.shape[1:]))
+        return Encoding(readout(self.readout, H, obs), H.view(W, U, *H.shape[1:]))
