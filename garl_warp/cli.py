@@ -78,6 +78,15 @@ def _bench(a: argparse.Namespace) -> None:
         run_suite(a, worlds=worlds, devices=devices)
 
 
+def _methods(a: argparse.Namespace) -> None:
+    from .models.registry import get_method, method_names
+
+    for name in method_names():
+        m = get_method(name)
+        print(f"{name:<13} {m.kind:<8} replaces: {m.replaces}\n{'':<22} {m.description}\n"
+              f"{'':<22} source: {m.source}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="garl-warp", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -122,7 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--train-worlds", type=int, default=2048)
     bp.add_argument("--train-iterations", type=int, default=10)
 
-    tp = sub.add_parser("train", help="train GARL or an ablation with IPPO", add_help=False)
+    sub.add_parser("methods", help="every method train --method accepts: what it replaces, "
+                   "its source")
+    tp = sub.add_parser("train", help="train GARL, an ablation or a baseline", add_help=False)
     tp.add_argument("rest", nargs=argparse.REMAINDER)
     ep = sub.add_parser("eval", help="evaluate a checkpoint", add_help=False)
     ep.add_argument("rest", nargs=argparse.REMAINDER)
@@ -144,6 +155,8 @@ def main(argv: list[str] | None = None) -> int:
             _rollout(a)
         elif a.cmd == "bench":
             _bench(a)
+        elif a.cmd == "methods":
+            _methods(a)
         elif a.cmd == "train":
             from .training_cli import train_main
 

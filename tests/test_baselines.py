@@ -261,3 +261,5 @@ def test_train_and_eval_a_baseline_from_the_cli(tmp_path):
     assert "ic3net" in r.stdout and "greedy" in r.stdout
     r = subprocess.run(cmd[:4] + ["--method", "nope"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "unknown method 'nope'" in r.stderr
+    r = subprocess.run(cmd[:3] + ["methods"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and all(name in r.stdout for name in method_names())

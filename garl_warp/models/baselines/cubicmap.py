@@ -133,7 +133,10 @@ class CubicMapPolicy(UGVActorCritic):
         # 2-3. Read and contextual read.
         r = self.read_cnn(mem)
         q = self.query(torch.cat([x, r], 1))  # (M, C, 3, 3)
-        score = F.conv2d(mem.reshape(1, M * C, G, G), q, padding=1, groups=M)  # (1, M, G, G)
+        # The correlation of each sample's own 3x3 query with its memory, as a product with
+        # the memory's 3x3 patches (a grouped convolution with one group per sample).
+        patches = F.unfold(mem, 3, padding=1)  # (M, C * 9, G * G)
+        score = torch.einsum("mk,mkp->mp", q.reshape(M, C * 9), patches)
         c = self.context_cnn(score.view(M, 1, G, G) * mem)
         # 4. Cubic write at the 3 x 3 window around the UGV.
         wy, wx = _window(cy, cx, 3)
