@@ -102,6 +102,23 @@ def test_shapes_masks_and_logp(env, graph, method):
 
 
 @pytest.mark.parametrize("method", IPPO)
+def test_runs_under_bfloat16_autocast(env, graph, method):
+    """The mixed-precision path the trainer takes on CUDA (checked here with the CPU's
+    bfloat16 autocast): acting and evaluating work and stay finite."""
+    p = _policy(graph, method)
+    obs = {k: v.clone() for k, v in env.obs.items()}
+    can = torch.ones(W, U, dtype=torch.bool)
+    state = p.initial_state(W, U)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        for _ in range(2):
+            a, logp, value, nxt = p.act(obs, can, state)
+            lp2, ent, v2, aux = p.evaluate(obs, can, a, state)
+            state = nxt
+    assert all(torch.isfinite(t.float()).all() for t in (logp, value, lp2, ent, v2, aux))
+    assert all(v.dtype == torch.float32 for v in state.values())
+
+
+@pytest.mark.parametrize("method", IPPO)
 def test_one_update_changes_every_parameter(env, graph, method):
     p = _policy(graph, method)
     obs = {k: v.clone() for k, v in env.obs.items()}

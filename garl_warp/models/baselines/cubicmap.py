@@ -142,11 +142,11 @@ class CubicMapPolicy(UGVActorCritic):
         wy, wx = _window(cy, cx, 3)
         canvas = mem.new_zeros(M, G + 2, G + 2, C)
         canvas[rows[:, None, None], wy[:, :, None], wx[:, None, :]] = (
-            self.write_in(x).permute(0, 2, 3, 1))
+            self.write_in(x).permute(0, 2, 3, 1).to(canvas.dtype))
         inside = torch.zeros(M, G + 2, G + 2, dtype=torch.bool, device=mem.device)
         inside[rows[:, None, None], wy[:, :, None], wx[:, None, :]] = True
         canvas, inside = canvas[:, 1:-1, 1:-1].permute(0, 3, 1, 2), inside[:, None, 1:-1, 1:-1]
-        new_mem = torch.where(inside, self.gru(canvas, mem), mem)
+        new_mem = torch.where(inside, self.gru(canvas, mem).to(mem.dtype), mem)
         # 5. Output and per-stop features.
         h = self.output(torch.cat([x, r, c], 1))
         h = torch.relu(self.fuse(torch.cat([h, time_left(obs, U)], -1))).view(W, U, -1)
