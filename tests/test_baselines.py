@@ -225,7 +225,7 @@ def _trainer(tmp_path, method):
     from garl_warp.training.ippo import Trainer
 
     return Trainer(TrainConfig(method=method, num_worlds=2, hidden=16, epochs=1, iterations=2,
-                               minibatch_size=64, run_dir=str(tmp_path), device="cpu",
+                               run_dir=str(tmp_path), device="cpu",
                                env=EnvConfig(episode_slots=8)))
 
 

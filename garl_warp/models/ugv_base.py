@@ -108,12 +108,17 @@ class UGVActorCritic(nn.Module):
 
     def act(self, obs: dict, can_release: torch.Tensor, state: dict[str, torch.Tensor],
             deterministic: bool = False, target_mask: torch.Tensor | None = None):
-        """Sample actions. Returns (actions, logp (W, U), value (W, U), next state)."""
+        """Sample actions (or, ``deterministic``, take the most likely joint action).
+        Returns (actions, logp (W, U), value (W, U), next state)."""
         enc = self.encode(obs, state)
         rel_d, tgt_d, gate_d, value = self.distributions(enc, can_release, target_mask)
         if deterministic:
-            release = (rel_d.probs > 0.5).to(rel_d.probs.dtype)
-            target = tgt_d.probs.argmax(-1)
+            # The mode of the joint action {release} U {drive to b}: release when
+            # p > (1 - p) * max_b q_b (p > 1/2 alone never releases while p stays below one
+            # half, however spread the drive over targets is).
+            p = rel_d.probs
+            q, target = tgt_d.probs.max(-1)
+            release = (p > (1 - p) * q).to(p.dtype)
         else:
             release, target = rel_d.sample(), tgt_d.sample()
         logp = rel_d.log_prob(release) + (1 - release) * tgt_d.log_prob(target)
