@@ -75,9 +75,9 @@ def test_ugv_policy_reads_time_left():
     torch.manual_seed(0)
     p = UGVPolicy(UGVGraph.from_env(env), "garl", hidden=16)
     can = torch.ones(2, env.num_ugvs, dtype=torch.bool)
-    _, _, v1 = p.act(obs, can)
+    _, _, v1, _ = p.act(obs, can, {})
     obs["time_left"] = torch.zeros_like(obs["time_left"])
-    _, _, v0 = p.act(obs, can)
+    _, _, v0, _ = p.act(obs, can, {})
     assert not torch.allclose(v0, v1)
 
 
@@ -144,6 +144,6 @@ def test_deterministic_ugv_takes_the_joint_mode():
             head[-1].bias.fill_(bias)
     can = torch.ones(2, env.num_ugvs, dtype=torch.bool)
     can[1] = False
-    a, _, _ = p.act(obs, can, deterministic=True)
+    a, _, _, _ = p.act(obs, can, {}, deterministic=True)
     # P(release) = 0.4 beats any single drive (0.6 / B each); a masked release never wins.
     assert a["release"][0].tolist() == [1] * env.num_ugvs and a["release"][1].sum() == 0
