@@ -10,9 +10,10 @@ def train_main(argv: list[str]) -> None:
 
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
+    from garl_warp.training.maddpg import MADDPGTrainer
 
     cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
-    trainer = Trainer(cfg)
+    trainer = MADDPGTrainer(cfg) if cfg.method == "maddpg" else Trainer(cfg)
     print(f"run folder: {trainer.run_dir}")
     hist = trainer.train()
     if hist:
@@ -43,20 +44,25 @@ def evaluate(checkpoint: str, worlds: int = 64, device: str = "auto", seed: int 
     env = make_env(c["map"], num_worlds=worlds, device=device, seed=seed, validate=False,
                    **env_cfg)
     tc = TrainConfig(**{k: v for k, v in c.items() if k in TrainConfig.__dataclass_fields__
-                        and k != "env"})
-    ugv, uav = make_policies(env, tc)
-    ugv.load_state_dict(state["ugv"])
-    uav.load_state_dict(state["uav"])
-    W, N = env.num_worlds, env.num_uavs
+                        and k not in ("env", "maddpg")})
+    if tc.method == "maddpg":
+        from garl_warp.training.maddpg import load_policy
 
-    @torch.no_grad()
-    def policy(obs, info):
-        can = (info or env.info)["ugv_can_release"]
-        a, _, _ = ugv.act(obs, can, deterministic)
-        move, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1),
-                             deterministic)
-        return {"ugv_release": a["release"], "ugv_target": a["target"],
-                "uav_move": move.view(W, N, 2)}
+        policy = load_policy(env, state, deterministic)
+    else:
+        ugv, uav = make_policies(env, tc)
+        ugv.load_state_dict(state["ugv"])
+        uav.load_state_dict(state["uav"])
+        W, N = env.num_worlds, env.num_uavs
+
+        @torch.no_grad()
+        def policy(obs, info):
+            can = (info or env.info)["ugv_can_release"]
+            a, _, _ = ugv.act(obs, can, deterministic)
+            move, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1),
+                                 deterministic)
+            return {"ugv_release": a["release"], "ugv_target": a["target"],
+                    "uav_move": move.view(W, N, 2)}
 
     out = rollout(env, policy, episodes=1, record_world=0 if render else None)
     out["method"], out["map"] = tc.method, env.map.name

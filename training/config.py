@@ -8,11 +8,72 @@ from garl_warp.env.config import EnvConfig
 
 
 @dataclass
+class MADDPGConfig:
+    """The MADDPG baseline (Lowe et al. 2017) with proportional prioritised replay
+    (Schaul et al. 2016); used when ``TrainConfig.method`` is ``maddpg``."""
+
+    buffer_episodes: int | None = None
+    """Replay capacity in world-episodes (T slots of one world each, a ring); default by
+    device: 8192 on CUDA, 64 on the CPU (ours)."""
+    batch_size: int | None = None
+    """Transitions per gradient step and agent type; default 1024 on CUDA (the MADDPG
+    reference code), 256 on the CPU (ours)."""
+    update_every: int = 100
+    """World-steps of experience per gradient step (the MADDPG reference code: one update
+    every 100 steps); an iteration takes ceil(W * T / update_every) steps."""
+    gamma: float = 0.95
+    """Discount per slot (the MADDPG reference code); a decision spanning k slots
+    bootstraps with gamma^k."""
+    tau: float = 0.01
+    """Polyak rate of the target networks (the MADDPG reference code)."""
+    lr_actor: float = 1e-3
+    """Adam step size of both actors (ours)."""
+    lr_critic: float = 1e-3
+    """Adam step size of both critics (ours)."""
+    reg: float = 1e-3
+    """Weight of the squared actor pre-activations (logits, pre-tanh moves) in the actor
+    loss (the MADDPG reference code)."""
+    gumbel_tau: float = 1.0
+    """Gumbel-softmax temperature of the UGV actor (ours)."""
+    uav_noise: float = 0.1
+    """Std of the Gaussian exploration noise on the UAV move, in units of the move's
+    [-1, 1] range (ours)."""
+    alpha: float = 0.6
+    """Priority exponent of proportional prioritised replay (Schaul et al.)."""
+    beta0: float = 0.4
+    """Importance-weight exponent at the first iteration, annealed linearly to 1 at the
+    last (Schaul et al.)."""
+    priority_eps: float = 1e-5
+    """Added to |TD error| so that no stored transition becomes unreachable (ours)."""
+    checkpoint_replay: bool = False
+    """Also store the replay buffer in the checkpoint (exact resume; large on CUDA)."""
+
+    def validate(self) -> MADDPGConfig:
+        for name in ("buffer_episodes", "batch_size", "update_every"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
+                raise ValueError(f"MADDPGConfig.{name} must be an integer >= 1, got {v!r}")
+        unit = {"gamma": (0.0, 1.0), "tau": (0.0, 1.0), "alpha": (0.0, 1.0), "beta0": (0.0, 1.0)}
+        for name, (lo, hi) in unit.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ValueError(f"MADDPGConfig.{name} must lie in [{lo}, {hi}], got {v!r}")
+        for name in ("lr_actor", "lr_critic", "gumbel_tau", "priority_eps"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"MADDPGConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("reg", "uav_noise"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"MADDPGConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        return self
+
+
+@dataclass
 class TrainConfig:
-    """IPPO training of GARL or one of its ablations (paper Algorithm 1)."""
+    """IPPO training of GARL or one of its ablations (paper Algorithm 1), or the MADDPG
+    baseline (``method="maddpg"``, see :class:`MADDPGConfig`)."""
 
     method: str = "garl"
-    """garl | garl-no-mc | garl-no-e | garl-no-mc-e (paper Table III)."""
+    """garl | garl-no-mc | garl-no-e | garl-no-mc-e (paper Table III) | maddpg (§V-D)."""
     map: str = "kaist-like"
     """Built-in map name, map file or folder (see ``garl-warp maps``)."""
     num_worlds: int | None = None
@@ -67,6 +128,8 @@ class TrainConfig:
     """bfloat16 autocast for the forward passes on CUDA (ignored on the CPU)."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """World parameters (SPEC §1 defaults)."""
+    maddpg: MADDPGConfig = field(default_factory=MADDPGConfig)
+    """Parameters of the MADDPG baseline (used only by ``method="maddpg"``)."""
 
     def resolved(self) -> TrainConfig:
         """Fill the device-dependent defaults."""
@@ -74,8 +137,9 @@ class TrainConfig:
 
         from garl_warp.models.ugv_policy import METHODS
 
-        if self.method not in METHODS:
-            raise ValueError(f"TrainConfig.method {self.method!r} is not one of {METHODS}")
+        if self.method not in METHODS + ("maddpg",):
+            raise ValueError(f"TrainConfig.method {self.method!r} is not one of "
+                             f"{METHODS + ('maddpg',)}")
         dev = self.device
         if dev == "auto":
             dev = "cuda" if torch.cuda.is_available() else "cpu"
@@ -94,4 +158,10 @@ class TrainConfig:
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= 1, got {v!r}")
         self.env.validate()
+        if out.method == "maddpg":
+            m = self.maddpg.validate()
+            out.maddpg = MADDPGConfig(**{
+                **m.__dict__,
+                "buffer_episodes": m.buffer_episodes or (8192 if cuda else 64),
+                "batch_size": m.batch_size or (1024 if cuda else 256)})
         return out

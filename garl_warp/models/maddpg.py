@@ -1,0 +1,133 @@
+"""Networks of the MADDPG baseline (Lowe et al. 2017): decentralised actors for the UGVs
+and UAVs, and a centralised critic on the joint state and the joint actions.
+
+The UGV's discrete action is one categorical over B + 1 choices: drive to stop b
+(b < B, masked to the stops within one slot's drive) or release (index B, masked where
+the UGV may not release). It is trained through a straight-through Gumbel-softmax.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .gcn import GCN, normalized_laplacian
+from .ugv_policy import UGVGraph
+
+NEG = -1e9  # logit of a masked choice: finite, so gradients stay finite
+
+
+def _mlp(i: int, h: int, o: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(i, h), nn.ReLU(), nn.Linear(h, o))
+
+
+def gumbel_softmax_hard(logits: torch.Tensor, tau: float) -> torch.Tensor:
+    """A one-hot sample of softmax(logits) whose gradient is that of the relaxed sample
+    softmax((logits + g) / tau), g ~ Gumbel(0, 1) (straight-through estimator).
+
+    Shapes: (M, K) -> (M, K).
+    """
+    u = torch.rand_like(logits).clamp(1e-10, 1.0 - 1e-7)
+    y = torch.softmax((logits - torch.log(-torch.log(u))) / tau, dim=-1)
+    hard = F.one_hot(y.argmax(-1), logits.shape[-1]).to(y.dtype)
+    return hard - y.detach() + y
+
+
+class MADDPGUGVActor(nn.Module):
+    """UGV actor on its own observation (no communication): a plain GCN over the stop
+    graph with per-stop features [x_b, y_b, d-hat_b] (eq. 9), a readout at the UGV's
+    stop plus the graph mean, and B + 1 masked logits.
+
+    Args:
+        graph: the static stop graph. hidden: feature size. layers: GCN layers.
+        max_travel: one slot's longest drive, metres (targets farther are masked).
+
+    Shapes (M UGV samples):
+        memory (M, B), stop (M,), can_release (M,) bool -> logits (M, B + 1), mask
+        (M, B + 1) bool (True = allowed).
+    """
+
+    def __init__(self, graph: UGVGraph, hidden: int = 64, layers: int = 3,
+                 max_travel: float = 400.0):
+        super().__init__()
+        self.register_buffer("stop_pos", graph.stop_pos / graph.scale)
+        self.register_buffer("laplacian", normalized_laplacian(graph.adjacency))
+        self.register_buffer("reach", graph.sp_dist <= max_travel)
+        self.data_norm = graph.data_norm
+        self.encoder = GCN(3, hidden, layers)
+        self.readout = nn.Linear(2 * hidden, hidden)
+        self.release_head = _mlp(hidden, hidden, 1)
+        self.target_head = _mlp(2 * hidden, hidden, 1)
+
+    @property
+    def num_actions(self) -> int:
+        return self.stop_pos.shape[0] + 1
+
+    def mask(self, stop: torch.Tensor, can_release: torch.Tensor) -> torch.Tensor:
+        return torch.cat([self.reach[stop.long()], can_release.bool().unsqueeze(-1)], dim=-1)
+
+    def forward(self, memory: torch.Tensor, stop: torch.Tensor, can_release: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        mem = memory.float()
+        M, B = mem.shape
+        known = torch.where(mem >= 0, mem / self.data_norm, mem)
+        x = torch.cat([self.stop_pos.expand(M, B, 2), known.unsqueeze(-1)], -1)
+        H = self.encoder(x, self.laplacian)  # (M, B, D)
+        D = H.shape[-1]
+        at_own = H.gather(1, stop.long().view(M, 1, 1).expand(M, 1, D)).squeeze(1)
+        h = torch.relu(self.readout(torch.cat([at_own, H.mean(dim=1)], -1)))
+        drive = self.target_head(torch.cat([H, h.unsqueeze(1).expand(M, B, D)], -1)).squeeze(-1)
+        logits = torch.cat([drive, self.release_head(h)], dim=-1)
+        mask = self.mask(stop, can_release)
+        return logits.masked_fill(~mask, NEG), mask
+
+
+class MADDPGUAVActor(nn.Module):
+    """Deterministic UAV actor: the CNN of the UAV policy (eq. 17) over the local crop plus
+    the vector, and a tanh move in [-1, 1]^2.
+
+    Args:
+        crop_cells: S. vec_dim: size of the vector. data_norm: GB per unit of the data
+        channel. hidden: feature size.
+
+    Shapes (M UAV samples): crop (M, 3, S, S), vec (M, vec_dim) -> pre-tanh move (M, 2).
+    """
+
+    def __init__(self, crop_cells: int = 16, vec_dim: int = 6, data_norm: float = 1.5,
+                 hidden: int = 64):
+        super().__init__()
+        self.data_norm = data_norm
+        self.cnn = nn.Sequential(
+            nn.Conv2d(3, 16, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=2, padding=1), nn.ReLU(), nn.Flatten())
+        with torch.no_grad():
+            n = self.cnn(torch.zeros(1, 3, crop_cells, crop_cells)).shape[1]
+        self.body = nn.Sequential(nn.Linear(n + vec_dim, hidden), nn.ReLU())
+        self.head = nn.Linear(hidden, 2)
+
+    def forward(self, crop: torch.Tensor, vec: torch.Tensor) -> torch.Tensor:
+        c = crop.float()
+        c = torch.cat([c[:, :1], c[:, 1:2] / self.data_norm, c[:, 2:]], dim=1)
+        return self.head(self.body(torch.cat([self.cnn(c), vec.float()], dim=-1)))
+
+
+class MADDPGCritic(nn.Module):
+    """Centralised critic Q(s, a_1..a_n, id) shared by the agents of one type: an MLP on
+    the joint state, the joint action of every UGV and UAV, and the one-hot of the agent
+    whose value it is.
+
+    Args:
+        in_dim: size of the concatenated input. hidden: feature size.
+
+    Shapes: x (M, in_dim) -> (M,).
+    """
+
+    def __init__(self, in_dim: int, hidden: int = 64):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU(),
+                                 nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x).squeeze(-1)

@@ -1,0 +1,365 @@
+"""MADDPG (Lowe et al. 2017) for the UGVs and the UAVs, with proportional prioritised
+replay (Schaul et al. 2016) on the device: the paper's §V-D baseline.
+
+One iteration = one T-slot episode in every world with the exploring actors (UGV: a
+sample of the masked softmax, i.e. a hard Gumbel-softmax draw; UAV: tanh move plus
+Gaussian noise), written straight into the replay ring; then the semi-MDP returns of the
+new episodes and their insertion at maximum priority; then ceil(W T / update_every)
+gradient steps. Each step draws a prioritised batch per agent type and updates, in turn,
+the type's centralised critic (importance-weighted TD loss), its actor (the critic's value
+of the actor's action with every other agent's action taken from the buffer, Lowe et al.
+eq. 5) and the Polyak targets of all four networks.
+
+Parameters are shared within each agent type; the critic of a type is told whose value it
+computes by a one-hot of the agent's index. The loop, logging and checkpoints are the IPPO
+trainer's.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from garl_warp.env import make_env
+from garl_warp.models import UGVGraph
+from garl_warp.models.maddpg import MADDPGCritic, MADDPGUAVActor, MADDPGUGVActor, gumbel_softmax_hard
+
+from . import distributed as ddp
+from .checkpoint import load_checkpoint
+from .config import TrainConfig
+from .ippo import Trainer, _jsonable
+from .replay import EpisodeReplay, PrioritizedSampler, semi_mdp_targets
+
+
+def make_actors(env, cfg: TrainConfig) -> tuple[MADDPGUGVActor, MADDPGUAVActor]:
+    """The UGV and UAV actors for ``env``, on its device."""
+    ugv = MADDPGUGVActor(UGVGraph.from_env(env), cfg.hidden, cfg.mc_layers,
+                         env.cfg.ugv_max_travel).to(env.device)
+    uav = MADDPGUAVActor(env.cfg.crop_cells, data_norm=env.cfg.data_max,
+                         hidden=cfg.hidden).to(env.device)
+    return ugv, uav
+
+
+def joint_state(env) -> torch.Tensor:
+    """The critics' joint state of every world, from the env's true state: remaining data
+    per sensor (fraction of d0), UGV positions and waiting flags, UAV positions, battery,
+    released flags and slots left in the window, and the fraction of the episode gone.
+
+    Shapes: -> (W, P + 3U + 5N + 1).
+    """
+    s, cfg = env.state, env.cfg
+    scale = float(max(env.static.width, env.static.height))
+    W = env.num_worlds
+    return torch.cat([
+        s["sensor_data"].float() / s["sensor_data0"].float().clamp(min=1e-6),
+        s["ugv_pos"].float().reshape(W, -1) / scale,
+        s["ugv_waiting"].float(),
+        s["uav_pos"].float().reshape(W, -1) / scale,
+        s["uav_energy"].float() / cfg.uav_battery,
+        s["uav_released"].float(),
+        s["uav_window"].float() / cfg.release_slots,
+        (s["t"].float() / cfg.episode_slots).unsqueeze(-1),
+    ], dim=-1)
+
+
+def ugv_env_action(choice: torch.Tensor, stop: torch.Tensor, num_stops: int) -> dict:
+    """Choice index (index B = release, b < B = drive to stop b) -> env action fields."""
+    release = choice == num_stops
+    return {"ugv_release": release.long(),
+            "ugv_target": torch.where(release, stop.long(), choice)}
+
+
+@torch.no_grad()
+def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """theta' <- theta' + tau (theta - theta') for every parameter."""
+    for tp, p in zip(target.parameters(), online.parameters(), strict=True):
+        tp.lerp_(p, tau)
+
+
+class MADDPGTrainer(Trainer):
+    """Builds env, actors, critics, targets, optimisers and the replay once; ``train()``
+    (the IPPO trainer's loop) runs rollout and update per iteration."""
+
+    def __init__(self, cfg: TrainConfig):
+        cfg = cfg.resolved()
+        if cfg.method != "maddpg":
+            raise ValueError(f"MADDPGTrainer: TrainConfig.method must be 'maddpg', got {cfg.method!r}")
+        self.rank, self.world_size, device = ddp.setup(cfg.device)
+        if self.world_size > 1:
+            raise ValueError("MADDPGTrainer trains in one process; run it without torchrun")
+        cfg.device = device
+        self.cfg, m = cfg, cfg.maddpg
+        self.device = torch.device(cfg.device)
+        if m.buffer_episodes < cfg.num_worlds:
+            raise ValueError(f"MADDPGConfig.buffer_episodes ({m.buffer_episodes}) must be >= "
+                             f"num_worlds ({cfg.num_worlds})")
+        resume_state = None
+        if cfg.resume:
+            resume_state = load_checkpoint(cfg.resume, cfg.device)
+            self.run_dir = Path(cfg.resume)
+            if self.run_dir.is_file():
+                self.run_dir = self.run_dir.parent
+        else:
+            name = Path(str(cfg.map)).name
+            self.run_dir = (Path(cfg.run_dir)
+                            / f"{name}__{cfg.method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}")
+        torch.manual_seed(cfg.seed)
+        env_kw = {k: v for k, v in asdict(cfg.env).items()}
+        self.env = env = make_env(cfg.map, num_worlds=cfg.num_worlds, device=cfg.device,
+                                  seed=cfg.seed, validate=False, **env_kw)
+        U, N, B = env.num_ugvs, env.num_uavs, env.num_stops
+        self.ugv_actor, self.uav_actor = make_actors(env, cfg)
+        state_dim = env.num_sensors + 3 * U + 5 * N + 1
+        joint = U * (B + 1) + N * 3
+        self.ugv_critic = MADDPGCritic(state_dim + joint + U, cfg.hidden).to(self.device)
+        self.uav_critic = MADDPGCritic(state_dim + joint + N, cfg.hidden).to(self.device)
+        self.nets = {"ugv_actor": self.ugv_actor, "uav_actor": self.uav_actor,
+                     "ugv_critic": self.ugv_critic, "uav_critic": self.uav_critic}
+        self.targets = {k: copy.deepcopy(v).requires_grad_(False) for k, v in self.nets.items()}
+        lr = {"ugv_actor": m.lr_actor, "uav_actor": m.lr_actor, "ugv_critic": m.lr_critic,
+              "uav_critic": m.lr_critic}
+        self.opts = {k: torch.optim.Adam(v.parameters(), lr=lr[k]) for k, v in self.nets.items()}
+        self._alloc(state_dim)
+        self.iteration = 0
+        self.history: list[dict] = []
+        if resume_state is not None:
+            self._load(resume_state)
+
+    def _alloc(self, state_dim: int) -> None:
+        env, m = self.env, self.cfg.maddpg
+        U, N, B, S = env.num_ugvs, env.num_uavs, env.num_stops, env.cfg.crop_cells
+        # Half precision for the two large observation fields on CUDA (as the IPPO buffer).
+        big = torch.float16 if self.device.type == "cuda" else torch.float32
+        f32, i32, b8 = torch.float32, torch.int32, torch.bool
+        spec = {
+            "state": ((state_dim,), f32),
+            "ugv_memory": ((U, B), big), "ugv_stop": ((U,), i32), "ugv_can_release": ((U,), b8),
+            "ugv_action": ((U,), i32), "ugv_acted": ((U,), b8), "ugv_reward": ((U,), f32),
+            "ugv_ret": ((U,), f32), "ugv_next": ((U,), i32), "ugv_disc": ((U,), f32),
+            "uav_crop": ((N, 3, S, S), big), "uav_vec": ((N, 6), f32), "uav_move": ((N, 2), f32),
+            "uav_acted": ((N,), b8), "uav_reward": ((N,), f32),
+            "uav_ret": ((N,), f32), "uav_next": ((N,), i32), "uav_disc": ((N,), f32),
+        }
+        T = env.cfg.episode_slots
+        self.replay = EpisodeReplay(m.buffer_episodes, T, spec, self.device)
+        self.samplers = {
+            "ugv": PrioritizedSampler(m.buffer_episodes * T * U, m.alpha, m.priority_eps, self.device),
+            "uav": PrioritizedSampler(m.buffer_episodes * T * N, m.alpha, m.priority_eps, self.device),
+        }
+
+    # ------------------------------------------------------------------ rollout
+    @torch.no_grad()
+    def rollout(self) -> dict:
+        env, m, T = self.env, self.cfg.maddpg, self.env.cfg.episode_slots
+        W, U, N, B = env.num_worlds, env.num_ugvs, env.num_uavs, env.num_stops
+        f = self.replay.frames
+        rows = self.replay.claim(W)
+        obs = env.reset(episode=self.iteration)
+        for t in range(T):
+            can_release = env.info["ugv_can_release"]
+            f["state"][rows, t] = joint_state(env)
+            f["ugv_memory"][rows, t] = obs["ugv_memory"].to(f["ugv_memory"].dtype)
+            f["ugv_stop"][rows, t] = obs["ugv_stop"].int()
+            f["ugv_can_release"][rows, t] = can_release
+            f["uav_crop"][rows, t] = obs["uav_crop"].to(f["uav_crop"].dtype)
+            f["uav_vec"][rows, t] = obs["uav_vec"].float()
+            logits, _ = self.ugv_actor(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
+                                       can_release.flatten())
+            choice = gumbel_softmax_hard(logits, m.gumbel_tau).argmax(-1).view(W, U)
+            pre = self.uav_actor(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1))
+            move = (torch.tanh(pre) + m.uav_noise * torch.randn_like(pre)).clamp(-1, 1).view(W, N, 2)
+            f["ugv_action"][rows, t] = choice.int()
+            f["uav_move"][rows, t] = move
+            obs, rew, _, _, info = env.step({**ugv_env_action(choice, obs["ugv_stop"], B),
+                                             "uav_move": move})
+            f["ugv_reward"][rows, t] = rew["ugv"]
+            f["uav_reward"][rows, t] = rew["uav"]
+            f["ugv_acted"][rows, t] = info["ugv_acted"]
+            f["uav_acted"][rows, t] = info["uav_acted"]
+        for kind, agents in (("ugv", U), ("uav", N)):
+            acted = f[f"{kind}_acted"][rows]
+            ret, nxt, disc = semi_mdp_targets(f[f"{kind}_reward"][rows], acted, m.gamma)
+            f[f"{kind}_ret"][rows], f[f"{kind}_next"][rows], f[f"{kind}_disc"][rows] = (
+                ret, nxt.int(), disc)
+            self.samplers[kind].insert(self.replay.item_index(rows, agents).flatten(), acted.flatten())
+        # The last step ended every world's episode: its metrics are in info["episode"].
+        return {k: v.clone() for k, v in info["episode"].items()}
+
+    # ------------------------------------------------------------------- update
+    def _joint(self, rows: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Stored joint actions at (rows, t): UGV one-hots (M, U, B + 1), zero for a UGV
+        that did not decide; UAV [move, acted] (M, N, 3), zero for a UAV on board."""
+        f, nb = self.replay.frames, self.env.num_stops + 1
+        ugv = F.one_hot(f["ugv_action"][rows, t].long(), nb).float()
+        ugv = ugv * f["ugv_acted"][rows, t].unsqueeze(-1)
+        acted = f["uav_acted"][rows, t].float().unsqueeze(-1)
+        return ugv, torch.cat([f["uav_move"][rows, t] * acted, acted], dim=-1)
+
+    def _target_joint(self, rows: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The target actors' joint action at (rows, t), laid out as :meth:`_joint`; the
+        UGV target policy takes its best unmasked choice, the UAV's its noiseless move."""
+        f, env = self.replay.frames, self.env
+        M, U, N, nb = rows.numel(), env.num_ugvs, env.num_uavs, env.num_stops + 1
+        logits, _ = self.targets["ugv_actor"](f["ugv_memory"][rows, t].flatten(0, 1),
+                                              f["ugv_stop"][rows, t].flatten(0, 1),
+                                              f["ugv_can_release"][rows, t].flatten(0, 1))
+        ugv = F.one_hot(logits.argmax(-1), nb).float().view(M, U, nb)
+        ugv = ugv * f["ugv_acted"][rows, t].unsqueeze(-1)
+        move = torch.tanh(self.targets["uav_actor"](f["uav_crop"][rows, t].flatten(0, 1),
+                                                    f["uav_vec"][rows, t].flatten(0, 1))).view(M, N, 2)
+        acted = f["uav_acted"][rows, t].float().unsqueeze(-1)
+        return ugv, torch.cat([move * acted, acted], dim=-1)
+
+    @staticmethod
+    def _critic_input(state, ugv, uav, agent_onehot) -> torch.Tensor:
+        return torch.cat([state, ugv.flatten(1), uav.flatten(1), agent_onehot], dim=-1)
+
+    def _opt_step(self, name: str, loss: torch.Tensor) -> torch.Tensor:
+        opt, params = self.opts[name], list(self.nets[name].parameters())
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        norm = nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)
+        opt.step()
+        return norm
+
+    def _learn(self, kind: str, beta: float) -> dict:
+        """One critic and one actor step of agent type ``kind`` on a prioritised batch."""
+        m, env, f = self.cfg.maddpg, self.env, self.replay.frames
+        T = env.cfg.episode_slots
+        agents = env.num_ugvs if kind == "ugv" else env.num_uavs
+        sampler = self.samplers[kind]
+        idx, w = sampler.sample(m.batch_size, beta)
+        rows, t, a = self.replay.decode(idx, agents)
+        nxt = f[f"{kind}_next"][rows, t, a].long().clamp(max=T - 1)
+        ret, disc = f[f"{kind}_ret"][rows, t, a], f[f"{kind}_disc"][rows, t, a]
+        onehot = F.one_hot(a, agents).float()
+        s = f["state"][rows, t]
+        ja_ugv, ja_uav = self._joint(rows, t)
+        with torch.no_grad():
+            tu, tv = self._target_joint(rows, nxt)
+            y = ret + disc * self.targets[f"{kind}_critic"](
+                self._critic_input(f["state"][rows, nxt], tu, tv, onehot))
+        critic = self.nets[f"{kind}_critic"]
+        q = critic(self._critic_input(s, ja_ugv, ja_uav, onehot))
+        td = q - y
+        critic_loss = (w * td.pow(2)).mean()
+        critic_norm = self._opt_step(f"{kind}_critic", critic_loss)
+        sel = onehot.unsqueeze(-1)
+        if kind == "ugv":
+            logits, mask = self.ugv_actor(f["ugv_memory"][rows, t, a], f["ugv_stop"][rows, t, a],
+                                          f["ugv_can_release"][rows, t, a])
+            own = gumbel_softmax_hard(logits, m.gumbel_tau)
+            ja_ugv = ja_ugv * (1 - sel) + own.unsqueeze(1) * sel
+            reg = logits.masked_fill(~mask, 0.0).pow(2).sum() / mask.sum()
+        else:
+            pre = self.uav_actor(f["uav_crop"][rows, t, a], f["uav_vec"][rows, t, a])
+            own = torch.cat([torch.tanh(pre), torch.ones_like(pre[:, :1])], dim=-1)
+            ja_uav = ja_uav * (1 - sel) + own.unsqueeze(1) * sel
+            reg = pre.pow(2).mean()
+        q_pi = critic(self._critic_input(s, ja_ugv, ja_uav, onehot))
+        actor_loss = -q_pi.mean() + m.reg * reg
+        actor_norm = self._opt_step(f"{kind}_actor", actor_loss)
+        sampler.update(idx, td)
+        return {"critic": critic_loss.detach(), "actor": actor_loss.detach(), "q": q.detach().mean(),
+                "td_abs": td.detach().abs().mean(), "weight": w.mean(),
+                "critic_grad_norm": critic_norm.detach(), "actor_grad_norm": actor_norm.detach()}
+
+    def gradient_step(self, beta: float, kinds: tuple[str, ...] = ("ugv", "uav")) -> dict:
+        """Learn each agent type in ``kinds`` once, then move every target network."""
+        out = {}
+        for kind in kinds:
+            out.update({f"{kind}_{k}": v for k, v in self._learn(kind, beta).items()})
+        for name, net in self.nets.items():
+            polyak(self.targets[name], net, self.cfg.maddpg.tau)
+        return out
+
+    def beta(self) -> float:
+        """Importance exponent of this iteration, linear from beta0 to 1."""
+        b0 = self.cfg.maddpg.beta0
+        return b0 + (1.0 - b0) * self.iteration / max(1, self.cfg.iterations - 1)
+
+    def update(self, gen: torch.Generator | None = None) -> dict:
+        """ceil(W T / update_every) gradient steps. The draws use the device RNG, which the
+        loop seeds per iteration; ``gen`` is not needed. One host sync: whether each agent
+        type has any transition yet."""
+        env, m = self.env, self.cfg.maddpg
+        kinds = tuple(k for k in ("ugv", "uav") if float(self.samplers[k].count) > 0)
+        steps = math.ceil(env.num_worlds * env.cfg.episode_slots / m.update_every)
+        beta = self.beta()
+        logs: dict[str, list[torch.Tensor]] = {}
+        if kinds:
+            for _ in range(steps):
+                for k, v in self.gradient_step(beta, kinds).items():
+                    logs.setdefault(k, []).append(v)
+        out = {k: torch.stack(v).mean() for k, v in logs.items()}
+        out["beta"] = torch.tensor(beta)
+        out["ugv_samples"] = self.samplers["ugv"].count.float()
+        out["uav_samples"] = self.samplers["uav"].count.float()
+        return out
+
+    # --------------------------------------------------------------------- state
+    def state(self) -> dict:
+        out = {"iteration": self.iteration, "config": _jsonable(self.cfg), "history": self.history,
+               **{k: v.state_dict() for k, v in self.nets.items()},
+               "targets": {k: v.state_dict() for k, v in self.targets.items()},
+               "opts": {k: v.state_dict() for k, v in self.opts.items()}}
+        if self.cfg.maddpg.checkpoint_replay:
+            out["replay"] = self.replay.state_dict()
+            out["samplers"] = {k: v.state_dict() for k, v in self.samplers.items()}
+        return out
+
+    def _load(self, state: dict) -> None:
+        for k, net in self.nets.items():
+            net.load_state_dict(state[k])
+            self.targets[k].load_state_dict(state["targets"][k])
+            self.opts[k].load_state_dict(state["opts"][k])
+        self.iteration = int(state["iteration"])
+        self.history = list(state.get("history", []))
+        if "replay" in state:
+            self.replay.load_state_dict(state["replay"])
+            for k, v in self.samplers.items():
+                v.load_state_dict(state["samplers"][k])
+
+
+class MADDPGPolicy:
+    """The trained actors as a ``rollout`` policy: ``policy(obs, info) -> action``.
+
+    Stochastic (default): the UGV samples its masked softmax, the UAV takes its
+    deterministic move (the exploration noise is a training device only).
+    Deterministic: the UGV takes its best unmasked choice.
+    """
+
+    def __init__(self, env, ugv: MADDPGUGVActor, uav: MADDPGUAVActor, deterministic: bool = False):
+        self.env, self.ugv, self.uav, self.deterministic = env, ugv, uav, deterministic
+
+    @torch.no_grad()
+    def __call__(self, obs: dict, info: dict | None) -> dict:
+        env = self.env
+        W, U, N = env.num_worlds, env.num_ugvs, env.num_uavs
+        can = (info or env.info)["ugv_can_release"]
+        logits, _ = self.ugv(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
+                             can.flatten())
+        if self.deterministic:
+            choice = logits.argmax(-1)
+        else:
+            choice = torch.distributions.Categorical(logits=logits).sample()
+        move = torch.tanh(self.uav(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1)))
+        return {**ugv_env_action(choice.view(W, U), obs["ugv_stop"], env.num_stops),
+                "uav_move": move.view(W, N, 2)}
+
+
+def load_policy(env, state: dict, deterministic: bool = False) -> MADDPGPolicy:
+    """The policy of a MADDPG checkpoint ``state`` for ``env``."""
+    c = state["config"]
+    cfg = TrainConfig(hidden=int(c["hidden"]), mc_layers=int(c["mc_layers"]), method="maddpg")
+    ugv, uav = make_actors(env, cfg)
+    ugv.load_state_dict(state["ugv_actor"])
+    uav.load_state_dict(state["uav_actor"])
+    return MADDPGPolicy(env, ugv.eval(), uav.eval(), deterministic)
