@@ -1,9 +1,9 @@
 """MADDPG (Lowe et al. 2017) for the UGVs and the UAVs, with proportional prioritised
 replay (Schaul et al. 2016) on the device: the paper's §V-D baseline.
 
-One iteration = one T-slot episode in every world with the exploring actors (UGV: a
-sample of the masked softmax, i.e. a hard Gumbel-softmax draw; UAV: tanh move plus
-Gaussian noise), written straight into the replay ring; then the semi-MDP returns of the
+One iteration = one T-slot episode in every world with the exploring actors (UGV: hard
+Gumbel-softmax draws of release and target, i.e. samples of the masked softmaxes; UAV:
+tanh move plus Gaussian noise), written straight into the replay ring; then the semi-MDP returns of the
 new episodes and their insertion at maximum priority; then ceil(W T / update_every)
 gradient steps. Each step draws a prioritised batch per agent type and updates, in turn,
 the type's centralised critic (importance-weighted TD loss), its actor (the critic's value
@@ -29,7 +29,7 @@ from torch import nn
 
 from garl_warp.env import make_env
 from garl_warp.models import UGVGraph
-from garl_warp.models.maddpg import MADDPGCritic, MADDPGUAVActor, MADDPGUGVActor, gumbel_softmax_hard
+from garl_warp.models.maddpg import MADDPGCritic, MADDPGUAVActor, MADDPGUGVActor, ugv_choice
 
 from . import distributed as ddp
 from .checkpoint import load_checkpoint
@@ -78,9 +78,12 @@ def ugv_env_action(choice: torch.Tensor, stop: torch.Tensor, num_stops: int) -> 
 
 @torch.no_grad()
 def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
-    """theta' <- theta' + tau (theta - theta') for every parameter."""
-    for tp, p in zip(target.parameters(), online.parameters(), strict=True):
-        tp.lerp_(p, tau)
+    """theta' <- theta' + tau (theta - theta') for every parameter (one batched op each
+    for the difference, the scaling and the sum)."""
+    tps, ps = list(target.parameters()), list(online.parameters())
+    if len(tps) != len(ps):
+        raise ValueError(f"polyak: {len(tps)} target parameters, {len(ps)} online ones")
+    torch._foreach_add_(tps, torch._foreach_mul(torch._foreach_sub(ps, tps), tau))
 
 
 class MADDPGTrainer(Trainer):
@@ -172,7 +175,7 @@ class MADDPGTrainer(Trainer):
             f["uav_vec"][rows, t] = obs["uav_vec"].float()
             logits, _ = self.ugv_actor(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
                                        can_release.flatten())
-            choice = gumbel_softmax_hard(logits, m.gumbel_tau).argmax(-1).view(W, U)
+            choice = ugv_choice(logits, m.gumbel_tau).argmax(-1).view(W, U)
             pre = self.uav_actor(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1))
             move = (torch.tanh(pre) + m.uav_noise * torch.randn_like(pre)).clamp(-1, 1).view(W, N, 2)
             f["ugv_action"][rows, t] = choice.int()
@@ -204,13 +207,14 @@ class MADDPGTrainer(Trainer):
 
     def _target_joint(self, rows: torch.Tensor, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The target actors' joint action at (rows, t), laid out as :meth:`_joint`; the
-        UGV target policy takes its best unmasked choice, the UAV's its noiseless move."""
+        target policies are deterministic (UGV: :func:`ugv_choice` deterministic; UAV: the
+        noiseless move)."""
         f, env = self.replay.frames, self.env
         M, U, N, nb = rows.numel(), env.num_ugvs, env.num_uavs, env.num_stops + 1
         logits, _ = self.targets["ugv_actor"](f["ugv_memory"][rows, t].flatten(0, 1),
                                               f["ugv_stop"][rows, t].flatten(0, 1),
                                               f["ugv_can_release"][rows, t].flatten(0, 1))
-        ugv = F.one_hot(logits.argmax(-1), nb).float().view(M, U, nb)
+        ugv = ugv_choice(logits, 1.0, deterministic=True).view(M, U, nb)
         ugv = ugv * f["ugv_acted"][rows, t].unsqueeze(-1)
         move = torch.tanh(self.targets["uav_actor"](f["uav_crop"][rows, t].flatten(0, 1),
                                                     f["uav_vec"][rows, t].flatten(0, 1))).view(M, N, 2)
@@ -255,7 +259,7 @@ class MADDPGTrainer(Trainer):
         if kind == "ugv":
             logits, mask = self.ugv_actor(f["ugv_memory"][rows, t, a], f["ugv_stop"][rows, t, a],
                                           f["ugv_can_release"][rows, t, a])
-            own = gumbel_softmax_hard(logits, m.gumbel_tau)
+            own = ugv_choice(logits, m.gumbel_tau)
             ja_ugv = ja_ugv * (1 - sel) + own.unsqueeze(1) * sel
             reg = logits.masked_fill(~mask, 0.0).pow(2).sum() / mask.sum()
         else:
@@ -331,9 +335,9 @@ class MADDPGTrainer(Trainer):
 class MADDPGPolicy:
     """The trained actors as a ``rollout`` policy: ``policy(obs, info) -> action``.
 
-    Stochastic (default): the UGV samples its masked softmax, the UAV takes its
-    deterministic move (the exploration noise is a training device only).
-    Deterministic: the UGV takes its best unmasked choice.
+    Stochastic (default): the UGV samples release and target from its masked softmaxes,
+    the UAV takes its deterministic move (the exploration noise is a training device
+    only). Deterministic: the UGV's choice is :func:`ugv_choice` deterministic.
     """
 
     def __init__(self, env, ugv: MADDPGUGVActor, uav: MADDPGUAVActor, deterministic: bool = False):
@@ -346,10 +350,7 @@ class MADDPGPolicy:
         can = (info or env.info)["ugv_can_release"]
         logits, _ = self.ugv(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
                              can.flatten())
-        if self.deterministic:
-            choice = logits.argmax(-1)
-        else:
-            choice = torch.distributions.Categorical(logits=logits).sample()
+        choice = ugv_choice(logits, 1.0, self.deterministic).argmax(-1)
         move = torch.tanh(self.uav(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1)))
         return {**ugv_env_action(choice.view(W, U), obs["ugv_stop"], env.num_stops),
                 "uav_move": move.view(W, N, 2)}

@@ -1,9 +1,11 @@
 """Networks of the MADDPG baseline (Lowe et al. 2017): decentralised actors for the UGVs
 and UAVs, and a centralised critic on the joint state and the joint actions.
 
-The UGV's discrete action is one categorical over B + 1 choices: drive to stop b
-(b < B, masked to the stops within one slot's drive) or release (index B, masked where
-the UGV may not release). It is trained through a straight-through Gumbel-softmax.
+The UGV's discrete action is factorised as the IPPO policy's (eq. 14): a release decision
+(masked where the UGV may not release) and, when it drives, a target stop (masked to the
+stops within one slot's drive). Both are drawn by straight-through Gumbel-softmax and
+combined into one choice over B + 1 entries: index b < B = drive to stop b, index B =
+release; as a vector, [one-hot target * (1 - release), release].
 """
 
 from __future__ import annotations
@@ -34,10 +36,26 @@ def gumbel_softmax_hard(logits: torch.Tensor, tau: float) -> torch.Tensor:
     return hard - y.detach() + y
 
 
+def ugv_choice(logits: torch.Tensor, tau: float, deterministic: bool = False) -> torch.Tensor:
+    """The UGV's combined choice as a one-hot (M, B + 1) from its actor's logits (M, B + 1)
+    (targets, then release). Sampled: a hard Gumbel-softmax draw of release (over the
+    logits [0, l_release]) and of the target, differentiable straight-through.
+    Deterministic: release where l_release > 0, else the best target."""
+    target_logits, rel_logit = logits[:, :-1], logits[:, -1:]
+    if deterministic:
+        rel = (rel_logit > 0).to(logits.dtype)
+        tgt = F.one_hot(target_logits.argmax(-1), target_logits.shape[-1]).to(logits.dtype)
+    else:
+        rel = gumbel_softmax_hard(torch.cat([torch.zeros_like(rel_logit), rel_logit], -1), tau)[:, 1:]
+        tgt = gumbel_softmax_hard(target_logits, tau)
+    return torch.cat([tgt * (1 - rel), rel], dim=-1)
+
+
 class MADDPGUGVActor(nn.Module):
     """UGV actor on its own observation (no communication): a plain GCN over the stop
     graph with per-stop features [x_b, y_b, d-hat_b] (eq. 9), a readout at the UGV's
-    stop plus the graph mean, and B + 1 masked logits.
+    stop plus the graph mean, and B + 1 masked logits: one per target stop, then the
+    release logit (see :func:`ugv_choice`).
 
     Args:
         graph: the static stop graph. hidden: feature size. layers: GCN layers.

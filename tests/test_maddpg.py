@@ -1,0 +1,158 @@
+"""MADDPG baseline: masks, Polyak targets, prioritised replay, one update, a smoke run."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from garl_warp.env import make_env
+from garl_warp.env.config import EnvConfig
+from garl_warp.models.maddpg import ugv_choice
+from garl_warp.training.config import MADDPGConfig, TrainConfig
+from garl_warp.training.maddpg import MADDPGTrainer, make_actors, polyak
+from garl_warp.training.replay import PrioritizedSampler, SumTree, semi_mdp_targets
+
+TINY = dict(num_worlds=2, hidden=8, mc_layers=1, iterations=2, env=EnvConfig(episode_slots=8),
+            maddpg=MADDPGConfig(buffer_episodes=4, batch_size=16))
+
+
+@pytest.fixture(scope="module")
+def trainer(tmp_path_factory):
+    tr = MADDPGTrainer(TrainConfig(method="maddpg", run_dir=str(tmp_path_factory.mktemp("r")), **TINY))
+    torch.manual_seed(0)
+    tr.rollout()
+    return tr
+
+
+def test_actor_shapes_and_masks():
+    env = make_env("kaist-like", num_worlds=2, validate=False)
+    ugv, uav = make_actors(env, TrainConfig(method="maddpg", hidden=8, mc_layers=1))
+    B, M = env.num_stops, 600
+    torch.manual_seed(1)
+    stop = torch.randint(0, B, (M,))
+    can = torch.rand(M) < 0.5
+    mem = torch.rand(M, B) * 3 - 1
+    logits, mask = ugv(mem, stop, can)
+    assert logits.shape == (M, B + 1) and mask.shape == (M, B + 1)
+    assert torch.equal(mask[:, :B], env.sp_dist[stop] <= env.cfg.ugv_max_travel)
+    assert torch.equal(mask[:, B], can)
+    seen = torch.zeros(M, B + 1, dtype=torch.bool)
+    for _ in range(20):
+        c = ugv_choice(logits, 1.0)
+        assert torch.equal(c.sum(-1), torch.ones(M))  # one choice each
+        seen |= c > 0
+    assert not (seen & ~mask).any()  # a masked target or release is never drawn
+    assert seen[:, B].any() and seen[:, :B].any()
+    det = ugv_choice(logits, 1.0, deterministic=True)
+    assert not ((det > 0) & ~mask).any()
+    obs = env.reset()
+    pre = uav(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1))
+    assert pre.shape == (2 * env.num_uavs, 2)
+
+
+def test_polyak_exact():
+    torch.manual_seed(0)
+    a, b = torch.nn.Linear(3, 2), torch.nn.Linear(3, 2)
+    before = [p.detach().clone() for p in a.parameters()]
+    polyak(a, b, 0.25)
+    for p, p0, q in zip(a.parameters(), before, b.parameters(), strict=True):
+        assert torch.equal(p, p0 + 0.25 * (q - p0))
+
+
+def test_sum_tree_and_priority_sampling():
+    tree = SumTree(5)
+    tree.update(torch.tensor([0, 1, 2, 3, 4]), torch.tensor([1.0, 0.0, 2.0, 0.0, 1.0]))
+    assert float(tree.total()) == 4.0 and tree.cap == 8
+    u = torch.tensor([0.0, 0.999, 1.0, 2.5, 2.999, 3.0, 3.999])
+    assert tree.find(u).tolist() == [0, 0, 2, 2, 2, 4, 4]
+    s = PrioritizedSampler(1000, alpha=1.0, eps=0.0)
+    idx = torch.arange(1000)
+    s.insert(idx, idx % 2 == 0)  # odd items are not transitions
+    assert float(s.count) == 500
+    s.update(torch.tensor([10]), torch.tensor([500.0]))  # one item at 500x the others' 1
+    torch.manual_seed(0)
+    draws = torch.cat([s.sample(256, 0.5)[0] for _ in range(100)])
+    assert (draws % 2 == 0).all()
+    share = float((draws == 10).float().mean())
+    assert abs(share - 500 / 999) < 0.01  # stratified: close to proportional
+    counts = torch.bincount(draws, minlength=1000)
+    others = torch.cat([counts[0:10:2], counts[12::2]])
+    assert others.min() > 0  # every other transition is still drawn
+
+
+def test_importance_weights():
+    s = PrioritizedSampler(4, alpha=0.5, eps=0.0)
+    s.insert(torch.arange(4), torch.tensor([True, True, True, False]))
+    s.update(torch.tensor([0, 1, 2]), torch.tensor([1.0, 4.0, 9.0]))
+    torch.manual_seed(0)
+    idx, w = s.sample(64, beta=0.7)
+    p = torch.tensor([1.0, 2.0, 3.0, 0.0]) / 6  # p^alpha = sqrt(|delta|)
+    want = (3 * p[idx]) ** -0.7
+    assert torch.allclose(w, (want / want.max()).float())
+    assert set(idx.tolist()) == {0, 1, 2}
+
+
+def test_semi_mdp_targets():
+    r = torch.tensor([[1.0, 2.0, 4.0, 8.0]]).view(1, 4, 1)
+    acted = torch.tensor([[True, False, True, False]]).view(1, 4, 1)
+    ret, nxt, disc = semi_mdp_targets(r, acted, 0.5)
+    assert ret[0, 0, 0] == 1 + 0.5 * 2 and nxt[0, 0, 0] == 2 and disc[0, 0, 0] == 0.25
+    assert ret[0, 2, 0] == 4 + 0.5 * 8 and nxt[0, 2, 0] == 4 and disc[0, 2, 0] == 0  # terminal
+
+
+def test_rollout_fills_replay(trainer):
+    f, T = trainer.replay.frames, trainer.env.cfg.episode_slots
+    acted = f["ugv_acted"][:2]
+    assert float(trainer.samplers["ugv"].count) == float(acted.sum()) > 0
+    assert float(trainer.samplers["uav"].count) == float(f["uav_acted"][:2].sum()) > 0
+    nxt = f["ugv_next"][:2][acted]
+    slots = torch.arange(T).view(1, T, 1).expand_as(acted)[acted]
+    assert ((nxt > slots) & (nxt <= T)).all()
+
+
+def test_one_update_moves_every_parameter_and_targets_follow(trainer):
+    before = {k: [p.detach().clone() for p in n.parameters()] for k, n in trainer.nets.items()}
+    tgt = {k: [p.detach().clone() for p in n.parameters()] for k, n in trainer.targets.items()}
+    torch.manual_seed(3)
+    logs = trainer.gradient_step(0.4)
+    assert torch.isfinite(torch.stack(list(logs.values()))).all()
+    tau = trainer.cfg.maddpg.tau
+    for k, net in trainer.nets.items():
+        for name_p, old, t0, tp in zip(net.named_parameters(), before[k], tgt[k],
+                                       trainer.targets[k].parameters(), strict=True):
+            name, p = name_p
+            assert not torch.equal(p, old), f"{k}.{name} did not change"
+            assert torch.equal(tp, t0 + tau * (p.detach() - t0)), f"target {k}.{name}"
+
+
+def test_smoke_train_resume_eval(tmp_path):
+    small = ["--method", "maddpg", "--num-worlds", "2", "--hidden", "8", "--mc-layers", "1",
+             "--env.episode-slots", "8", "--checkpoint-every", "1", "--seed", "3",
+             "--maddpg.buffer-episodes", "4", "--maddpg.batch-size", "16",
+             "--maddpg.checkpoint-replay"]
+
+    def train(run_dir, *extra):
+        cmd = [sys.executable, "-m", "garl_warp", "train", "--run-dir", str(run_dir), *small, *extra]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+
+    train(tmp_path / "full", "--iterations", "3")
+    (run,) = (tmp_path / "full").iterdir()
+    assert (run / "config.json").exists() and (run / "checkpoint.pt").exists()
+    assert any(p.name.startswith("events.out.tfevents") for p in run.iterdir())
+    hist = json.loads((run / "history.json").read_text())
+    assert [h["iteration"] for h in hist] == [1, 2, 3]
+    assert {"efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
+            "loss_ugv_critic", "loss_uav_actor", "loss_beta"} <= set(hist[-1])
+    train(tmp_path / "part", "--iterations", "2")
+    (part,) = (tmp_path / "part").iterdir()
+    train(tmp_path / "part", "--iterations", "3", "--resume", str(part))
+    h2 = json.loads((part / "history.json").read_text())
+    for key in ("efficiency", "return_uav", "loss_ugv_critic", "loss_uav_actor"):
+        assert h2[2][key] == hist[2][key], key  # the resumed run repeats the full one
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "eval", str(run), "--worlds", "2"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "maddpg on kaist-like" in r.stdout and "λ efficiency" in r.stdout
