@@ -131,7 +131,7 @@ def test_smoke_train_resume_eval(tmp_path):
     small = ["--method", "maddpg", "--num-worlds", "2", "--hidden", "8", "--mc-layers", "1",
              "--env.episode-slots", "8", "--checkpoint-every", "1", "--seed", "3",
              "--maddpg.buffer-episodes", "4", "--maddpg.batch-size", "16",
-             "--maddpg.checkpoint-replay"]
+             "--maddpg.beta-iterations", "3", "--maddpg.checkpoint-replay"]
 
     def train(run_dir, *extra):
         cmd = [sys.executable, "-m", "garl_warp", "train", "--run-dir", str(run_dir), *small, *extra]

@@ -41,15 +41,17 @@ class MADDPGConfig:
     alpha: float = 0.6
     """Priority exponent of proportional prioritised replay (Schaul et al.)."""
     beta0: float = 0.4
-    """Importance-weight exponent at the first iteration, annealed linearly to 1 at the
-    last (Schaul et al.)."""
+    """Importance-weight exponent at the first iteration, annealed linearly to 1
+    (Schaul et al.)."""
+    beta_iterations: int | None = None
+    """Iterations over which beta reaches 1; default: the run's ``iterations``."""
     priority_eps: float = 1e-5
     """Added to |TD error| so that no stored transition becomes unreachable (ours)."""
     checkpoint_replay: bool = False
     """Also store the replay buffer in the checkpoint (exact resume; large on CUDA)."""
 
     def validate(self) -> MADDPGConfig:
-        for name in ("buffer_episodes", "batch_size", "update_every"):
+        for name in ("buffer_episodes", "batch_size", "update_every", "beta_iterations"):
             v = getattr(self, name)
             if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
                 raise ValueError(f"MADDPGConfig.{name} must be an integer >= 1, got {v!r}")

@@ -285,9 +285,11 @@ class MADDPGTrainer(Trainer):
         return out
 
     def beta(self) -> float:
-        """Importance exponent of this iteration, linear from beta0 to 1."""
-        b0 = self.cfg.maddpg.beta0
-        return b0 + (1.0 - b0) * self.iteration / max(1, self.cfg.iterations - 1)
+        """Importance exponent of this iteration, linear from beta0 (first iteration) to 1
+        (iteration ``beta_iterations``, default the last) and 1 after."""
+        m = self.cfg.maddpg
+        span = (m.beta_iterations or self.cfg.iterations) - 1
+        return min(1.0, m.beta0 + (1.0 - m.beta0) * self.iteration / max(1, span))
 
     def update(self, gen: torch.Generator | None = None) -> dict:
         """ceil(W T / update_every) gradient steps. The draws use the device RNG, which the
