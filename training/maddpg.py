@@ -11,8 +11,8 @@ of the actor's action with every other agent's action taken from the buffer, Low
 eq. 5) and the Polyak targets of all four networks.
 
 Parameters are shared within each agent type; the critic of a type is told whose value it
-computes by a one-hot of the agent's index. The loop, logging and checkpoints are the IPPO
-trainer's.
+computes by a one-hot of the agent's index and by features of that agent's own
+observation. The loop, logging and checkpoints are the IPPO trainer's.
 """
 
 from __future__ import annotations
@@ -29,7 +29,14 @@ from torch import nn
 
 from garl_warp.env import make_env
 from garl_warp.models import UGVGraph
-from garl_warp.models.maddpg import MADDPGCritic, MADDPGUAVActor, MADDPGUGVActor, ugv_choice
+from garl_warp.models.maddpg import (
+    MADDPGCritic,
+    MADDPGUAVActor,
+    MADDPGUGVActor,
+    UAVEncoder,
+    UGVMemoryFeatures,
+    ugv_choice,
+)
 
 from . import distributed as ddp
 from .checkpoint import load_checkpoint
@@ -121,8 +128,12 @@ class MADDPGTrainer(Trainer):
         self.ugv_actor, self.uav_actor = make_actors(env, cfg)
         state_dim = env.num_sensors + 3 * U + 5 * N + 1
         joint = U * (B + 1) + N * 3
-        self.ugv_critic = MADDPGCritic(state_dim + joint + U, cfg.hidden).to(self.device)
-        self.uav_critic = MADDPGCritic(state_dim + joint + N, cfg.hidden).to(self.device)
+        graph = UGVGraph.from_env(env)
+        self.ugv_critic = MADDPGCritic(state_dim + joint + U, cfg.hidden,
+                                       UGVMemoryFeatures(graph.data_norm), B).to(self.device)
+        uav_enc = UAVEncoder(env.cfg.crop_cells, data_norm=env.cfg.data_max, hidden=cfg.hidden)
+        self.uav_critic = MADDPGCritic(state_dim + joint + N, cfg.hidden, uav_enc,
+                                       cfg.hidden).to(self.device)
         self.nets = {"ugv_actor": self.ugv_actor, "uav_actor": self.uav_actor,
                      "ugv_critic": self.ugv_critic, "uav_critic": self.uav_critic}
         self.targets = {k: copy.deepcopy(v).requires_grad_(False) for k, v in self.nets.items()}
@@ -221,6 +232,13 @@ class MADDPGTrainer(Trainer):
         acted = f["uav_acted"][rows, t].float().unsqueeze(-1)
         return ugv, torch.cat([move * acted, acted], dim=-1)
 
+    def _own_obs(self, kind: str, rows, t, a) -> tuple[torch.Tensor, ...]:
+        """The observation of agent ``a`` at (rows, t) that its critic encodes."""
+        f = self.replay.frames
+        if kind == "ugv":
+            return (f["ugv_memory"][rows, t, a],)
+        return f["uav_crop"][rows, t, a], f["uav_vec"][rows, t, a]
+
     @staticmethod
     def _critic_input(state, ugv, uav, agent_onehot) -> torch.Tensor:
         return torch.cat([state, ugv.flatten(1), uav.flatten(1), agent_onehot], dim=-1)
@@ -246,12 +264,14 @@ class MADDPGTrainer(Trainer):
         onehot = F.one_hot(a, agents).float()
         s = f["state"][rows, t]
         ja_ugv, ja_uav = self._joint(rows, t)
+        own_obs = self._own_obs(kind, rows, t, a)
         with torch.no_grad():
             tu, tv = self._target_joint(rows, nxt)
             y = ret + disc * self.targets[f"{kind}_critic"](
-                self._critic_input(f["state"][rows, nxt], tu, tv, onehot))
+                self._critic_input(f["state"][rows, nxt], tu, tv, onehot),
+                *self._own_obs(kind, rows, nxt, a))
         critic = self.nets[f"{kind}_critic"]
-        q = critic(self._critic_input(s, ja_ugv, ja_uav, onehot))
+        q = critic(self._critic_input(s, ja_ugv, ja_uav, onehot), *own_obs)
         td = q - y
         critic_loss = (w * td.pow(2)).mean()
         critic_norm = self._opt_step(f"{kind}_critic", critic_loss)
@@ -267,7 +287,7 @@ class MADDPGTrainer(Trainer):
             own = torch.cat([torch.tanh(pre), torch.ones_like(pre[:, :1])], dim=-1)
             ja_uav = ja_uav * (1 - sel) + own.unsqueeze(1) * sel
             reg = pre.pow(2).mean()
-        q_pi = critic(self._critic_input(s, ja_ugv, ja_uav, onehot))
+        q_pi = critic(self._critic_input(s, ja_ugv, ja_uav, onehot), *own_obs)
         actor_loss = -q_pi.mean() + m.reg * reg
         actor_norm = self._opt_step(f"{kind}_actor", actor_loss)
         sampler.update(idx, td)

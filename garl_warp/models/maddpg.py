@@ -101,15 +101,14 @@ class MADDPGUGVActor(nn.Module):
         return logits.masked_fill(~mask, NEG), mask
 
 
-class MADDPGUAVActor(nn.Module):
-    """Deterministic UAV actor: the CNN of the UAV policy (eq. 17) over the local crop plus
-    the vector, and a tanh move in [-1, 1]^2.
+class UAVEncoder(nn.Module):
+    """The UAV policy's CNN (eq. 17) over the local crop plus the vector.
 
     Args:
         crop_cells: S. vec_dim: size of the vector. data_norm: GB per unit of the data
         channel. hidden: feature size.
 
-    Shapes (M UAV samples): crop (M, 3, S, S), vec (M, vec_dim) -> pre-tanh move (M, 2).
+    Shapes: crop (M, 3, S, S), vec (M, vec_dim) -> (M, hidden).
     """
 
     def __init__(self, crop_cells: int = 16, vec_dim: int = 6, data_norm: float = 1.5,
@@ -123,29 +122,62 @@ class MADDPGUAVActor(nn.Module):
         with torch.no_grad():
             n = self.cnn(torch.zeros(1, 3, crop_cells, crop_cells)).shape[1]
         self.body = nn.Sequential(nn.Linear(n + vec_dim, hidden), nn.ReLU())
-        self.head = nn.Linear(hidden, 2)
 
     def forward(self, crop: torch.Tensor, vec: torch.Tensor) -> torch.Tensor:
         c = crop.float()
         c = torch.cat([c[:, :1], c[:, 1:2] / self.data_norm, c[:, 2:]], dim=1)
-        return self.head(self.body(torch.cat([self.cnn(c), vec.float()], dim=-1)))
+        return self.body(torch.cat([self.cnn(c), vec.float()], dim=-1))
+
+
+class UGVMemoryFeatures(nn.Module):
+    """A UGV's own memory as critic features: d-hat / data_norm where known, the masking
+    constant where not (as the actor's input). Shapes: memory (M, B) -> (M, B)."""
+
+    def __init__(self, data_norm: float):
+        super().__init__()
+        self.data_norm = data_norm
+
+    def forward(self, memory: torch.Tensor) -> torch.Tensor:
+        mem = memory.float()
+        return torch.where(mem >= 0, mem / self.data_norm, mem)
+
+
+class MADDPGUAVActor(nn.Module):
+    """Deterministic UAV actor: :class:`UAVEncoder` and a tanh move in [-1, 1]^2.
+
+    Args: as :class:`UAVEncoder`.
+
+    Shapes (M UAV samples): crop (M, 3, S, S), vec (M, vec_dim) -> pre-tanh move (M, 2).
+    """
+
+    def __init__(self, crop_cells: int = 16, vec_dim: int = 6, data_norm: float = 1.5,
+                 hidden: int = 64):
+        super().__init__()
+        self.encoder = UAVEncoder(crop_cells, vec_dim, data_norm, hidden)
+        self.head = nn.Linear(hidden, 2)
+
+    def forward(self, crop: torch.Tensor, vec: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(crop, vec))
 
 
 class MADDPGCritic(nn.Module):
-    """Centralised critic Q(s, a_1..a_n, id) shared by the agents of one type: an MLP on
-    the joint state, the joint action of every UGV and UAV, and the one-hot of the agent
-    whose value it is.
+    """Centralised critic Q(s, a_1..a_n, o_i, id) shared by the agents of one type: an MLP
+    on the joint state, the joint action of every UGV and UAV, features of the own
+    observation o_i of the agent whose value it is (so that it sees what that agent's
+    actor sees, e.g. the obstacles around a UAV) and that agent's one-hot index.
 
     Args:
-        in_dim: size of the concatenated input. hidden: feature size.
+        in_dim: size of [state, joint action, one-hot]. hidden: feature size.
+        obs_encoder: module mapping the own observation to ``obs_dim`` features.
 
-    Shapes: x (M, in_dim) -> (M,).
+    Shapes: x (M, in_dim), *obs (the encoder's inputs, M rows) -> (M,).
     """
 
-    def __init__(self, in_dim: int, hidden: int = 64):
+    def __init__(self, in_dim: int, hidden: int, obs_encoder: nn.Module, obs_dim: int):
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU(),
+        self.obs_encoder = obs_encoder
+        self.net = nn.Sequential(nn.Linear(in_dim + obs_dim, hidden), nn.ReLU(),
                                  nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x).squeeze(-1)
+    def forward(self, x: torch.Tensor, *obs: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([x, self.obs_encoder(*obs)], dim=-1)).squeeze(-1)
