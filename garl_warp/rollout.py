@@ -12,13 +12,19 @@ from .env.base import METRIC_KEYS, RETURN_KEYS, BatchedEnvBase
 
 
 def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
-            episodes: int = 1, record_world: int | None = None) -> dict:
+            episodes: int = 1, record_world: int | None = None, progress: bool = False) -> dict:
     """Step ``env`` with ``policy(obs, info)`` until every world finished ``episodes``.
+
+    ``progress`` shows a bar of the slots on a terminal.
 
     Returns ``metrics`` (dict of (episodes * W,) arrays), ``world_steps_per_s`` and, with
     ``record_world``, the trajectory of that world's first episode (``ugv_xy`` (T, U, 2),
     ``uav_xy`` (T, N, 2), ``uav_out`` (T, N), ``sensor_left`` (P,)).
     """
+    from tqdm import tqdm
+
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     obs = env.reset()
     info: dict | None = None
     T = env.cfg.episode_slots
@@ -35,7 +41,8 @@ def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
         record()
     steps = 0
     t0 = time.perf_counter()
-    for t in range(episodes * T):
+    for t in tqdm(range(episodes * T), desc="rollout", unit="slot", leave=False,
+                  disable=None if progress else True):
         action = policy(obs, info)
         if record_world is not None and t == T - 1:
             d = env.state["sensor_data"][record_world].float().cpu().numpy()

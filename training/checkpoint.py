@@ -1,7 +1,16 @@
-"""Checkpoints: atomic writes (temp file + rename), so a killed run never loses one."""
+"""Checkpoints: durable atomic writes and a checksum verified on load.
+
+``checkpoint.pt`` is a ``torch.save`` file of ``{"format", "version", "sha256", "state"}``
+where ``state`` holds the ``torch.save`` bytes of the training state and ``sha256`` their
+digest, so a torn or altered file is refused instead of half-loaded. It is written temp
+file -> fsync -> rename -> fsync(folder) (:func:`garl_warp.io.atomic_write`); both levels
+load with ``weights_only=True`` (no code runs from a checkpoint).
+"""
 
 from __future__ import annotations
 
+import hashlib
+import io
 from pathlib import Path
 
 import torch
@@ -9,11 +18,19 @@ import torch
 from garl_warp.io import atomic_write
 
 CHECKPOINT = "checkpoint.pt"
+FORMAT, VERSION = "garl_warp.checkpoint", 1
+# What a training state must hold (see ``Trainer.state``).
+STATE_KEYS = ("ugv", "uav", "opt_ugv", "opt_uav", "iteration", "config", "history")
 
 
 def save_checkpoint(run_dir: Path, state: dict) -> Path:
-    """Write ``state`` to ``run_dir/checkpoint.pt`` atomically."""
-    return atomic_write(Path(run_dir) / CHECKPOINT, lambda tmp: torch.save(state, tmp))
+    """Write ``state`` to ``run_dir/checkpoint.pt`` atomically and durably."""
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    payload = buf.getvalue()
+    outer = {"format": FORMAT, "version": VERSION, "sha256": hashlib.sha256(payload).hexdigest(),
+             "state": payload}
+    return atomic_write(Path(run_dir) / CHECKPOINT, lambda tmp: torch.save(outer, tmp))
 
 
 def find_checkpoint(path: str | Path) -> Path:
@@ -27,8 +44,35 @@ def find_checkpoint(path: str | Path) -> Path:
 
 
 def load_checkpoint(path: str | Path, device: str = "cpu") -> dict:
+    """The training state saved at ``path`` (a run folder or its checkpoint.pt).
+
+    Raises:
+        FileNotFoundError: no checkpoint there.
+        ValueError: the file is not a garl_warp checkpoint, is damaged (checksum) or lacks
+            part of the state; the message names the file.
+    """
     p = find_checkpoint(path)
     try:
-        return torch.load(p, map_location=device, weights_only=False)
-    except (RuntimeError, EOFError, ValueError) as e:
-        raise ValueError(f"{p}: unreadable checkpoint ({e})") from None
+        outer = torch.load(p, map_location="cpu", weights_only=True)
+    except MemoryError:
+        raise
+    except Exception as e:  # noqa: BLE001 - any unpickling failure means "not a checkpoint"
+        raise ValueError(f"{p}: not a garl_warp checkpoint ({type(e).__name__})") from None
+    if not isinstance(outer, dict) or outer.get("format") != FORMAT:
+        raise ValueError(f"{p}: not a garl_warp checkpoint")
+    if outer.get("version") != VERSION:
+        raise ValueError(f"{p}: checkpoint version {outer.get('version')!r}, this garl_warp "
+                         f"reads version {VERSION}")
+    payload = outer.get("state")
+    if not isinstance(payload, bytes) or hashlib.sha256(payload).hexdigest() != outer.get("sha256"):
+        raise ValueError(f"{p}: damaged checkpoint (checksum mismatch)")
+    try:
+        state = torch.load(io.BytesIO(payload), map_location=device, weights_only=True)
+    except MemoryError:
+        raise
+    except Exception as e:  # noqa: BLE001
+        raise ValueError(f"{p}: unreadable checkpoint state ({type(e).__name__}: {e})") from None
+    missing = [k for k in STATE_KEYS if not isinstance(state, dict) or k not in state]
+    if missing:
+        raise ValueError(f"{p}: checkpoint lacks {missing}")
+    return state

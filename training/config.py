@@ -76,11 +76,14 @@ class TrainConfig:
 
         if self.method not in METHODS:
             raise ValueError(f"TrainConfig.method {self.method!r} is not one of {METHODS}")
-        dev = self.device
+        dev = check_device(self.device, "TrainConfig.device")
         if dev == "auto":
             dev = "cuda" if torch.cuda.is_available() else "cpu"
         if dev.startswith("cuda") and not torch.cuda.is_available():
             raise ValueError(f"TrainConfig.device {dev!r}: CUDA is not available")
+        if dev.startswith("cuda:") and int(dev[5:]) >= torch.cuda.device_count():
+            raise ValueError(f"TrainConfig.device {dev!r}: only {torch.cuda.device_count()} "
+                             "CUDA device(s)")
         cuda = dev.startswith("cuda")
         out = TrainConfig(**{**self.__dict__, "device": dev})
         if out.num_worlds is None:
@@ -93,5 +96,51 @@ class TrainConfig:
             v = getattr(out, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= 1, got {v!r}")
+        check_ranges(out)
         self.env.validate()
         return out
+
+
+# Allowed ranges of the numeric fields: name -> (low, high, low_open, high_open); a field
+# that a config does not have is skipped.
+RANGES = {
+    "hidden": (1, None, False, False), "mc_layers": (1, None, False, False),
+    "e_layers": (1, None, False, False), "lr_ugv": (0.0, None, True, False),
+    "lr_uav": (0.0, None, True, False), "gamma": (0.0, 1.0, False, False),
+    "gae_lambda": (0.0, 1.0, False, False), "clip": (0.0, None, True, False),
+    "value_clip": (0.0, None, True, False), "vf_coef": (0.0, None, False, False),
+    "ent_coef": (0.0, None, False, False), "max_grad_norm": (0.0, None, True, False),
+    "threshold": (0.0, None, True, False), "max_minutes": (0.0, None, True, False),
+}
+
+
+def check_ranges(cfg) -> None:
+    """Raise ``ValueError`` naming the first numeric field of ``cfg`` outside its range
+    (``None`` is allowed where the field is optional)."""
+    import math
+
+    for name, (lo, hi, lo_open, hi_open) in RANGES.items():
+        if not hasattr(cfg, name):
+            continue
+        v = getattr(cfg, name)
+        if v is None and name == "max_minutes":
+            continue
+        integer = type(lo) is int
+        ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (not integer or isinstance(v, int))
+        ok = ok and (lo is None or (v > lo if lo_open else v >= lo))
+        ok = ok and (hi is None or (v < hi if hi_open else v <= hi))
+        if not ok:
+            want = ("an integer" if integer else "a finite number") + \
+                (f" {'>' if lo_open else '>='} {lo}" if lo is not None else "") + \
+                (f" and {'<' if hi_open else '<='} {hi}" if hi is not None else "")
+            raise ValueError(f"TrainConfig.{name} must be {want}, got {v!r}")
+
+
+def check_device(device: str, what: str = "device") -> str:
+    """``device`` if it is cpu, cuda, cuda:N or auto, else ``ValueError`` naming it."""
+    import re
+
+    if not isinstance(device, str) or not re.fullmatch(r"cpu|auto|cuda(:\d+)?", device):
+        raise ValueError(f"{what} {device!r} is not one of cpu, cuda, cuda:N, auto")
+    return device

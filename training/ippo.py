@@ -10,8 +10,11 @@ below. Likewise a UAV contributes only the slots it flew.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -21,10 +24,12 @@ from torch import nn
 
 from garl_warp.env import make_env
 from garl_warp.env.base import METRIC_KEYS
-from garl_warp.io import write_json
+from garl_warp.io import remove_stale_temps, write_json
+from garl_warp.maps import load_map
 from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
 
 from . import distributed as ddp
+from . import run
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
 
@@ -94,36 +99,60 @@ def make_policies(env, cfg: TrainConfig) -> tuple[UGVPolicy, UAVPolicy]:
 class Trainer:
     """Builds env, policies, optimisers and buffers once; ``train()`` runs the loop."""
 
-    def __init__(self, cfg: TrainConfig):
+    def __init__(self, cfg: TrainConfig, explicit: set[str] | None = None):
+        """Args:
+            explicit: with ``cfg.resume``, the fields the command line set (see
+                :func:`run.resume_config`); others come from the run being resumed.
+        """
+        resume_state = None
+        if cfg.resume:
+            run_dir = run.resume_dir(cfg.resume)
+            # Only the first process of a run (torchrun's rank 0) writes in its folder.
+            lead = int(os.environ.get("RANK", "0")) == 0
+            lock = run.RunLock(run_dir) if lead and run_dir.is_dir() else None
+            try:
+                resume_state = load_checkpoint(cfg.resume, "cpu")
+                cfg = run.resume_config(resume_state["config"], cfg, explicit)
+                if lead:
+                    remove_stale_temps(run_dir)
+            except BaseException:
+                if lock is not None:
+                    lock.release()
+                raise
         cfg = cfg.resolved()
+        cfg.map = run.map_source(cfg.map)
         self.rank, self.world_size, device = ddp.setup(cfg.device)
         cfg.device = device
         self.cfg = cfg
         self.device = torch.device(cfg.device)
-        resume_state = None
-        if cfg.resume:
-            resume_state = load_checkpoint(cfg.resume, cfg.device)
-            self.run_dir = Path(cfg.resume)
-            if self.run_dir.is_file():
-                self.run_dir = self.run_dir.parent
-        else:
-            # Rank 0 names the run (the time stamp) for every rank.
-            stamp = ddp.broadcast_object(time.strftime("%Y%m%d-%H%M%S"))
-            name = Path(str(cfg.map)).name
-            self.run_dir = Path(cfg.run_dir) / f"{name}__{cfg.method}__{cfg.seed}__{stamp}"
+        if resume_state is not None:
+            saved_ws = int(resume_state.get("world_size", 1))
+            if saved_ws != self.world_size:
+                raise ValueError(f"{cfg.resume}: the run has {saved_ws} process(es), this one "
+                                 f"{self.world_size}")
         torch.manual_seed(cfg.seed)
         env_kw = {k: v for k, v in asdict(cfg.env).items()}
-        # Each rank owns worlds [rank * W, (rank + 1) * W) of the whole run.
-        self.env = make_env(cfg.map, num_worlds=cfg.num_worlds, device=cfg.device,
-                            seed=cfg.seed, validate=False,
-                            world_offset=self.rank * cfg.num_worlds, **env_kw)
-        env = self.env
-        self.ugv, self.uav = make_policies(env, cfg)
+        the_map = load_map(cfg.map)
+        run.check_memory(cfg, the_map.num_stops, the_map.num_sensors)
+        try:
+            # Each rank owns worlds [rank * W, (rank + 1) * W) of the whole run.
+            self.env = make_env(the_map, num_worlds=cfg.num_worlds, device=cfg.device,
+                                seed=cfg.seed, validate=False,
+                                world_offset=self.rank * cfg.num_worlds, **env_kw)
+            env = self.env
+            self.ugv, self.uav = make_policies(env, cfg)
+            self._alloc()
+        except (torch.OutOfMemoryError, MemoryError) as e:
+            per = run.bytes_per_world(cfg, the_map.num_stops, the_map.num_sensors,
+                                      self.device.type == "cuda")
+            raise ValueError(run.memory_error(cfg, per, run.free_memory(cfg.device)) +
+                             f" ({type(e).__name__})") from None
         ddp.broadcast_parameters([self.ugv, self.uav])
         self.opt_ugv = torch.optim.Adam(self.ugv.parameters(), lr=cfg.lr_ugv, eps=1e-5)
         self.opt_uav = torch.optim.Adam(self.uav.parameters(), lr=cfg.lr_uav, eps=1e-5)
         self.iteration = 0
         self.history: list[dict] = []
+        self.interrupted: int | None = None
         if resume_state is not None:
             self.ugv.load_state_dict(resume_state["ugv"])
             self.uav.load_state_dict(resume_state["uav"])
@@ -131,7 +160,14 @@ class Trainer:
             self.opt_uav.load_state_dict(resume_state["opt_uav"])
             self.iteration = int(resume_state["iteration"])
             self.history = list(resume_state.get("history", []))
-        self._alloc()
+            self.run_dir, self._lock = run_dir, lock
+        else:
+            # Rank 0 names and creates the run folder for every rank.
+            name = f"{Path(str(cfg.map)).name}__{cfg.method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+            made = run.create_run_dir(cfg.run_dir, name) if self.rank == 0 else None
+            self.run_dir = Path(ddp.broadcast_object(str(made) if made else None))
+            self._lock = run.RunLock(self.run_dir) if self.rank == 0 else None
+        self._saved_at = self.iteration if resume_state is not None else None
 
     def _alloc(self) -> None:
         env, T = self.env, self.env.cfg.episode_slots
@@ -286,81 +322,142 @@ class Trainer:
         return {"ugv": self.ugv.state_dict(), "uav": self.uav.state_dict(),
                 "opt_ugv": self.opt_ugv.state_dict(), "opt_uav": self.opt_uav.state_dict(),
                 "iteration": self.iteration, "config": _jsonable(self.cfg),
-                "history": self.history}
+                "history": self.history, "world_size": self.world_size}
 
-    def save(self) -> Path | None:
-        """Write the checkpoint (rank 0 only)."""
+    def save(self, state: dict | None = None) -> Path | None:
+        """Write the checkpoint of ``state`` (default: now) and ``history.json`` beside it
+        (rank 0 only)."""
         if self.rank != 0:
             return None
-        return save_checkpoint(self.run_dir, self.state())
+        state = self.state() if state is None else state
+        path = save_checkpoint(self.run_dir, state)
+        write_json(self.run_dir / "history.json", state["history"])
+        self._saved_at = state["iteration"]
+        return path
 
     def train(self, progress: bool = True) -> list[dict]:
+        """Run iterations until ``cfg.iterations`` or ``cfg.max_minutes``; SIGINT / SIGTERM
+        end the run after the current iteration (a second one abandons it and keeps the
+        last complete one), with the checkpoint saved and :attr:`interrupted` set to the
+        signal. Returns the history (one row per iteration)."""
         from torch.utils.tensorboard import SummaryWriter
         from tqdm import tqdm
 
         cfg, env = self.cfg, self.env
         lead = self.rank == 0
         if lead:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
             write_json(self.run_dir / "config.json",
                        {**_jsonable(cfg), "world_size": self.world_size})
-        writer = SummaryWriter(str(self.run_dir)) if lead else None
+        # Events of iterations after the checkpoint (a run killed before it could save)
+        # are dropped by tensorboard from this step on, so every step stays unique.
+        writer = None
+        if lead:
+            writer = SummaryWriter(str(self.run_dir),
+                                   purge_step=self.iteration + 1 if self.iteration else None)
         agents = env.num_ugvs + env.num_uavs
         steps_per_iter = env.num_worlds * env.cfg.episode_slots * self.world_size
         t_start = time.perf_counter()
-        bar = tqdm(total=cfg.iterations, initial=self.iteration, disable=not (progress and lead),
-                   desc=f"{cfg.method} on {env.map.name}", unit="it")
+        first_it = self.iteration
+        show = progress and lead
+        if show:
+            print(f"{cfg.method} on {env.map.name}: λ = efficiency, ψ = collection ratio, "
+                  f"sps = world-steps per second ({env.num_worlds * self.world_size} worlds x "
+                  f"{env.cfg.episode_slots} slots per iteration)")
+        bar = tqdm(total=cfg.iterations, initial=self.iteration, disable=not show,
+                   desc=cfg.method, unit="it",
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} "
+                              "[{elapsed}{postfix}]")
+        stdout = sys.stdout
+        boundary, rolled_back = self._snapshot(), None
         try:
-            while self.iteration < cfg.iterations:
-                it = self.iteration
-                # Seeds per iteration: a resumed run repeats exactly what it would have done.
-                # Sampling seeds are offset by rank; the env seed is not (world_offset
-                # already gives each rank its own worlds).
-                torch.manual_seed(cfg.seed * 1_000_003 + it + 104_729 * self.rank)
-                gen = torch.Generator().manual_seed(cfg.seed * 7_919 + it + 15_485_863 * self.rank)
-                t0 = time.perf_counter()
-                metrics = self.rollout()
-                t1 = time.perf_counter()
-                losses = self.update(gen)
-                if self.device.type == "cuda":
-                    torch.cuda.synchronize(self.device)
-                t2 = time.perf_counter()
-                row = {"iteration": it + 1}
-                row.update({k: float(v.float().mean()) for k, v in metrics.items()})
-                row.update({f"loss_{k}": float(v) for k, v in losses.items()})
-                row["rollout_s"], row["update_s"] = t1 - t0, t2 - t1
-                row = {**ddp.mean_over_ranks({k: v for k, v in row.items() if k != "iteration"},
-                                             self.device), "iteration": it + 1}
-                row["world_steps_per_s"] = steps_per_iter / (t2 - t0)
-                if self.world_size > 1:
-                    row["world_size"] = self.world_size
-                    row["param_spread"] = ddp.parameter_spread([self.ugv, self.uav], self.device)
-                self.history.append(row)
-                if lead:
-                    self._log(writer, row, agents)
-                self.iteration = it + 1
-                bar.update(1)
-                bar.set_postfix(lam=f"{row['efficiency']:.3f}", psi=f"{row['collection_ratio']:.3f}",
-                                sps=f"{row['world_steps_per_s']:.3g}")
-                if self.iteration % cfg.checkpoint_every == 0:
-                    self.save()
-                late = bool(cfg.max_minutes) and (time.perf_counter() - t_start) > 60 * cfg.max_minutes
-                if ddp.broadcast_object(late):
-                    print(f"stopping after {self.iteration} iterations: max_minutes reached")
-                    break
-        except KeyboardInterrupt:
-            print(f"interrupted: saving the checkpoint of iteration {self.iteration}")
-            self.save()
+            with run.Interrupts() as stop, contextlib.redirect_stdout(
+                    run.AboveBar(stdout) if show else stdout):
+                try:
+                    while self.iteration < cfg.iterations and not self._agree(stop.signum):
+                        row = self._iterate(steps_per_iter)
+                        if lead:
+                            self._log(writer, row, agents)
+                        boundary = self._snapshot()
+                        elapsed = time.perf_counter() - t_start
+                        per_it = elapsed / (self.iteration - first_it)
+                        eta = run.eta_seconds(self.iteration, cfg.iterations, elapsed, per_it,
+                                              cfg.max_minutes)
+                        bar.update(1)
+                        bar.set_postfix_str(
+                            f"eta {run.fmt_duration(eta)}, λ={row['efficiency']:.3f}, "
+                            f"ψ={row['collection_ratio']:.3f}, sps={row['world_steps_per_s']:.3g}")
+                        if self.iteration % cfg.checkpoint_every == 0:
+                            self.save(boundary)
+                        late = bool(cfg.max_minutes) and elapsed > 60 * cfg.max_minutes
+                        if ddp.broadcast_object(late):
+                            print(f"stopping after {self.iteration} iterations: max_minutes "
+                                  "reached")
+                            break
+                    if self._saved_at != self.iteration:
+                        self.save(boundary)
+                except run.Rollback as e:
+                    # The iteration in progress is abandoned: back to the last complete one
+                    # (further signals are ignored while it is saved).
+                    rolled_back = e.args[0]
+                    self._restore(boundary)
+                    if self._saved_at != self.iteration:
+                        self.save(boundary)
+                self.interrupted = stop.signum
+        finally:
+            bar.close()
             if writer is not None:
                 writer.close()
-            raise
-        self.save()
-        bar.close()
-        if lead:
-            writer.close()
-            write_json(self.run_dir / "history.json", self.history)
-        ddp.finish()
+            if self._lock is not None:
+                self._lock.release()
+        if rolled_back is None:
+            ddp.finish()
         return self.history
+
+    def _agree(self, signum: int | None) -> bool:
+        """Whether any rank was interrupted (every rank stops at the same iteration)."""
+        return ddp.sum_over_ranks(int(signum is not None), self.device) > 0
+
+    def _iterate(self, steps_per_iter: int) -> dict:
+        """One training iteration; appends and returns its history row."""
+        cfg, it = self.cfg, self.iteration
+        # Seeds per iteration: a resumed run repeats exactly what it would have done.
+        # Sampling seeds are offset by rank; the env seed is not (world_offset
+        # already gives each rank its own worlds).
+        torch.manual_seed(cfg.seed * 1_000_003 + it + 104_729 * self.rank)
+        gen = torch.Generator().manual_seed(cfg.seed * 7_919 + it + 15_485_863 * self.rank)
+        t0 = time.perf_counter()
+        metrics = self.rollout()
+        t1 = time.perf_counter()
+        losses = self.update(gen)
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        t2 = time.perf_counter()
+        row = {"iteration": it + 1}
+        row.update({k: float(v.float().mean()) for k, v in metrics.items()})
+        row.update({f"loss_{k}": float(v) for k, v in losses.items()})
+        row["rollout_s"], row["update_s"] = t1 - t0, t2 - t1
+        row = {**ddp.mean_over_ranks({k: v for k, v in row.items() if k != "iteration"},
+                                     self.device), "iteration": it + 1}
+        row["world_steps_per_s"] = steps_per_iter / (t2 - t0)
+        if self.world_size > 1:
+            row["world_size"] = self.world_size
+            row["param_spread"] = ddp.parameter_spread([self.ugv, self.uav], self.device)
+        self.history.append(row)
+        self.iteration = it + 1
+        return row
+
+    def _snapshot(self) -> dict:
+        """A copy of :meth:`state` that later updates do not change."""
+        return _clone(self.state())
+
+    def _restore(self, snap: dict) -> None:
+        """Put the weights, optimiser states, iteration and history of ``snap`` back."""
+        self.ugv.load_state_dict(snap["ugv"])
+        self.uav.load_state_dict(snap["uav"])
+        self.opt_ugv.load_state_dict(snap["opt_ugv"])
+        self.opt_uav.load_state_dict(snap["opt_uav"])
+        self.iteration = snap["iteration"]
+        self.history = list(snap["history"])
 
     def _log(self, writer, row: dict, agents: int) -> None:
         it = row["iteration"]
@@ -378,6 +475,17 @@ class Trainer:
         writer.add_scalar("perf/agent_steps_per_s", row["world_steps_per_s"] * agents, it)
         writer.add_scalar("perf/rollout_s", row["rollout_s"], it)
         writer.add_scalar("perf/update_s", row["update_s"], it)
+
+
+def _clone(x):
+    """Deep copy of a state: tensors cloned, containers rebuilt."""
+    if isinstance(x, torch.Tensor):
+        return x.detach().clone()
+    if isinstance(x, dict):
+        return {k: _clone(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return type(x)(_clone(v) for v in x)
+    return x
 
 
 def _jsonable(cfg: TrainConfig) -> dict:

@@ -1,0 +1,294 @@
+"""Run folders, resume settings, interrupts, memory checks and progress of a training run.
+
+- A run folder is created exclusively (``-2``, ``-3`` ... when the name is taken) and
+  locked while a process trains in it, so two runs never share one.
+- A resumed run keeps its own settings; only ``iterations`` and ``max_minutes`` may change.
+- SIGINT and SIGTERM are deferred to the end of the current iteration; a second one
+  abandons the iteration and the run saves the state of the last complete one.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import signal
+import sys
+import threading
+from dataclasses import asdict, fields
+from pathlib import Path
+
+from garl_warp.env.config import EnvConfig
+
+from .config import TrainConfig
+
+# Fields a resumed run may change; ``resume`` and ``run_dir`` only say where the run is.
+RESUMABLE = ("iterations", "max_minutes")
+LOCATION = ("resume", "run_dir")
+LOCK = "run.lock"
+
+
+# ---------------------------------------------------------------------- run folders
+def create_run_dir(parent: str | Path, name: str) -> Path:
+    """Make ``parent/name`` (or ``name-2``, ``name-3``, ... when taken) and return it; two
+    processes never get the same folder."""
+    parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10_000):
+        p = parent / (name if k == 1 else f"{name}-{k}")
+        try:
+            p.mkdir()
+        except FileExistsError:
+            continue
+        return p
+    raise ValueError(f"{parent}: no free run folder name for {name!r}")
+
+
+def resume_dir(path: str | Path) -> Path:
+    """The run folder of ``--resume PATH`` (a run folder or its checkpoint file)."""
+    p = Path(path)
+    return p.parent if p.is_file() else p
+
+
+class RunLock:
+    """An exclusive lock on a run folder for as long as a process trains in it."""
+
+    def __init__(self, run_dir: Path):
+        self.path = Path(run_dir) / LOCK
+        self._fd: int | None = None
+        try:
+            import fcntl
+        except ImportError:  # no advisory locks on this platform
+            return
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            other = self.path.read_text().strip() or "another process"
+            raise ValueError(f"{run_dir}: run folder is in use (by process {other})") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        self._fd = fd
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+# -------------------------------------------------------------------- resume config
+def explicit_fields(argv: list[str]) -> set[str]:
+    """The ``TrainConfig`` fields a ``garl-warp train`` command line sets, as dotted names
+    (``num_worlds``, ``env.release_slots``); ``--no-amp`` counts as ``amp``."""
+    out = set()
+    for tok in argv:
+        if not tok.startswith("--") or tok == "--":
+            continue
+        name = tok[2:].split("=", 1)[0].replace("-", "_")
+        head = name.rsplit(".", 1)
+        if head[-1].startswith("no_"):
+            name = ".".join([*head[:-1], head[-1][3:]])
+        out.add(name)
+    return out
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def map_source(source: str) -> str:
+    """A map file or folder as an absolute path (so a run can be evaluated from any
+    folder); a built-in name as it is."""
+    from garl_warp.maps.builtin import BUILTIN
+
+    if source in BUILTIN or not Path(source).exists():
+        return source
+    return str(Path(source).resolve())
+
+
+def _same(key: str, given, saved) -> bool:
+    if key == "device":
+        if given == "auto":
+            import torch
+
+            given = "cuda" if torch.cuda.is_available() else "cpu"
+        return given == saved or (given == "cuda" and str(saved).startswith("cuda"))
+    if key == "map":
+        return map_source(str(given)) == map_source(str(saved))
+    return given == saved
+
+
+def resume_config(saved: dict, given: TrainConfig, explicit: set[str] | None = None) -> TrainConfig:
+    """The configuration of a resumed run: the run's own (``saved``, from its checkpoint),
+    with ``iterations`` / ``max_minutes`` taken from ``given`` where it sets them.
+
+    Args:
+        explicit: the fields the command line set (:func:`explicit_fields`); ``None``
+            counts every field of ``given`` that differs from the ``TrainConfig`` default.
+
+    Raises:
+        ValueError: ``given`` sets another field to a value other than the run's.
+    """
+    g, s = _flat(asdict(given)), _flat(saved)
+    if explicit is None:
+        defaults = _flat(asdict(TrainConfig()))
+        explicit = {k for k, v in g.items() if v != defaults.get(k)}
+    bad = []
+    for k in sorted(explicit):
+        if k in RESUMABLE or k in LOCATION or k not in g:
+            continue
+        if k not in s or not _same(k, g[k], s[k]):
+            bad.append(f"--{k.replace('_', '-')} {g[k]!r} (the run has {s.get(k)!r})")
+    if bad:
+        raise ValueError(f"{given.resume}: a resumed run keeps its own settings, only --iterations "
+                         f"and --max-minutes may change; the command line sets {', '.join(bad)}")
+    names = {f.name for f in fields(TrainConfig)} - {"env"}
+    env_names = {f.name for f in fields(EnvConfig)}
+    env = EnvConfig(**{k: v for k, v in saved.get("env", {}).items() if k in env_names})
+    cfg = TrainConfig(**{k: v for k, v in saved.items() if k in names}, env=env)
+    cfg.resume = given.resume
+    for k in RESUMABLE:
+        if k in explicit:
+            setattr(cfg, k, getattr(given, k))
+    return cfg
+
+
+# ----------------------------------------------------------------------- interrupts
+class Rollback(BaseException):
+    """A second interrupt: abandon the iteration in progress."""
+
+
+class Interrupts:
+    """While active, SIGINT and SIGTERM set :attr:`signum` (the loop finishes its iteration
+    and stops); a second one raises :class:`Rollback`. Only the main thread can hold
+    signal handlers; elsewhere this does nothing."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._count = 0
+        self._old: dict = {}
+
+    def __enter__(self) -> Interrupts:
+        if threading.current_thread() is threading.main_thread():
+            self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self._count += 1
+        if self._count == 1:
+            self.signum = signum
+            print(f"\n{signal.Signals(signum).name}: finishing this iteration, then saving "
+                  "(again to abandon it and keep the last complete one)", file=sys.stderr,
+                  flush=True)
+        elif self._count == 2:
+            raise Rollback(signum)
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old = {}
+
+
+def exit_code(signum: int) -> int:
+    """The shell's status for a process ended by ``signum`` (130 for SIGINT, 143 for SIGTERM)."""
+    return 128 + int(signum)
+
+
+# --------------------------------------------------------------------------- memory
+def bytes_per_world(cfg: TrainConfig, num_stops: int, num_sensors: int, cuda: bool) -> int:
+    """About how many bytes one world of a run takes: the rollout buffer of
+    ``Trainer._alloc`` twice (the update gathers a copy of the samples) plus the env's
+    state and observations."""
+    e = cfg.env
+    T, U, N, S, B = e.episode_slots, e.num_ugvs, e.num_uavs, e.crop_cells, num_stops
+    crop = 2 if cuda else 4
+    per_slot = U * (4 * B + 4 + 8 + 1 + 8 + 8 + 4 * 3 + 1) + N * (crop * 3 * S * S + 4 * 6 + 4 * 2
+                                                                  + 4 * 3 + 1)
+    obs = 4 * (U * B + U * 3 + N * (3 * S * S + 6))
+    env = 3 * obs + 24 * num_sensors + 8 * U * B
+    return 2 * T * per_slot + env
+
+
+def free_memory(device: str) -> int | None:
+    """Bytes free for a new allocation on ``device`` (None when unknown)."""
+    if device.startswith("cuda"):
+        import torch
+
+        return int(torch.cuda.mem_get_info(torch.device(device))[0])
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def memory_error(cfg: TrainConfig, per_world: int, free: int | None) -> str:
+    """The one-line message for a ``num_worlds`` that does not fit."""
+    need = per_world * cfg.num_worlds
+    msg = (f"--num-worlds {cfg.num_worlds} needs about {need / 2**30:.2f} GiB on {cfg.device} "
+           f"({per_world / 2**20:.2f} MiB per world)")
+    if free is not None:
+        msg += (f" but {free / 2**30:.2f} GiB is free; at most about "
+                f"{max(0, int(0.9 * free // per_world))} worlds fit")
+    return msg
+
+
+def check_memory(cfg: TrainConfig, num_stops: int, num_sensors: int) -> None:
+    """``ValueError`` (:func:`memory_error`) when the run clearly cannot fit."""
+    per_world = bytes_per_world(cfg, num_stops, num_sensors, cfg.device.startswith("cuda"))
+    free = free_memory(cfg.device)
+    if free is not None and per_world * cfg.num_worlds > 0.9 * free:
+        raise ValueError(memory_error(cfg, per_world, free))
+
+
+# ------------------------------------------------------------------------- progress
+class AboveBar(io.TextIOBase):
+    """A stdout that prints whole lines above a tqdm bar (Warp's module-load lines would
+    otherwise break it)."""
+
+    def __init__(self, out):
+        self.out, self._buf = out, ""
+
+    def write(self, s: str) -> int:
+        from tqdm import tqdm
+
+        self._buf += s
+        while "\n" in self._buf:
+            line, self._buf = self._buf.split("\n", 1)
+            tqdm.write(line, file=self.out)
+        return len(s)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+
+def eta_seconds(done: int, total: int, elapsed: float, sec_per_it: float,
+                max_minutes: float | None) -> float:
+    """Seconds until the run stops: the remaining iterations at ``sec_per_it`` or the end
+    of ``max_minutes`` (the run checks it after each iteration), whichever comes first."""
+    left = (total - done) * sec_per_it
+    if max_minutes:
+        left = min(left, max(0.0, 60 * max_minutes - elapsed) + sec_per_it)
+    return left
+
+
+def fmt_duration(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
