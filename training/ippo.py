@@ -109,16 +109,15 @@ class Trainer:
             run_dir = run.resume_dir(cfg.resume)
             # Only the first process of a run (torchrun's rank 0) writes in its folder.
             lead = int(os.environ.get("RANK", "0")) == 0
-            lock = run.RunLock(run_dir) if lead and run_dir.is_dir() else None
-            try:
-                resume_state = load_checkpoint(cfg.resume, "cpu")
-                cfg = run.resume_config(resume_state["config"], cfg, explicit)
-                if lead:
-                    remove_stale_temps(run_dir)
-            except BaseException:
-                if lock is not None:
-                    lock.release()
-                raise
+            resume_state = load_checkpoint(cfg.resume, "cpu")
+            cfg = run.resume_config(resume_state["config"], cfg, explicit)
+            done = int(resume_state["iteration"])
+            if cfg.iterations is not None and cfg.iterations < done:
+                raise ValueError(f"{cfg.resume}: --iterations {cfg.iterations} is below the "
+                                 f"{done} iterations the run has done")
+            lock = run.RunLock(run_dir) if lead else None
+            if lead:
+                remove_stale_temps(run_dir)
         cfg = cfg.resolved()
         cfg.map = run.map_source(cfg.map)
         self.rank, self.world_size, device = ddp.setup(cfg.device)
@@ -352,6 +351,8 @@ class Trainer:
         # are dropped by tensorboard from this step on, so every step stays unique.
         writer = None
         if lead:
+            if self.iteration:
+                run.wait_for_new_event_file(self.run_dir)
             writer = SummaryWriter(str(self.run_dir),
                                    purge_step=self.iteration + 1 if self.iteration else None)
         agents = env.num_ugvs + env.num_uavs

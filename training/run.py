@@ -256,6 +256,23 @@ def check_memory(cfg: TrainConfig, num_stops: int, num_sensors: int) -> None:
         raise ValueError(memory_error(cfg, per_world, free))
 
 
+def wait_for_new_event_file(run_dir: Path) -> None:
+    """Sleep until the wall-clock second is past that of the newest tensorboard event file
+    in ``run_dir``: files are read in name order, which starts with that second, and a
+    resumed run's file must come after the one it continues (its purge of the steps after
+    the checkpoint applies to the files read before it)."""
+    import time
+
+    stamps = []
+    for p in Path(run_dir).glob("events.out.tfevents.*"):
+        part = p.name.split(".")[3]
+        if part.isdigit():
+            stamps.append(int(part))
+    if stamps:
+        while time.time() < max(stamps) + 1:
+            time.sleep(0.05)
+
+
 # ------------------------------------------------------------------------- progress
 class AboveBar(io.TextIOBase):
     """A stdout that prints whole lines above a tqdm bar (Warp's module-load lines would

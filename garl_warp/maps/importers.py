@@ -130,12 +130,17 @@ def _lines(path: Path, geom: dict, i: int) -> list[np.ndarray]:
 
 
 def _features(path: Path, data: dict, default_kind: str | None) -> RawMap:
-    """Parse the features of a FeatureCollection into a RawMap (units decided by caller)."""
+    """Parse the features of a FeatureCollection into a RawMap (units decided by caller).
+    Without ``default_kind`` (the native file) every feature must be of a known kind and
+    geometry type; OSMnx files may hold others, which are skipped."""
+    strict = default_kind is None
     obstacles, roads, sensors = [], [], []
     for i, f in enumerate(data["features"]):
         if not isinstance(f, dict) or not isinstance(f.get("geometry"), dict):
             raise MapError(f"{path}: feature {i} has no geometry")
         props = f.get("properties") or {}
+        if not isinstance(props, dict):
+            raise MapError(f"{path}: feature {i} has properties that are not an object")
         geom = f["geometry"]
         kind = props.get("kind", default_kind)
         t = geom.get("type")
@@ -149,18 +154,29 @@ def _features(path: Path, data: dict, default_kind: str | None) -> RawMap:
             name = str(props.get("name", ""))
             obstacles.extend((kind, r, name) for r in _polygons(path, geom, i))
         elif t in ("LineString", "MultiLineString"):
-            if props.get("kind", "road") != "road":
+            line_kind = props.get("kind", "road")
+            if line_kind != "road":
+                if strict:
+                    raise MapError(f"{path}: line feature {i} has kind {line_kind!r}; lines "
+                                   "must be kind 'road'")
                 continue
             hw = str(props.get("highway", ""))
             roads.extend((ln, hw) for ln in _lines(path, geom, i))
         elif t == "Point":
-            if props.get("kind", "sensor") == "sensor":
+            point_kind = props.get("kind", "sensor")
+            if point_kind == "sensor":
                 c = _coords(path, geom, i)
-                if c.shape[0] < 2:
+                if c.ndim != 1 or c.shape[0] < 2:
                     raise MapError(f"{path}: point feature {i} is malformed")
                 sensors.append(c[:2])
+            elif strict:
+                raise MapError(f"{path}: point feature {i} has kind {point_kind!r}; points "
+                               "must be kind 'sensor'")
         elif t is None:
             raise MapError(f"{path}: feature {i} has no geometry type")
+        elif strict:
+            raise MapError(f"{path}: feature {i} has geometry type {t!r}; use Polygon, "
+                           "MultiPolygon, LineString, MultiLineString or Point")
     return RawMap(obstacles, roads, np.array(sensors).reshape(-1, 2), lonlat=True)
 
 
