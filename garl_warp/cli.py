@@ -59,8 +59,8 @@ def _maps(a: argparse.Namespace) -> None:
 
 def _rollout(a: argparse.Namespace) -> None:
     from .env import make_env
-    from .policies.heuristics import POLICIES
     from .io import IMAGE_SUFFIXES, check_output_path
+    from .policies.heuristics import POLICIES
     from .rollout import metric_table, rollout
     from .training.config import check_device
 

@@ -45,13 +45,11 @@ def evaluate(checkpoint: str, worlds: int = 64, device: str = "auto", seed: int 
     import torch
 
     from garl_warp.env import make_env
+    from garl_warp.io import IMAGE_SUFFIXES, check_output_path
     from garl_warp.rollout import rollout
     from garl_warp.training.checkpoint import load_checkpoint
-    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.config import TrainConfig, check_device
     from garl_warp.training.ippo import make_policies
-
-    from garl_warp.io import IMAGE_SUFFIXES, check_output_path
-    from garl_warp.training.config import check_device
 
     if not isinstance(worlds, int) or worlds < 1:
         raise ValueError(f"--worlds must be an integer >= 1, got {worlds!r}")

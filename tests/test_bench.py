@@ -20,7 +20,7 @@ def test_bench_env_quick(tmp_path):
     data = json.loads(out.read_text())
     assert data["machine"]["git_commit"] and data["records"]
     backends = {r["backend"] for r in data["records"]}
-    assert backends == {"warp", "numpy"}
+    assert backends == {"warp", "torch", "numpy"}
     for r in data["records"]:
         assert KEYS <= set(r) and r["world_steps_per_s"] > 0
         if r["backend"] == "warp":
@@ -35,3 +35,22 @@ def test_bench_all_parts(tmp_path):
     assert {r["backend"] for r in recs if r["kind"] == "env"} == {"warp", "torch", "numpy"}
     assert sorted(r["method"] for r in recs if r["kind"] == "inference") == sorted(
         ["garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e"])
+
+
+def test_bench_soak_short(tmp_path):
+    out = tmp_path / "soak.json"
+    r = _run("soak", "--world-steps", "1200", "--soak-worlds", "4", "--out", str(out))
+    assert "violations: data_grew" in r.stdout
+    (rec,) = json.loads(out.read_text())["records"]
+    assert rec["kind"] == "soak" and rec["world_steps"] >= 1200
+    assert rec["ok"], rec["violations"]
+    assert len(rec["resident_samples"]) == rec["episodes"]
+
+
+def test_soak_drift_flags_growing_memory():
+    from garl_warp.bench.soak import _drift
+
+    mib = 2**20
+    assert _drift([500 * mib, 400 * mib, 400 * mib, 401 * mib])["flat"]
+    grown = _drift([500 * mib, 400 * mib, 400 * mib, 480 * mib])
+    assert not grown["flat"] and grown["drift_bytes"] == 80 * mib

@@ -6,7 +6,8 @@ exception. Actions of wrong shape, dtype or range, or holding NaN/inf, must give
 ``ValueError`` on every backend, and accepted ones a finite state.
 
 CI runs a few examples per test (derandomised, so the run is reproducible); set
-``GARL_FUZZ=nightly`` for 2,000 examples per map test (random seeds).
+``GARL_FUZZ=nightly`` for 2,000 examples per map test and 500 per backend of the step
+test (random seeds); ``--hypothesis-show-statistics`` shows how many loaded or failed.
 """
 
 import json
@@ -19,14 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from garl_warp.maps import MapError, load_map
 
 NIGHTLY = os.environ.get("GARL_FUZZ") == "nightly"
-MAP_EXAMPLES = 2000 if NIGHTLY else 25
-STEP_EXAMPLES = 500 if NIGHTLY else 25
+MAP_EXAMPLES = 2000 if NIGHTLY else 100
+STEP_EXAMPLES = 500 if NIGHTLY else 40
 FUZZ = settings(max_examples=MAP_EXAMPLES, deadline=None, derandomize=not NIGHTLY, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
@@ -56,8 +57,11 @@ def _base_native() -> dict:
         {"type": "Feature", "properties": {"kind": "building", "name": "B"},
          "geometry": poly(220, 200, 50, 60)},
     ]
-    for line in ([[0, 150], [400, 150]], [[150, 0], [150, 400]], [[0, 300], [400, 300]],
-                 [[300, 0], [300, 400]]):
+    # A grid whose lines share their crossing vertices (roads join only at shared vertices).
+    for line in ([[0, 150], [150, 150], [300, 150], [400, 150]],
+                 [[0, 300], [150, 300], [300, 300], [400, 300]],
+                 [[150, 0], [150, 150], [150, 300], [150, 400]],
+                 [[300, 0], [300, 150], [300, 300], [300, 400]]):
         feats.append({"type": "Feature", "properties": {"kind": "road", "highway": "service"},
                       "geometry": {"type": "LineString", "coordinates": line}})
     for p in ([110, 60], [210, 230], [30, 30]):
@@ -124,7 +128,9 @@ def _load(path: Path, **options) -> None:
         try:
             m = load_map(path, **options)
         except MapError:
+            event("MapError")
             return
+    event("valid map")
     assert m.num_stops >= 1 and m.num_sensors >= 1
     assert np.isfinite(m.stops.pos).all() and np.isfinite(m.sensors).all()
     assert m.width > 0 and m.height > 0 and 0 <= m.start_stop < m.num_stops
@@ -288,13 +294,16 @@ def test_wrong_units_are_one_clear_error(tmp_path):
     (tmp_path / "a.geojson").write_text(json.dumps(data))
     with pytest.raises(MapError, match="not a lon/lat pair"):
         load_map(tmp_path / "a.geojson")
-    deg = json.loads(json.dumps(data).replace('"units": "lonlat"', '"units": "metres"'))
-    for f in deg["features"]:  # lon/lat values labelled metres
-        f["geometry"]["coordinates"] = json.loads(json.dumps(f["geometry"]["coordinates"]),
-                                                  parse_float=lambda v: 127 + float(v) * 1e-5,
-                                                  parse_int=lambda v: 127 + int(v) * 1e-5)
-    deg["bounds"] = [127.0, 127.0, 127.004, 127.004]
-    (tmp_path / "b.geojson").write_text(json.dumps(deg))
+    def to_degrees(c):
+        if isinstance(c[0], list):
+            return [to_degrees(x) for x in c]
+        return [127.36 + c[0] * 1e-5, 36.37 + c[1] * 1e-5]
+
+    data["units"] = "metres"  # lon/lat values labelled metres
+    for f in data["features"]:
+        f["geometry"]["coordinates"] = to_degrees(f["geometry"]["coordinates"])
+    data["bounds"] = [127.36, 36.37, 127.364, 36.374]
+    (tmp_path / "b.geojson").write_text(json.dumps(data))
     with pytest.raises(MapError, match="lonlat"):
         load_map(tmp_path / "b.geojson")
 
@@ -365,7 +374,9 @@ def test_env_step_action_fuzz(backend):
         try:
             obs, rew, *_ = env.step(action)
         except ValueError:
+            event("ValueError")
             return
+        event("stepped")
         for k, v in obs.items():
             assert torch.isfinite(v.float()).all(), k
         for k, v in rew.items():

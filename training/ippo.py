@@ -115,9 +115,6 @@ class Trainer:
             if cfg.iterations is not None and cfg.iterations < done:
                 raise ValueError(f"{cfg.resume}: --iterations {cfg.iterations} is below the "
                                  f"{done} iterations the run has done")
-            lock = run.RunLock(run_dir) if lead else None
-            if lead:
-                remove_stale_temps(run_dir)
         cfg = cfg.resolved()
         cfg.map = run.map_source(cfg.map)
         self.rank, self.world_size, device = ddp.setup(cfg.device)
@@ -159,10 +156,15 @@ class Trainer:
             self.opt_uav.load_state_dict(resume_state["opt_uav"])
             self.iteration = int(resume_state["iteration"])
             self.history = list(resume_state.get("history", []))
-            self.run_dir, self._lock = run_dir, lock
+            # Locked only now that every check has passed (a refused resume touches nothing).
+            self.run_dir = run_dir
+            self._lock = run.RunLock(run_dir) if lead else None
+            if lead:
+                remove_stale_temps(run_dir)
         else:
             # Rank 0 names and creates the run folder for every rank.
-            name = f"{Path(str(cfg.map)).name}__{cfg.method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            name = f"{Path(str(cfg.map)).name}__{cfg.method}__{cfg.seed}__{stamp}"
             made = run.create_run_dir(cfg.run_dir, name) if self.rank == 0 else None
             self.run_dir = Path(ddp.broadcast_object(str(made) if made else None))
             self._lock = run.RunLock(self.run_dir) if self.rank == 0 else None

@@ -9,13 +9,19 @@ import json
 import sys
 from pathlib import Path
 
-from ..io import atomic_write
+from ..io import atomic_write, check_output_path
 
 
 def load(paths: list[str]) -> list[dict]:
+    """The records of benchmark JSON files (``ValueError`` naming a file that is not one)."""
     recs = []
     for p in paths:
-        data = json.loads(Path(p).read_text())
+        try:
+            data = json.loads(Path(p).read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{p}: malformed JSON ({e})") from None
+        if not isinstance(data, dict) or not isinstance(data.get("records"), list):
+            raise ValueError(f"{p}: not a benchmark result (no 'records' list)")
         for r in data["records"]:
             r["_machine"] = data.get("machine", {})
             recs.append(r)
@@ -67,7 +73,24 @@ def table(recs: list[dict]) -> str:
     return "\n".join(rows)
 
 
-if __name__ == "__main__":
-    recs = load(sys.argv[2:])
-    plot(recs, sys.argv[1])
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m garl_warp.bench.report",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("plot", help="image to write (.png)")
+    ap.add_argument("results", nargs="+", help="benchmark JSON files (bench --out ...)")
+    a = ap.parse_args(argv)
+    try:
+        check_output_path(a.plot, "plot", (".png",))
+        recs = load(a.results)
+    except (ValueError, OSError) as e:
+        print(f"{ap.prog}: error: {e}", file=sys.stderr)
+        return 2
+    plot(recs, a.plot)
     print(table(recs))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

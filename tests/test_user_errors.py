@@ -1,0 +1,170 @@
+"""Every user error is one line naming the input, exit status 2, and nothing is written."""
+
+import contextlib
+import io
+import json
+import subprocess
+import sys
+import warnings
+
+import pytest
+import torch
+
+from garl_warp import cli
+from garl_warp.maps import MapError, load_map
+
+
+def _main(*argv: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = cli.main(list(argv))
+        except SystemExit as e:  # argparse / tyro usage errors
+            rc = e.code
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _one_line_error(argv, needle: str) -> str:
+    rc, _, err = _main(*argv)
+    assert rc == 2, (argv, err)
+    assert err.strip().count("\n") == 0 and "Traceback" not in err, err
+    assert needle in err, (needle, err)
+    return err
+
+
+TRAIN = ["train", "--num-worlds", "2", "--hidden", "8", "--env.episode-slots", "4"]
+
+
+@pytest.mark.parametrize("flags,needle", [
+    (["--device", "gpu"], "'gpu'"),
+    (["--hidden", "0"], "hidden"),
+    (["--gamma", "2"], "gamma"),
+    (["--gae-lambda", "-0.1"], "gae_lambda"),
+    (["--lr-ugv", "0"], "lr_ugv"),
+    (["--max-minutes", "-1"], "max_minutes"),
+    (["--num-worlds", "100000000"], "worlds fit"),
+    (["--map", "no-such-map.geojson"], "no-such-map.geojson"),
+])
+def test_train_flag_errors(tmp_path, flags, needle):
+    runs = tmp_path / "runs"
+    _one_line_error([*TRAIN, "--run-dir", str(runs), *flags], needle)
+    assert not runs.exists()
+
+
+def test_checkpoint_errors(tmp_path):
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(bytes(range(256)) * 4)
+    _one_line_error(["eval", str(junk)], "not a garl_warp checkpoint")
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(3)}, other)
+    _one_line_error(["eval", str(other)], "not a garl_warp checkpoint")
+    _one_line_error(["train", "--resume", str(other)], "not a garl_warp checkpoint")
+    _one_line_error(["eval", str(tmp_path / "none")], "no checkpoint")
+
+
+def test_damaged_checkpoint_is_refused(tmp_path):
+    from garl_warp.training.checkpoint import load_checkpoint, save_checkpoint
+
+    state = {"ugv": {}, "uav": {}, "opt_ugv": {}, "opt_uav": {}, "iteration": 3,
+             "config": {}, "history": []}
+    path = save_checkpoint(tmp_path, state)
+    assert load_checkpoint(tmp_path)["iteration"] == 3
+    raw = bytearray(path.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    path.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="checkpoint"):
+        load_checkpoint(tmp_path)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
+def test_eval_on_missing_cuda_names_the_device(tmp_path):
+    _one_line_error(["eval", str(tmp_path), "--device", "cuda"], "CUDA is not available")
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["rollout", "--episodes", "0"], "--episodes"),
+    (["rollout", "--worlds", "0"], "--worlds"),
+    (["rollout", "--device", "gpu"], "'gpu'"),
+    (["rollout", "--render", "/no/such/folder/x.png"], "/no/such/folder"),
+    (["rollout", "--render", "traj.txt"], "unsupported file type"),
+    (["maps", "show", "kaist-like", "-o", "/no/such/folder/m.png"], "/no/such/folder"),
+    (["maps", "show", "kaist-like", "-o", "m.png", "--connect-gaps", "-1"], "connect_gaps"),
+    (["maps", "show", "kaist-like", "-o", "m.png", "--stop-spacing", "0"], "stop_spacing"),
+    (["maps", "build", "kaist-like", "-o", "m.png"], "unsupported file type"),
+    (["bench", "all", "--parts", "bogus"], "bogus"),
+    (["bench", "env", "--parts", "backends"], "--parts"),
+    (["bench", "env", "--worlds", "1,x"], "--worlds"),
+    (["bench", "env", "--out", "/no/such/folder/b.json"], "/no/such/folder"),
+])
+def test_cli_errors_before_any_work(tmp_path, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(argv, needle)
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_report_without_arguments_is_usage():
+    r = subprocess.run([sys.executable, "-m", "garl_warp.bench.report"], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 2 and "usage" in r.stderr and "Traceback" not in r.stderr
+
+
+# --------------------------------------------------------------------------- maps
+def _campus(**change) -> dict:
+    from tests.test_fuzz import _base_native
+
+    data = _base_native()
+    data.update(change)
+    return data
+
+
+def _write(tmp_path, data) -> str:
+    p = tmp_path / "m.geojson"
+    p.write_text(json.dumps(data))
+    return str(p)
+
+
+def test_map_without_sensors_is_an_error(tmp_path):
+    data = _campus()
+    data["features"] = [f for f in data["features"] if f["geometry"]["type"] != "Point"]
+    with pytest.raises(MapError, match="no sensors"):
+        load_map(_write(tmp_path, data))
+    assert load_map(_write(tmp_path, data), num_sensors=5).num_sensors == 5
+
+
+def test_sensors_outside_bounds_are_an_error(tmp_path):
+    data = _campus()
+    data["features"].append({"type": "Feature", "properties": {"kind": "sensor"},
+                             "geometry": {"type": "Point", "coordinates": [900, 900]}})
+    with pytest.raises(MapError, match="1 of 4 sensors lie outside"):
+        load_map(_write(tmp_path, data))
+
+
+def test_unknown_feature_kind_is_an_error(tmp_path):
+    data = _campus()
+    data["features"][3]["properties"]["kind"] = "river"
+    with pytest.raises(MapError, match="feature 3 has kind 'river'"):
+        load_map(_write(tmp_path, data))
+
+
+def test_dropped_road_parts_are_reported(tmp_path):
+    data = _campus()
+    # A long road far from the grid: a separate part the stop graph leaves out.
+    data["features"].append({"type": "Feature", "properties": {"kind": "road"},
+                             "geometry": {"type": "LineString",
+                                          "coordinates": [[10, 390], [140, 390]]}})
+    data["features"].append({"type": "Feature", "properties": {"kind": "road"},
+                             "geometry": {"type": "LineString",
+                                          "coordinates": [[390, 10], [390, 140]]}})
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        load_map(_write(tmp_path, data))
+    assert any("keeps only" in str(x.message) for x in w)
+
+
+def test_run_stores_an_absolute_map_path(tmp_path, monkeypatch):
+    from garl_warp.training.run import map_source
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.geojson").write_text("{}")
+    assert map_source("m.geojson") == str(tmp_path / "m.geojson")
+    assert map_source("kaist-like") == "kaist-like"
