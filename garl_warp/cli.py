@@ -6,13 +6,14 @@ import argparse
 import sys
 
 
-def _announce_map(source: str) -> None:
+def announce_map(source: str) -> None:
     """A line before a map file is built (real campuses take up to a minute)."""
+    from pathlib import Path
+
     from .maps.builtin import BUILTIN
 
-    if source not in BUILTIN:
-        print(f"building the map of {source} (stops, shortest paths) ...", file=sys.stderr,
-              flush=True)
+    if source not in BUILTIN and Path(source).exists():
+        print(f"building the map of {source} (stops, shortest paths) ...", flush=True)
 
 
 def _positive(name: str, v, allow_zero: bool = False) -> None:
@@ -43,7 +44,7 @@ def _maps(a: argparse.Namespace) -> None:
         check_output_path(a.output, "-o/--output", IMAGE_SUFFIXES)
     else:
         check_output_path(a.output, "-o/--output", (".geojson", ".json"))
-    _announce_map(a.source)
+    announce_map(a.source)
     m = load_map(a.source, **opts)
     s = m.summary()
     print(", ".join(f"{k}={v}" for k, v in s.items()) + f", load_s={m.meta['load_seconds']:.2f}")
@@ -71,7 +72,7 @@ def _rollout(a: argparse.Namespace) -> None:
     check_device(a.device, "--device")
     if a.render:
         check_output_path(a.render, "--render", IMAGE_SUFFIXES)
-    _announce_map(a.map)
+    announce_map(a.map)
     env = make_env(a.map, num_worlds=a.worlds, num_ugvs=a.ugvs, uavs_per_ugv=a.uavs_per_ugv,
                    device=a.device, seed=a.seed, backend=a.backend)
     policy = POLICIES[a.policy](env)

@@ -15,7 +15,11 @@ def train_main(argv: list[str]) -> int:
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
 
+    from garl_warp.cli import announce_map
+
     cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
+    if not cfg.resume:
+        announce_map(cfg.map)
     trainer = Trainer(cfg, explicit=run.explicit_fields(argv))
     print(f"run folder: {trainer.run_dir}")
     if trainer.iteration:

@@ -60,7 +60,9 @@ class RawMap:
             xmin, ymin, xmax, ymax = self.bounds
             origin = ((xmin + xmax) / 2, (ymin + ymax) / 2)
         else:
-            pts = np.concatenate([r for _, r, _ in self.obstacles] + [r for r, _ in self.roads])
+            parts = [r for _, r, _ in self.obstacles] + [r for r, _ in self.roads]
+            # Nothing to centre on: assemble_map then reports the missing obstacles or roads.
+            pts = np.concatenate(parts) if parts else np.zeros((1, 2))
             origin = tuple(((pts.min(axis=0) + pts.max(axis=0)) / 2).tolist())
         obs = [Obstacle(k, open_ring(project_lonlat(r, origin)), n) for k, r, n in self.obstacles]
         roads = [(project_lonlat(r, origin), h) for r, h in self.roads]
@@ -90,7 +92,7 @@ def _read_json(path: Path) -> dict:
 def _coords(path: Path, geom: dict, i: int) -> np.ndarray:
     try:
         arr = np.asarray(geom["coordinates"], dtype=np.float64)
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         raise MapError(f"{path}: feature {i} has malformed coordinates") from None
     if not np.isfinite(arr).all():
         raise MapError(f"{path}: feature {i} has non-finite coordinates")
@@ -106,7 +108,7 @@ def _polygons(path: Path, geom: dict, i: int) -> list[np.ndarray]:
             rings = [np.asarray(p[0], dtype=np.float64) for p in geom["coordinates"]]
         else:
             return []
-    except (KeyError, TypeError, ValueError, IndexError):
+    except (KeyError, TypeError, ValueError, IndexError, OverflowError):
         raise MapError(f"{path}: feature {i} has a malformed polygon") from None
     for r in rings:
         if r.ndim != 2 or r.shape[1] < 2 or len(r) < 3 or not np.isfinite(r).all():
@@ -116,15 +118,17 @@ def _polygons(path: Path, geom: dict, i: int) -> list[np.ndarray]:
 
 def _lines(path: Path, geom: dict, i: int) -> list[np.ndarray]:
     t = geom.get("type")
-    arr = _coords(path, geom, i) if t in ("LineString", "MultiLineString") else None
     if t == "LineString":
-        lines = [arr]
+        lines = [_coords(path, geom, i)]
     elif t == "MultiLineString":
-        lines = [np.asarray(x, dtype=np.float64) for x in geom["coordinates"]]
+        parts = geom.get("coordinates")
+        if not isinstance(parts, list):
+            raise MapError(f"{path}: feature {i} has malformed coordinates")
+        lines = [_coords(path, {"coordinates": x}, i) for x in parts]
     else:
         return []
     for ln in lines:
-        if ln.ndim != 2 or len(ln) < 2:
+        if ln.ndim != 2 or len(ln) < 2 or ln.shape[1] < 2:
             raise MapError(f"{path}: feature {i} has a malformed line")
     return [ln[:, :2] for ln in lines]
 
@@ -191,7 +195,9 @@ def read_native(path: Path) -> RawMap:
     raw.name = str(data.get("name", path.stem))
     if "bounds" in data:
         b = data["bounds"]
-        if not (isinstance(b, list) and len(b) == 4 and b[0] < b[2] and b[1] < b[3]):
+        numbers = isinstance(b, list) and len(b) == 4 and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) for v in b)
+        if not (numbers and b[0] < b[2] and b[1] < b[3]):
             raise MapError(f"{path}: 'bounds' must be [xmin, ymin, xmax, ymax], got {b!r}")
         raw.bounds = tuple(float(v) for v in b)
     return raw
@@ -207,7 +213,8 @@ def _first_highway(value: str) -> str:
         try:
             items = ast.literal_eval(value)
             return str(items[0]) if items else ""
-        except (ValueError, SyntaxError):
+        except (ValueError, SyntaxError, TypeError, IndexError, KeyError, RecursionError,
+                MemoryError):
             return value
     return value
 
@@ -240,6 +247,8 @@ def read_graphml(path: Path) -> list[tuple[np.ndarray, str]]:
             nodes[n.get("id")] = np.array([float(a["x"]), float(a["y"])])
         except (KeyError, ValueError):
             raise MapError(f"{path}: node {n.get('id')} has no numeric x/y") from None
+        if not np.isfinite(nodes[n.get("id")]).all():
+            raise MapError(f"{path}: node {n.get('id')} has non-finite x/y")
     roads: list[tuple[np.ndarray, str]] = []
     seen: set[tuple] = set()
     for e in graph.findall("g:edge", ns):
@@ -257,6 +266,8 @@ def read_graphml(path: Path) -> list[tuple[np.ndarray, str]]:
                 line = np.array([[float(v) for v in p.split()[:2]] for p in m.group(1).split(",")])
             except ValueError:
                 raise MapError(f"{path}: edge {s}->{t} has malformed geometry") from None
+            if line.ndim != 2 or line.shape[1] != 2 or len(line) < 2 or not np.isfinite(line).all():
+                raise MapError(f"{path}: edge {s}->{t} has malformed geometry")
         else:
             line = np.stack([nodes[s], nodes[t]])
         # OSMnx stores both directions of a two-way street: keep one copy per geometry.
@@ -296,6 +307,8 @@ def read_osm(path: Path) -> RawMap:
             nodes[n.get("id")] = (float(n.get("lon")), float(n.get("lat")))
         except (TypeError, ValueError):
             raise MapError(f"{path}: node {n.get('id')} has no lon/lat") from None
+        if not np.isfinite(nodes[n.get("id")]).all():
+            raise MapError(f"{path}: node {n.get('id')} has non-finite lon/lat")
     ways: dict[str, tuple[list[str], dict[str, str]]] = {}
     for w in root.iter("way"):
         refs = [nd.get("ref") for nd in w.findall("nd")]
