@@ -11,11 +11,10 @@ def train_main(argv: list[str]) -> int:
 
     import tyro
 
+    from garl_warp.cli import announce_map
     from garl_warp.training import run
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
-
-    from garl_warp.cli import announce_map
 
     cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
     if not cfg.resume:
