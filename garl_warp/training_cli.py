@@ -5,17 +5,27 @@ from __future__ import annotations
 import argparse
 
 
-def train_main(argv: list[str]) -> None:
+def train_main(argv: list[str]) -> int:
+    """``garl-warp train``; returns the exit status (130 / 143 after SIGINT / SIGTERM)."""
+    import shlex
+
     import tyro
 
+    from garl_warp.cli import announce_map
     from garl_warp.models.registry import get_method
+    from garl_warp.training import run
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
 
     cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
+    if not cfg.resume:
+        announce_map(cfg.map)
     method = get_method(cfg.method)
-    trainer = method.trainer_class()(cfg) if method.kind == "trainer" else Trainer(cfg)
+    cls = method.trainer_class() if method.kind == "trainer" else Trainer
+    trainer = cls(cfg, explicit=run.explicit_fields(argv))
     print(f"run folder: {trainer.run_dir}")
+    if trainer.iteration:
+        print(f"resuming after iteration {trainer.iteration} of {trainer.cfg.iterations}")
     hist = trainer.train()
     if hist:
         last = hist[-1]
@@ -25,8 +35,16 @@ def train_main(argv: list[str]) -> None:
               f"(eq. 6: λ₆={last['efficiency_eq6']:.4f} β₆={last['energy_ratio_eq6']:.4f}) "
               f"world-steps/s={last['world_steps_per_s']:.4g}")
     print(f"checkpoint: {trainer.run_dir / 'checkpoint.pt'}")
+    if trainer.interrupted is not None:
+        import signal
+
+        name = signal.Signals(trainer.interrupted).name
+        print(f"{name}: stopped after iteration {trainer.iteration}, checkpoint saved; continue "
+              f"with: garl-warp train --resume {shlex.quote(str(trainer.run_dir))}")
+        return run.exit_code(trainer.interrupted)
     if trainer.cfg.eval_episodes and trainer.rank == 0:
         _final_eval(trainer)
+    return 0
 
 
 def _final_eval(trainer) -> None:
@@ -52,10 +70,20 @@ def evaluate(checkpoint: str, episodes: int = 50, worlds: int | None = None,
     held-out episodes of the learned policy, random, greedy and the UGV/UAV swaps."""
     import torch
 
+    from garl_warp.io import IMAGE_SUFFIXES, check_output_path
+    from garl_warp.training.config import check_device
     from garl_warp.training.evaluation import EVAL_SEED, evaluate_checkpoint
 
-    if device == "auto":
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"--episodes must be an integer >= 1, got {episodes!r}")
+    if worlds is not None and (not isinstance(worlds, int) or worlds < 1):
+        raise ValueError(f"--worlds must be an integer >= 1, got {worlds!r}")
+    if check_device(device, "--device") == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {device!r}: CUDA is not available on this machine")
+    if render:
+        check_output_path(render, "--render", IMAGE_SUFFIXES)
     seed = EVAL_SEED if seed is None else seed
     out = evaluate_checkpoint(checkpoint, episodes, worlds, device, seed, deterministic,
                               baselines, swaps)
@@ -74,17 +102,18 @@ def evaluate(checkpoint: str, episodes: int = 50, worlds: int | None = None,
 
 
 def eval_main(argv: list[str]) -> None:
-    from garl_warp.io import write_json
+    from garl_warp.io import check_output_path, write_json
     from garl_warp.training.evaluation import EVAL_SEED, format_table
 
     ap = argparse.ArgumentParser(prog="garl-warp eval", description="evaluate a checkpoint on "
-                                 "held-out episodes, with random and greedy on the same ones")
+                                 "held-out episodes, with random and greedy on the same ones",
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("checkpoint", help="a run folder (its checkpoint.pt), or a .pt file "
                     "such as the run's best.pt")
-    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--episodes", type=int, default=50, help="held-out episodes")
     ap.add_argument("--worlds", type=int, help="worlds stepped together (default: "
                     "min(episodes, 64))")
-    ap.add_argument("--device", default="auto")
+    ap.add_argument("--device", default="auto", help="cpu | cuda | cuda:N | auto")
     ap.add_argument("--seed", type=int, default=EVAL_SEED,
                     help=f"env seed of the held-out episodes (default {EVAL_SEED})")
     ap.add_argument("--deterministic", action="store_true",
@@ -93,8 +122,11 @@ def eval_main(argv: list[str]) -> None:
     ap.add_argument("--no-swaps", action="store_true",
                     help="skip learned UGV x greedy UAV and greedy UGV x learned UAV")
     ap.add_argument("--json", help="write the results to this file")
-    ap.add_argument("--render", help="write one episode's trajectories to this image")
+    ap.add_argument("--render", help="write one episode's trajectories to this image "
+                                     "(.png, .pdf, .svg, .jpg)")
     a = ap.parse_args(argv)
+    if a.json:
+        check_output_path(a.json, "--json", (".json",))
     out = evaluate(a.checkpoint, a.episodes, a.worlds, a.device, a.seed, a.deterministic,
                    not a.no_baselines, not a.no_swaps, a.render)
     mode = "deterministic" if a.deterministic else "stochastic"

@@ -175,11 +175,14 @@ class TrainConfig:
 
         if self.method not in method_names():
             raise ValueError(f"TrainConfig.method {self.method!r} is not one of {method_names()}")
-        dev = self.device
+        dev = check_device(self.device, "TrainConfig.device")
         if dev == "auto":
             dev = "cuda" if torch.cuda.is_available() else "cpu"
         if dev.startswith("cuda") and not torch.cuda.is_available():
             raise ValueError(f"TrainConfig.device {dev!r}: CUDA is not available")
+        if dev.startswith("cuda:") and int(dev[5:]) >= torch.cuda.device_count():
+            raise ValueError(f"TrainConfig.device {dev!r}: only {torch.cuda.device_count()} "
+                             "CUDA device(s)")
         cuda = dev.startswith("cuda")
         out = TrainConfig(**{**self.__dict__, "device": dev})
         if out.num_worlds is None:
@@ -198,17 +201,7 @@ class TrainConfig:
             v = getattr(out, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= 1, got {v!r}")
-        for name in ("clip", "value_clip", "target_kl", "ent_coef", "vf_coef", "weight_decay",
-                     "eval_episodes"):
-            v = getattr(out, name)
-            if not isinstance(v, int | float) or not v >= 0:
-                raise ValueError(f"TrainConfig.{name} must be a number >= 0, got {v!r}")
-        if not 0 < out.gamma <= 1 or not 0 <= out.gae_lambda <= 1:
-            raise ValueError(f"TrainConfig.gamma ({out.gamma}) must be in (0, 1] and gae_lambda "
-                             f"({out.gae_lambda}) in [0, 1]")
-        if not 0 <= out.value_norm_decay < 1:
-            raise ValueError(f"TrainConfig.value_norm_decay must be in [0, 1), got "
-                             f"{out.value_norm_decay!r}")
+        check_ranges(out)
         self.env.validate()
         if out.method == "maddpg":
             m = self.maddpg.validate()
@@ -217,3 +210,50 @@ class TrainConfig:
                 "buffer_episodes": m.buffer_episodes or (8192 if cuda else 64),
                 "batch_size": m.batch_size or (1024 if cuda else 256)})
         return out
+
+
+# Allowed ranges of the numeric fields: name -> (low, high, low_open, high_open); a field
+# that a config does not have is skipped.
+RANGES = {
+    "hidden": (1, None, False, False), "mc_layers": (1, None, False, False),
+    "e_layers": (1, None, False, False), "lr_ugv": (0.0, None, True, False),
+    "lr_uav": (0.0, None, True, False), "gamma": (0.0, 1.0, True, False),
+    "gae_lambda": (0.0, 1.0, False, False), "clip": (0.0, None, True, False),
+    "value_clip": (0.0, None, True, False), "vf_coef": (0.0, None, False, False),
+    "ent_coef": (0.0, None, False, False), "max_grad_norm": (0.0, None, True, False),
+    "threshold": (0.0, None, True, False), "max_minutes": (0.0, None, False, False),
+    "target_kl": (0.0, None, False, False), "weight_decay": (0.0, None, False, False),
+    "eval_episodes": (0, None, False, False), "value_norm_decay": (0.0, 1.0, False, True),
+}
+
+
+def check_ranges(cfg) -> None:
+    """Raise ``ValueError`` naming the first numeric field of ``cfg`` outside its range
+    (``None`` is allowed where the field is optional)."""
+    import math
+
+    for name, (lo, hi, lo_open, hi_open) in RANGES.items():
+        if not hasattr(cfg, name):
+            continue
+        v = getattr(cfg, name)
+        if v is None and name == "max_minutes":
+            continue
+        integer = type(lo) is int
+        ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (not integer or isinstance(v, int))
+        ok = ok and (lo is None or (v > lo if lo_open else v >= lo))
+        ok = ok and (hi is None or (v < hi if hi_open else v <= hi))
+        if not ok:
+            want = ("an integer" if integer else "a finite number") + \
+                (f" {'>' if lo_open else '>='} {lo}" if lo is not None else "") + \
+                (f" and {'<' if hi_open else '<='} {hi}" if hi is not None else "")
+            raise ValueError(f"TrainConfig.{name} must be {want}, got {v!r}")
+
+
+def check_device(device: str, what: str = "device") -> str:
+    """``device`` if it is cpu, cuda, cuda:N or auto, else ``ValueError`` naming it."""
+    import re
+
+    if not isinstance(device, str) or not re.fullmatch(r"cpu|auto|cuda(:\d+)?", device):
+        raise ValueError(f"{what} {device!r} is not one of cpu, cuda, cuda:N, auto")
+    return device
