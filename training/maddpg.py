@@ -386,3 +386,19 @@ def load_policy(env, state: dict, deterministic: bool = False) -> MADDPGPolicy:
     ugv.load_state_dict(state["ugv_actor"])
     uav.load_state_dict(state["uav_actor"])
     return MADDPGPolicy(env, ugv.eval(), uav.eval(), deterministic)
+
+
+def ugv_actor(env, cfg: TrainConfig):
+    """(UGV actor, step(obs, can_release)) for ``bench table4``: the computation from a
+    UGV observation to its action (the deterministic choice, as at test time)."""
+    ugv, _ = make_actors(env, cfg)
+    ugv.eval()
+    W, U = env.num_worlds, env.num_ugvs
+
+    def step(obs: dict, can: torch.Tensor) -> dict:
+        logits, _ = ugv(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
+                        can.flatten())
+        choice = ugv_choice(logits, 1.0, True).argmax(-1)
+        return ugv_env_action(choice.view(W, U), obs["ugv_stop"], env.num_stops)
+
+    return ugv, step

@@ -23,9 +23,9 @@ def _names(text: str | None) -> tuple[str, ...] | None:
 
 def trainable_methods() -> tuple[str, ...]:
     """The methods ``garl-warp train --method`` accepts."""
-    from garl_warp.models import METHODS
+    from garl_warp.models.registry import method_names
 
-    return tuple(METHODS)
+    return method_names()
 
 
 def experiment_main(a: argparse.Namespace) -> None:

@@ -97,16 +97,17 @@ def _table4(out: Path) -> list[str]:
         return []
     t = json.loads(f.read_text())
     lines = [f"### Table IV — per-UGV inference ({t['device']})", "",
-             "| map | method | ms per UGV ours | ms paper | params | GPU MiB ours | MB paper |",
-             "|---|---|---:|---:|---:|---:|---:|"]
+             "| map | method | ms per UGV ours | ms paper | ms per UGV, batched | params | "
+             "GPU MiB ours | MB paper |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in t["records"]:
         camp = paper.campus(r["map"])
         p = paper.TABLE4.get(r["method"])
         ms_p = f"{p[0 if camp == 'kaist' else 1]}" if p and camp else "–"
         mb_p = f"{p[2 if camp == 'kaist' else 3]}" if p and camp else "–"
         mem = f"{r['peak_mem_bytes'] / 2**20:.1f}" if "peak_mem_bytes" in r else "–"
-        lines.append(f"| {r['map']} | {r['method']} | {r['per_ugv_ms']:.4f} | {ms_p} | "
-                     f"{r['params']} | {mem} | {mb_p} |")
+        lines.append(f"| {r['map']} | {r['method']} | {r['latency_ms']:.4f} | {ms_p} | "
+                     f"{r['per_ugv_ms']:.5f} | {r['params']} | {mem} | {mb_p} |")
     return lines + [""]
 
 

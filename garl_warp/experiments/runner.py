@@ -47,33 +47,59 @@ def _summarise(metrics: dict[str, np.ndarray]) -> dict[str, float]:
     return {k: float(np.mean(v)) for k, v in metrics.items() if k in REPORTED and len(v)}
 
 
+def _policy_maker(checkpoint: Path, env, deterministic: bool = False):
+    """``make(env) -> policy`` of a checkpoint of any method (its own loader for methods
+    with their own learner)."""
+    from garl_warp.models.registry import get_method
+    from garl_warp.training.checkpoint import load_checkpoint
+    from garl_warp.training.evaluation import learned_policy, load_learned
+
+    state = load_checkpoint(checkpoint, str(env.device))
+    method = get_method(state["config"]["method"])
+    if method.kind == "trainer":
+        loader = method.policy_loader()
+        return lambda e: loader(e, state, deterministic)
+    ugv, uav, _ = load_learned(str(checkpoint), env)
+    return lambda e: learned_policy(ugv, uav, e, deterministic)
+
+
+def _env_cfg(spec: RunSpec) -> dict:
+    return {"num_ugvs": spec.num_ugvs, "uavs_per_ugv": spec.uavs_per_ugv}
+
+
 def evaluate_untrained(spec: RunSpec, episodes: int, device: str) -> dict[str, float]:
     """Random or greedy on the held-out episodes of ``spec.seed`` (the same episodes the
     trained runs of that seed are evaluated on)."""
-    from ..env import make_env
     from ..policies.heuristics import POLICIES
-    from ..rollout import rollout
+    from ..training.evaluation import eval_env, run_policy
 
-    env = make_env(spec.map, num_worlds=episodes, device=device, validate=False,
-                   seed=spec.seed + EVAL_SEED_OFFSET, num_ugvs=spec.num_ugvs,
-                   uavs_per_ugv=spec.uavs_per_ugv)
-    return _summarise(rollout(env, POLICIES[spec.method](env), episodes=1)["metrics"])
+    env, per_world = eval_env(spec.map, _env_cfg(spec), episodes, None, device,
+                              spec.seed + EVAL_SEED_OFFSET)
+    return _summarise(run_policy(env, POLICIES[spec.method], per_world, 0))
 
 
 def evaluate_checkpoint(path: Path, spec: RunSpec, episodes: int, device: str,
-                        render: Path | None = None) -> tuple[dict[str, float], dict | None]:
+                        trajectory: bool = False) -> tuple[dict[str, float], dict | None]:
     """A checkpoint's stochastic policy on the held-out episodes of ``spec.seed``; with
-    ``render``, world 0's trajectory is kept too (arrays, for Fig. 7)."""
-    from ..training_cli import evaluate
+    ``trajectory``, one more episode's world-0 trajectory (arrays, for Fig. 7)."""
+    from ..rollout import rollout
+    from ..training.evaluation import eval_env, run_policy
 
-    out = evaluate(str(path), worlds=episodes, device=device,
-                   seed=spec.seed + EVAL_SEED_OFFSET, render=str(render) if render else None)
-    return _summarise(out["metrics"]), out.get("trajectory")
+    seed = spec.seed + EVAL_SEED_OFFSET
+    env, per_world = eval_env(spec.map, _env_cfg(spec), episodes, None, device, seed)
+    make = _policy_maker(path, env)
+    metrics = _summarise(run_policy(env, make, per_world, 0))
+    traj = None
+    if trajectory:
+        one, _ = eval_env(spec.map, _env_cfg(spec), 1, 1, device, seed)
+        traj = rollout(one, _policy_maker(path, one)(one), record_world=0)["trajectory"]
+    return metrics, traj
 
 
 def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> Path:
     """Train ``spec`` inside ``folder`` (continuing a checkpointed run there when
     ``resume``); returns the run folder."""
+    from garl_warp.models.registry import get_method
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
 
@@ -91,7 +117,8 @@ def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> Path:
                           checkpoint_every=max(1, spec.iterations // 10),
                           env=EnvConfig(num_ugvs=spec.num_ugvs, uavs_per_ugv=spec.uavs_per_ugv),
                           **kw)
-    trainer = Trainer(cfg)
+    method = get_method(spec.method)
+    trainer = (method.trainer_class() if method.kind == "trainer" else Trainer)(cfg)
     trainer.train(progress=False)
     return Path(trainer.run_dir)
 
@@ -133,11 +160,11 @@ def run_plan(plan: Plan, out: str | Path, device: str = "auto", resume: bool = F
                 ck = run_dir / name
                 if not ck.is_file():
                     continue
-                render = out / "fig7" / f"{spec.key}.png" if (spec.key in fig7
-                                                              and which == "final") else None
-                metrics, traj = evaluate_checkpoint(ck, spec, plan.eval_episodes, device, render)
+                want = spec.key in fig7 and which == "final"
+                metrics, traj = evaluate_checkpoint(ck, spec, plan.eval_episodes, device, want)
                 result["checkpoints"][which] = metrics
                 if traj is not None:
+                    (out / "fig7").mkdir(exist_ok=True)
                     np.savez_compressed(out / "fig7" / f"{spec.key}.npz", **traj)
         else:
             result["checkpoints"]["final"] = evaluate_untrained(spec, plan.eval_episodes, device)
@@ -161,10 +188,7 @@ def _table4(plan: Plan, out: Path, device: str, log: Callable[[str], None]) -> N
     """Per-UGV inference latency, parameters and memory of every method on each map."""
     from ..bench.suite import bench_table4
 
-    recs = []
-    for m in plan.maps:
-        for r in bench_table4(device, 1024 if device.startswith("cuda") else 16, map_name=m):
-            recs.append({**r, "map": m})
+    recs = bench_table4(device, 1024 if device.startswith("cuda") else 16, maps=plan.maps)
     write_json(out / "table4.json", {"records": recs, "commit": _commit(),
                                      "device": _device_label(device)})
     log(f"table4: {len(recs)} records")
@@ -202,7 +226,7 @@ def collect_results(out: str | Path) -> Path:
     if t4.is_file():
         t = json.loads(t4.read_text())
         for rec in t["records"]:
-            for metric in ("per_ugv_ms", "params", "peak_mem_bytes"):
+            for metric in ("latency_ms", "per_ugv_ms", "params", "peak_mem_bytes"):
                 if metric in rec:
                     rows.append({"experiment": "table4", "map": rec["map"],
                                  "method": rec["method"], "U": rec["num_ugvs"], "V": None,
