@@ -18,10 +18,10 @@ if [[ ",$part," == *",profile,"* ]]; then
     "$py" -m garl_warp.bench.profile --device cuda --worlds 4096,65536 --out "$out/profile.json" 2>&1 | tee "$out/profile.log"
 fi
 if [[ ",$part," == *",bench,"* ]]; then
-    timeout "${BENCH_TIMEOUT:-330}" "$py" -m garl_warp bench all --worlds "${WORLDS:-1,256,4096,16384,65536,131072}" \
+    timeout "${BENCH_TIMEOUT:-330}" "$py" -m garl_warp bench all --worlds "${WORLDS:-1,256,4096,16384,65536,131072}" ${DEVICES:+--devices $DEVICES} \
         --parts "${BENCH_PARTS:-backends,scaling,policy,table4}" --out "$out/bench.json" 2>&1 | grep -v "^Module " | tee "$out/bench.log"
 fi
 if [[ ",$part," == *",train,"* ]]; then
-    timeout "${TRAIN_TIMEOUT:-200}" "$py" -m garl_warp bench train --train-worlds 2048 --train-iterations 5 \
-        --out "$out/train.json" 2>&1 | grep -v "^Module " | tee "$out/train.log"
+    timeout "${TRAIN_TIMEOUT:-200}" "$py" -m garl_warp.bench.train_bench --worlds 2048 --iterations "${TRAIN_ITERATIONS:-5}" \
+        --methods "${TRAIN_METHODS:-garl,garl-no-mc,garl-no-e,garl-no-mc-e}" --device cuda --out "$out/train.json" 2>&1 | grep -v "^Module " | tee "$out/train.log"
 fi
