@@ -291,9 +291,6 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {plot_curves(result, a.plot)}")
 
 
-if __name__ == "__main__":
-    main()
-
 
 def plot_curves(result: dict, path: str) -> Path:
     """Running training λ against world-steps: mean and 95 % band over seeds per method,
@@ -330,3 +327,7 @@ def plot_curves(result: dict, path: str) -> Path:
     fig.savefig(p, dpi=120)
     plt.close(fig)
     return p
+
+
+if __name__ == "__main__":
+    main()
