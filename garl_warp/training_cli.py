@@ -20,6 +20,7 @@ def train_main(argv: list[str]) -> None:
         print(f"iteration {last['iteration']}: λ={last['efficiency']:.4f} "
               f"ψ={last['collection_ratio']:.4f} ξ={last['fairness']:.4f} "
               f"ζ={last['cooperation']:.4f} β={last['energy_ratio']:.4f} "
+              f"(eq. 6: λ₆={last['efficiency_eq6']:.4f} β₆={last['energy_ratio_eq6']:.4f}) "
               f"world-steps/s={last['world_steps_per_s']:.4g}")
     print(f"checkpoint: {trainer.run_dir / 'checkpoint.pt'}")
     if trainer.cfg.eval_episodes and trainer.rank == 0:

@@ -26,7 +26,8 @@ import torch
 from ..io import write_json
 from .env_bench import device_name, machine_info
 
-METRICS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio")
+METRICS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
+           "efficiency_eq6", "energy_ratio_eq6")
 AUTHORS_BUDGET = 2_000_000
 """World-steps of one of the authors' training runs (1e4 iterations x 2 envs x 100 slots)."""
 
