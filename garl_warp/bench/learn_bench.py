@@ -34,7 +34,7 @@ AUTHORS_BUDGET = 2_000_000
 
 def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
     """``["key=value", ...]`` -> TrainConfig (or, with ``env``, EnvConfig) overrides, typed
-    by the field's default."""
+    by the field's annotation."""
     from garl_warp.env.config import EnvConfig
     from garl_warp.training.config import TrainConfig
 
@@ -46,14 +46,15 @@ def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
         if not sep or key not in known or key == "env":
             raise ValueError(f"{flag} {item!r}: expected FIELD=VALUE with FIELD one of "
                              f"{sorted(k for k in known if k != 'env')}")
-        default = known[key].default
-        if isinstance(default, bool):
+        # The annotation names the type (fields may default to None); bool before int.
+        kind = str(known[key].type)
+        if "bool" in kind:
             if raw not in ("true", "false"):
                 raise ValueError(f"{flag} {item!r}: {key} takes true or false")
             out[key] = raw == "true"
-        elif isinstance(default, int | float) and not isinstance(default, bool):
+        elif "int" in kind or "float" in kind:
             try:
-                out[key] = type(default)(float(raw)) if isinstance(default, int) else float(raw)
+                out[key] = float(raw) if "float" in kind else int(float(raw))
             except ValueError:
                 raise ValueError(f"{flag} {item!r}: {key} takes a number") from None
         else:
