@@ -104,6 +104,7 @@ def test_interval_and_score():
     m, h = interval([1.0, 2.0, 3.0])
     assert m == 2.0 and h == pytest.approx(4.302653 * 1.0 / math.sqrt(3), rel=1e-5)
     assert normalised_score(0.5, 0.2, 0.8) == pytest.approx(0.5)
+    assert math.isnan(normalised_score(0.0, 0.0, 0.0))
 
 
 def test_bench_learn_smoke_and_combine(tmp_path):
@@ -114,14 +115,14 @@ def test_bench_learn_smoke_and_combine(tmp_path):
     for start in (0, 1):
         out, png = tmp_path / f"learn{start}.json", tmp_path / "learn.png"
         rc = main(["bench", "learn", "--methods", "garl-no-mc-e", "--seeds", "1",
-                   "--seed-start", str(start), "--world-steps", "32", "--learn-worlds", "2",
+                   "--seed-start", str(start), "--world-steps", "96", "--learn-worlds", "2",
                    "--eval-episodes", "2", "--device", "cpu", "--set", "hidden=8",
-                   "--set", "best_window=1", "--env", "episode_slots=8",
+                   "--set", "best_window=1", "--env", "episode_slots=24",
                    "--out", str(out), "--plot", str(png)])
         assert rc == 0
         outs.append(str(out))
     res = json.loads(open(outs[0]).read())
-    assert res["iterations"] == 2 and len(res["runs"]) == 1  # ceil(32 / (2 worlds x 8 slots))
+    assert res["iterations"] == 2 and len(res["runs"]) == 1  # ceil(96 / (2 worlds x 24 slots))
     s = res["summary"]["garl-no-mc-e"]
     for key in ("final_efficiency", "best_efficiency", "final_normalised_score", "auc",
                 "swap_learned_ugv+greedy_uav", "world_steps_to_greedy"):

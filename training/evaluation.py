@@ -55,7 +55,10 @@ def summarise(metrics: dict[str, np.ndarray]) -> dict:
 
 
 def normalised_score(lam: float, lam_random: float, lam_greedy: float) -> float:
-    """(lambda - lambda_random) / (lambda_greedy - lambda_random): 0 = random, 1 = greedy."""
+    """(lambda - lambda_random) / (lambda_greedy - lambda_random): 0 = random, 1 = greedy;
+    NaN where greedy and random tie (too short an episode for any flight to end, say)."""
+    if lam_greedy == lam_random:
+        return math.nan
     return (lam - lam_random) / (lam_greedy - lam_random)
 
 

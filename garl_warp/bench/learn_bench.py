@@ -85,7 +85,12 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     """Train one (method, seed) and evaluate it; see the module docstring."""
     from garl_warp.env.config import EnvConfig
     from garl_warp.training.config import TrainConfig
-    from garl_warp.training.evaluation import compare, learned_policy, load_learned
+    from garl_warp.training.evaluation import (
+        compare,
+        learned_policy,
+        load_learned,
+        normalised_score,
+    )
     from garl_warp.training.ippo import BEST_CHECKPOINT, Trainer, _jsonable
 
     cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
@@ -120,8 +125,8 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
                       baselines=False, swaps=which == "final")
         pol = res["policies"]
         rec[which] = {m: pol["learned"][m]["mean"] for m in METRICS}
-        rec[which]["normalised_score"] = ((pol["learned"]["efficiency"]["mean"] - lam_random)
-                                          / (lam_greedy - lam_random))
+        rec[which]["normalised_score"] = normalised_score(pol["learned"]["efficiency"]["mean"],
+                                                          lam_random, lam_greedy)
         if which == "final":
             rec["swap"] = {n: pol[n]["efficiency"]["mean"] for n in pol if n != "learned"}
     return rec
