@@ -5,15 +5,48 @@ from __future__ import annotations
 import argparse
 import sys
 
+_MAP_COLUMNS = (
+    ("map", "name", "{}"), ("extent m", None, ""), ("stops", "stops", "{}"), ("edges", "edges", "{}"),
+    ("edge median m", "edge_median_m", "{:.1f}"), ("p10 m", "edge_p10_m", "{:.1f}"),
+    ("p90 m", "edge_p90_m", "{:.1f}"), ("road km", "road_km", "{:.2f}"),
+    ("buildings", "buildings", "{}"), ("sensors", "sensors", "{}"),
+)
+
+
+def map_table(summaries: list[dict]) -> str:
+    """The stop-graph statistics of maps (``Map.summary()`` dicts), one row per map; edge
+    lengths are road metres between neighbouring stops."""
+    rows = [[title for title, _, _ in _MAP_COLUMNS]]
+    for s in summaries:
+        rows.append([f"{s['width_m']:.0f} x {s['height_m']:.0f}" if key is None else fmt.format(s[key])
+                     for _, key, fmt in _MAP_COLUMNS])
+    widths = [max(len(r[i]) for r in rows) for i in range(len(_MAP_COLUMNS))]
+    return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                               for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+                     for r in rows)
+
+
+def announce_map(source: str) -> None:
+    """A line before a map file is built (real campuses take up to a minute)."""
+    from pathlib import Path
+
+    from .maps.builtin import BUILTIN
+
+    if source not in BUILTIN and Path(source).exists():
+        print(f"building the map of {source} (stops, shortest paths) ...", flush=True)
+
+
+def _positive(name: str, v, allow_zero: bool = False) -> None:
+    if v is not None and (v < 0 or (v == 0 and not allow_zero)):
+        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {v}")
+
 
 def _maps(a: argparse.Namespace) -> None:
+    from .io import IMAGE_SUFFIXES, check_output_path
     from .maps import list_builtin, load_map
 
     if a.maps_cmd == "list":
-        for name in list_builtin():
-            s = load_map(name).summary()
-            print(f"{name:<12} {s['width_m']:.0f} x {s['height_m']:.0f} m, {s['stops']} stops, "
-                  f"{s['buildings']} buildings, {s['sensors']} sensors")
+        print(map_table([load_map(name).summary() for name in list_builtin()]))
         return
     opts = {}
     if a.stop_spacing is not None:
@@ -24,9 +57,18 @@ def _maps(a: argparse.Namespace) -> None:
         opts["drop_highways"] = tuple(a.drop_highways.split(","))
     if a.connect_gaps is not None:
         opts["connect_gaps"] = a.connect_gaps
+    if a.maps_cmd == "show":
+        check_output_path(a.output, "-o/--output", IMAGE_SUFFIXES)
+    else:
+        check_output_path(a.output, "-o/--output", (".geojson", ".json"))
+    announce_map(a.source)
     m = load_map(a.source, **opts)
     s = m.summary()
-    print(", ".join(f"{k}={v}" for k, v in s.items()) + f", load_s={m.meta['load_seconds']:.2f}")
+    print(map_table([s]))
+    kinds = ", ".join(f"{label} {s[k]}" for k, label in (
+        ("buildings", "buildings"), ("mountains", "mountains"), ("lakes", "lakes"),
+        ("boundarys", "boundary bands")))
+    print(f"obstacles {s['obstacles']} ({kinds}); loaded in {m.meta['load_seconds']:.2f} s")
     if a.maps_cmd == "show":
         from .render import plot_map
 
@@ -39,33 +81,89 @@ def _maps(a: argparse.Namespace) -> None:
 
 def _rollout(a: argparse.Namespace) -> None:
     from .env import make_env
+    from .io import IMAGE_SUFFIXES, check_output_path
     from .policies.heuristics import POLICIES
-    from .rollout import metric_table, rollout
+    from .rollout import metric_summary, metric_table, rollout
+    from .training.config import check_device
 
+    for name in ("worlds", "episodes", "ugvs", "uavs_per_ugv"):
+        v = getattr(a, name)
+        if v < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
+    check_device(a.device, "--device")
+    if a.render:
+        check_output_path(a.render, "--render", IMAGE_SUFFIXES)
+    if a.json:
+        check_output_path(a.json, "--json", (".json",))
+    announce_map(a.map)
+    opts = {"semantics": a.semantics}
+    if a.num_sensors is not None:
+        opts["num_sensors"] = a.num_sensors
     env = make_env(a.map, num_worlds=a.worlds, num_ugvs=a.ugvs, uavs_per_ugv=a.uavs_per_ugv,
-                   device=a.device, seed=a.seed, backend=a.backend)
+                   device=a.device, seed=a.seed, backend=a.backend, **opts)
     policy = POLICIES[a.policy](env)
-    out = rollout(env, policy, episodes=a.episodes, record_world=0 if a.render else None)
+    out = rollout(env, policy, episodes=a.episodes, record_world=0 if a.render else None,
+                  progress=True)
     print(f"{a.policy} policy on {env.map.name}: {a.worlds} worlds x {a.episodes} episode(s), "
-          f"U={a.ugvs}, V'={a.uavs_per_ugv}, backend={a.backend}, device={a.device}")
+          f"U={a.ugvs}, V'={a.uavs_per_ugv}, semantics={a.semantics}, backend={a.backend}, "
+          f"device={a.device}")
     print(metric_table(out["metrics"]))
     print(f"world-steps/s    {out['world_steps_per_s']:.4g}  (including the policy)")
+    if a.json:
+        from .io import write_json
+
+        write_json(a.json, {"policy": a.policy, "map": env.map.name, "worlds": a.worlds,
+                            "episodes": a.episodes, "seed": a.seed, "env": env.describe(),
+                            "metrics": metric_summary(out["metrics"]),
+                            "world_steps_per_s": out["world_steps_per_s"]})
+        print(f"wrote {a.json}")
     if a.render:
         from .render import plot_rollout
 
         print(f"wrote {plot_rollout(env.map, out, a.render, a.policy)}")
 
 
+def _int_list(flag: str, text: str) -> tuple[int, ...]:
+    try:
+        out = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"{flag} must be comma-separated integers, got {text!r}") from None
+    if any(v < 1 for v in out):
+        raise ValueError(f"{flag} must be integers >= 1, got {text!r}")
+    return out
+
+
 def _bench(a: argparse.Namespace) -> None:
     from .bench.env_bench import DEFAULT_WORLDS, run_env_bench
+    from .bench.suite import PARTS
+    from .io import check_output_path
+    from .training.config import check_device
 
-    worlds = tuple(int(x) for x in a.worlds.split(",")) if a.worlds else DEFAULT_WORLDS
+    worlds = _int_list("--worlds", a.worlds) if a.worlds else DEFAULT_WORLDS
     if a.quick and not a.worlds:
         worlds = (1, 16, 256)
     devices = tuple(a.devices.split(",")) if a.devices else None
-    if a.what == "env":
+    for d in devices or ():
+        check_device(d, "--devices entry")
+    if a.parts is not None:
+        if a.what != "all":
+            raise ValueError(f"--parts picks parts of 'bench all', not of 'bench {a.what}'")
+        bad = [p for p in a.parts if p not in PARTS]
+        if bad or not a.parts:
+            raise ValueError(f"--parts {','.join(a.parts)!r}: unknown part(s) {bad}; choose from "
+                             f"{','.join(PARTS)}")
+    for name in ("train_worlds", "train_iterations"):
+        if getattr(a, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
+    check_output_path(a.out, "--out", (".json",))
+    if a.what == "soak":
+        from .bench.soak import run_soak
+
+        run_soak(map_name=a.map, backend=a.backend, device=(devices or ("cpu",))[0],
+                 world_steps=a.world_steps or 1e7, num_worlds=a.soak_worlds, seed=a.seed, out=a.out)
+    elif a.what == "env":
         run_env_bench(a.map, worlds=worlds, devices=devices, quick=a.quick, out=a.out,
-                      budget_s=1.0 if a.quick else 5.0)
+                      backends=("warp", "torch", "numpy"), budget_s=1.0 if a.quick else 5.0)
         print(f"wrote {a.out}")
     elif a.what == "learn":
         from .bench.learn_bench import parse_overrides, run_learn_bench
@@ -74,7 +172,7 @@ def _bench(a: argparse.Namespace) -> None:
             raise ValueError(f"--seeds must be >= 1 and --seed-start >= 0, got {a.seeds}, "
                              f"{a.seed_start}")
         seeds = tuple(range(a.seed_start, a.seed_start + a.seeds))
-        run_learn_bench(tuple(a.methods.split(",")), seeds, int(float(a.world_steps)),
+        run_learn_bench(tuple(a.methods.split(",")), seeds, int(a.world_steps or 2e5),
                         a.learn_worlds, a.map, a.device, a.eval_episodes,
                         parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot)
     elif a.what == "train":
@@ -98,56 +196,85 @@ def _methods(a: argparse.Namespace) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.ArgumentDefaultsHelpFormatter
     ap = argparse.ArgumentParser(prog="garl-warp", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     mp = sub.add_parser("maps", help="list, draw or convert campus maps")
     msub = mp.add_subparsers(dest="maps_cmd", required=True)
     msub.add_parser("list", help="the built-in campuses")
-    for name, helptext in (("show", "draw a map to an image"),
-                           ("build", "write a map in the native GeoJSON format")):
-        p = msub.add_parser(name, help=helptext)
+    for name, helptext, out in (("show", "draw a map to an image", ".png, .pdf, .svg or .jpg"),
+                                ("build", "write a map in the native GeoJSON format",
+                                 ".geojson or .json")):
+        p = msub.add_parser(name, help=helptext, description=helptext, formatter_class=fmt)
         p.add_argument("source", help="built-in name, .geojson/.json, .osm, or map folder")
-        p.add_argument("-o", "--output", required=True)
-        p.add_argument("--stop-spacing", type=float)
-        p.add_argument("--num-sensors", type=int)
+        p.add_argument("-o", "--output", required=True, help=f"file to write ({out})")
+        p.add_argument("--stop-spacing", type=float,
+                       help="longest road distance between stops, metres (map default: 100)")
+        p.add_argument("--num-sensors", type=int,
+                       help="sensors wanted; missing ones are placed on building outlines "
+                            "(default: the source's own)")
         p.add_argument("--drop-highways", help="comma-separated OSM highway values to drop")
         p.add_argument("--connect-gaps", type=float,
-                       help="join road parts whose nearest nodes are this close (m)")
+                       help="join road parts whose nearest nodes are this close, metres "
+                            "(default: 0, never)")
 
-    rp = sub.add_parser("rollout", help="run a heuristic policy and print the metrics")
-    rp.add_argument("--policy", choices=("random", "greedy"), default="greedy")
-    rp.add_argument("--map", default="kaist-like")
-    rp.add_argument("--worlds", type=int, default=16)
-    rp.add_argument("--episodes", type=int, default=1)
-    rp.add_argument("--ugvs", type=int, default=4)
-    rp.add_argument("--uavs-per-ugv", type=int, default=2)
-    rp.add_argument("--device", default="cpu")
-    rp.add_argument("--backend", choices=("warp", "torch", "numpy"), default="warp")
-    rp.add_argument("--seed", type=int, default=0)
-    rp.add_argument("--render", help="write world 0's trajectories to this image")
+    rp = sub.add_parser("rollout", help="run a heuristic policy and print the metrics",
+                        description="run a heuristic policy for whole episodes and print the "
+                                    "metrics (mean ± std over worlds)", formatter_class=fmt)
+    rp.add_argument("--policy", choices=("random", "greedy"), default="greedy",
+                    help="heuristic policy")
+    rp.add_argument("--map", default="kaist-like", help="built-in name, map file or folder")
+    rp.add_argument("--worlds", type=int, default=16, help="worlds stepped together")
+    rp.add_argument("--episodes", type=int, default=1, help="episodes per world (T slots each)")
+    rp.add_argument("--ugvs", type=int, default=4, help="U, UGVs per world")
+    rp.add_argument("--uavs-per-ugv", type=int, default=2, help="V', UAVs each UGV carries")
+    rp.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N")
+    rp.add_argument("--backend", choices=("warp", "torch", "numpy"), default="warp",
+                    help="env implementation")
+    rp.add_argument("--seed", type=int, default=0, help="run seed (the d0 draws)")
+    rp.add_argument("--semantics", choices=("authors", "paper-text"), default="authors",
+                    help="world semantics preset: the authors' code or the printed equations")
+    rp.add_argument("--num-sensors", type=int, help="sensors wanted on the map (default: the map's)")
+    rp.add_argument("--json", help="also write the metrics (mean, std, n) to this JSON file")
+    rp.add_argument("--render", help="write world 0's trajectories to this image "
+                                     "(.png, .pdf, .svg, .jpg)")
 
-    bp = sub.add_parser("bench", help="throughput benchmarks (tables + JSON)")
-    bp.add_argument("what", nargs="?", choices=("all", "env", "train", "learn"), default="all",
-                    help="all: every part in one run (default); env: env throughput only; "
+    bp = sub.add_parser("bench", help="benchmarks (tables + JSON)", formatter_class=fmt,
+                        description="throughput benchmarks and the soak test; each prints a "
+                                    "table and writes JSON to --out")
+    bp.add_argument("what", nargs="?", choices=("all", "env", "train", "learn", "soak"),
+                    default="all",
+                    help="all: every throughput part in one run; env: env throughput only; "
                          "train: training iterations only; learn: methods x seeds trained "
-                         "to a world-step budget and evaluated on held-out episodes")
+                         "to a world-step budget and evaluated on held-out episodes; soak: a "
+                         "long random-action run checking NaN/inf, metric invariants and "
+                         "memory drift")
     bp.add_argument("--quick", action="store_true", help="a < 1 minute run on the CPU")
-    bp.add_argument("--map", default="kaist-like")
-    bp.add_argument("--worlds", help="comma-separated world counts")
+    bp.add_argument("--map", default="kaist-like", help="built-in name, map file or folder")
+    bp.add_argument("--worlds", help="comma-separated world counts (default: 1,16,256,4096,16384; "
+                                     "1,16,256 with --quick)")
     bp.add_argument("--devices", help="comma-separated devices (default: cpu and cuda if any)")
-    bp.add_argument("--out", default="bench.json")
-    bp.add_argument("--parts", type=lambda x: x.split(","),
-                    help="with 'all': comma-separated subset of backends,scaling,policy,table4,train")
-    bp.add_argument("--train-worlds", type=int, default=2048)
-    bp.add_argument("--train-iterations", type=int, default=10)
+    bp.add_argument("--out", default="bench.json", help="JSON file to write")
+    bp.add_argument("--parts", type=lambda x: [p for p in x.split(",") if p],
+                    help="with 'all': comma-separated subset of backends,scaling,policy,table4,"
+                         "train (default: all of them)")
+    bp.add_argument("--train-worlds", type=int, default=2048,
+                    help="worlds of the training part on CUDA (16 on the CPU)")
+    bp.add_argument("--train-iterations", type=int, default=10,
+                    help="iterations of the training part")
+    bp.add_argument("--world-steps", type=float,
+                    help="soak: world-steps to run (worlds x slots; default 1e7); learn: "
+                         "world-steps per training run (default 2e5)")
+    bp.add_argument("--soak-worlds", type=int, default=256, help="soak: worlds stepped together")
+    bp.add_argument("--backend", choices=("warp", "torch", "numpy"), default="warp",
+                    help="soak: env implementation")
+    bp.add_argument("--seed", type=int, default=0, help="soak: env and action seed")
     lg = bp.add_argument_group("learn")
     lg.add_argument("--methods", default="garl,garl-no-mc,garl-no-e,garl-no-mc-e")
     lg.add_argument("--seeds", type=int, default=5, help="runs per method (seeds "
                     "seed-start ... seed-start + N - 1)")
     lg.add_argument("--seed-start", type=int, default=0)
-    lg.add_argument("--world-steps", default="2e5", help="world-steps per run (worlds x slots "
-                    "x iterations)")
     lg.add_argument("--learn-worlds", type=int, default=16, help="worlds per training run")
     lg.add_argument("--eval-episodes", type=int, default=50)
     lg.add_argument("--device", default="auto", help="training and evaluation device")
@@ -158,6 +285,26 @@ def build_parser() -> argparse.ArgumentParser:
                          "num_ugvs=8")
     lg.add_argument("--plot", help="write the learning curves to this image")
 
+    xp = sub.add_parser("experiment", help="run one of the paper's experiments (tables, figures)")
+    xp.add_argument("name", choices=("table2", "table3", "table4", "fig3-6", "fig7", "all"))
+    xp.add_argument("--preset", choices=("full", "smoke"), default="full",
+                    help="full: the authors' budget, 5 seeds, both campuses (default); "
+                         "smoke: every experiment at a tiny budget on the CPU in minutes")
+    xp.add_argument("--budget", type=int, help="world-steps per training run (preset's default)")
+    xp.add_argument("--seeds", help="comma-separated training seeds (preset's default)")
+    xp.add_argument("--maps", help="comma-separated maps (preset's default)")
+    xp.add_argument("--methods", help="comma-separated methods for the Figs. 3-6 sweeps "
+                                      "(default: every trainable method and random)")
+    xp.add_argument("--num-worlds", type=int, help="worlds per training run (preset's default)")
+    xp.add_argument("--device", default="auto", help="cpu | cuda | cuda:N | auto (default)")
+    xp.add_argument("--out", default="experiments", help="output folder (default experiments/)")
+    xp.add_argument("--resume", action="store_true",
+                    help="continue a killed sweep in --out, keeping its finished runs")
+    xp.add_argument("--dry-run", action="store_true",
+                    help="print the plan and its estimated time, run nothing")
+    rep = sub.add_parser("report", help="Markdown tables and figures of an experiment folder")
+    rep.add_argument("folder", help="the --out folder of `garl-warp experiment`")
+
     sub.add_parser("methods", help="every method train --method accepts: what it replaces, "
                    "its source")
     tp = sub.add_parser("train", help="train GARL, an ablation or a baseline", add_help=False)
@@ -167,8 +314,21 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def torch_oom() -> type[BaseException]:
+    """torch's out-of-memory error when torch is loaded (MemoryError otherwise)."""
+    torch = sys.modules.get("torch")
+    return getattr(torch, "OutOfMemoryError", MemoryError) if torch else MemoryError
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> str:
+    return f"garl-warp: warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     argv = sys.argv[1:] if argv is None else argv
+    warnings.formatwarning = _one_line_warning
     ap = build_parser()
     if argv and argv[0] in ("train", "eval"):
         # These parse their own options (tyro / argparse) from the rest of the line.
@@ -182,19 +342,31 @@ def main(argv: list[str] | None = None) -> int:
             _rollout(a)
         elif a.cmd == "bench":
             _bench(a)
+        elif a.cmd == "experiment":
+            from .experiments.cli import experiment_main
+
+            experiment_main(a)
+        elif a.cmd == "report":
+            from .experiments import write_report
+
+            print(f"wrote {write_report(a.folder)}")
         elif a.cmd == "methods":
             _methods(a)
         elif a.cmd == "train":
             from .training_cli import train_main
 
-            train_main(a.rest)
+            return train_main(a.rest)
         elif a.cmd == "eval":
             from .training_cli import eval_main
 
             eval_main(a.rest)
     except (ValueError, OSError) as e:
         # One line, no traceback: the message names the file/field and the problem.
-        print(f"garl-warp {a.cmd}: error: {e}", file=sys.stderr)
+        print(f"garl-warp {a.cmd}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except (MemoryError, torch_oom()) as e:
+        print(f"garl-warp {a.cmd}: error: out of memory ({type(e).__name__}); use fewer worlds "
+              "or a smaller map", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"garl-warp {a.cmd}: interrupted", file=sys.stderr)

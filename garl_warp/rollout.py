@@ -12,13 +12,19 @@ from .env.base import METRIC_KEYS, RETURN_KEYS, BatchedEnvBase
 
 
 def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
-            episodes: int = 1, record_world: int | None = None) -> dict:
+            episodes: int = 1, record_world: int | None = None, progress: bool = False) -> dict:
     """Step ``env`` with ``policy(obs, info)`` until every world finished ``episodes``.
+
+    ``progress`` shows a bar of the slots on a terminal.
 
     Returns ``metrics`` (dict of (episodes * W,) arrays), ``world_steps_per_s`` and, with
     ``record_world``, the trajectory of that world's first episode (``ugv_xy`` (T, U, 2),
     ``uav_xy`` (T, N, 2), ``uav_out`` (T, N), ``sensor_left`` (P,)).
     """
+    from tqdm import tqdm
+
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     obs = env.reset()
     info: dict | None = None
     T = env.cfg.episode_slots
@@ -35,7 +41,8 @@ def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
         record()
     steps = 0
     t0 = time.perf_counter()
-    for t in range(episodes * T):
+    for t in tqdm(range(episodes * T), desc="rollout", unit="slot", leave=False,
+                  disable=None if progress else True):
         action = policy(obs, info)
         if record_world is not None and t == T - 1:
             d = env.state["sensor_data"][record_world].float().cpu().numpy()
@@ -60,14 +67,26 @@ def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
     return out
 
 
+METRIC_NAMES = {"efficiency": "λ efficiency", "collection_ratio": "ψ collection",
+                "fairness": "ξ fairness", "cooperation": "ζ cooperation",
+                "energy_ratio": "β energy", "efficiency_eq6": "λ₆ (eq. 6 β)",
+                "energy_ratio_eq6": "β₆ (eq. 6)", "return_ugv": "UGV return",
+                "return_uav": "UAV return"}
+"""Display names of the episode metrics (``METRIC_KEYS`` and the returns)."""
+
+
+def metric_summary(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Mean, standard deviation and count of each metric, for JSON."""
+    return {k: {"mean": float(v.mean()), "std": float(v.std()), "n": int(len(v))}
+            for k, v in metrics.items() if len(v)}
+
+
 def metric_table(metrics: dict[str, np.ndarray]) -> str:
-    """'name  mean ± std' lines for the paper's metrics and the returns."""
-    names = {"efficiency": "λ efficiency", "collection_ratio": "ψ collection",
-             "fairness": "ξ fairness", "cooperation": "ζ cooperation",
-             "energy_ratio": "β energy", "return_ugv": "UGV return", "return_uav": "UAV return"}
+    """'name  mean ± std' lines for the paper's metrics (both betas) and the returns."""
+    names = METRIC_NAMES
     lines = []
     for k in ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
-              "return_ugv", "return_uav"):
+              "efficiency_eq6", "energy_ratio_eq6", "return_ugv", "return_uav"):
         v = metrics.get(k)
         if v is not None and len(v):
             lines.append(f"{names[k]:<16} {v.mean():8.4f} ± {v.std():.4f}")

@@ -8,8 +8,71 @@ from garl_warp.env.config import EnvConfig
 
 
 @dataclass
+class MADDPGConfig:
+    """The MADDPG baseline (Lowe et al. 2017) with proportional prioritised replay
+    (Schaul et al. 2016); used when ``TrainConfig.method`` is ``maddpg``."""
+
+    buffer_episodes: int | None = None
+    """Replay capacity in world-episodes (T slots of one world each, a ring); default by
+    device: 8192 on CUDA, 64 on the CPU (ours)."""
+    batch_size: int | None = None
+    """Transitions per gradient step and agent type; default 1024 on CUDA (the MADDPG
+    reference code), 256 on the CPU (ours)."""
+    update_every: int = 100
+    """World-steps of experience per gradient step (the MADDPG reference code: one update
+    every 100 steps); an iteration takes ceil(W * T / update_every) steps."""
+    gamma: float = 0.95
+    """Discount per slot (the MADDPG reference code); a decision spanning k slots
+    bootstraps with gamma^k."""
+    tau: float = 0.01
+    """Polyak rate of the target networks (the MADDPG reference code)."""
+    lr_actor: float = 1e-3
+    """Adam step size of both actors (ours)."""
+    lr_critic: float = 1e-3
+    """Adam step size of both critics (ours)."""
+    reg: float = 1e-3
+    """Weight of the squared actor pre-activations (logits, pre-tanh moves) in the actor
+    loss (the MADDPG reference code)."""
+    gumbel_tau: float = 1.0
+    """Gumbel-softmax temperature of the UGV actor (ours)."""
+    uav_noise: float = 0.1
+    """Std of the Gaussian exploration noise on the UAV move, in units of the move's
+    [-1, 1] range (ours)."""
+    alpha: float = 0.6
+    """Priority exponent of proportional prioritised replay (Schaul et al.)."""
+    beta0: float = 0.4
+    """Importance-weight exponent at the first iteration, annealed linearly to 1
+    (Schaul et al.)."""
+    beta_iterations: int | None = None
+    """Iterations over which beta reaches 1; default: the run's ``iterations``."""
+    priority_eps: float = 1e-5
+    """Added to |TD error| so that no stored transition becomes unreachable (ours)."""
+    checkpoint_replay: bool = False
+    """Also store the replay buffer in the checkpoint (exact resume; large on CUDA)."""
+
+    def validate(self) -> MADDPGConfig:
+        for name in ("buffer_episodes", "batch_size", "update_every", "beta_iterations"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
+                raise ValueError(f"MADDPGConfig.{name} must be an integer >= 1, got {v!r}")
+        unit = {"gamma": (0.0, 1.0), "tau": (0.0, 1.0), "alpha": (0.0, 1.0), "beta0": (0.0, 1.0)}
+        for name, (lo, hi) in unit.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise ValueError(f"MADDPGConfig.{name} must lie in [{lo}, {hi}], got {v!r}")
+        for name in ("lr_actor", "lr_critic", "gumbel_tau", "priority_eps"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"MADDPGConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("reg", "uav_noise"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"MADDPGConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        return self
+
+
+@dataclass
 class TrainConfig:
-    """IPPO training of GARL or one of its ablations (paper Algorithm 1)."""
+    """IPPO training of GARL or one of its ablations (paper Algorithm 1), or the MADDPG
+    baseline (``method="maddpg"``, see :class:`MADDPGConfig`)."""
 
     method: str = "garl"
     """garl | garl-no-mc | garl-no-e | garl-no-mc-e (paper Table III) | cubicmap | gam |
@@ -101,6 +164,8 @@ class TrainConfig:
     """bfloat16 autocast for the forward passes on CUDA (ignored on the CPU)."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """World parameters (SPEC §1 defaults)."""
+    maddpg: MADDPGConfig = field(default_factory=MADDPGConfig)
+    """Parameters of the MADDPG baseline (used only by ``method="maddpg"``)."""
 
     def resolved(self) -> TrainConfig:
         """Fill the device-dependent defaults."""
@@ -110,11 +175,14 @@ class TrainConfig:
 
         if self.method not in method_names():
             raise ValueError(f"TrainConfig.method {self.method!r} is not one of {method_names()}")
-        dev = self.device
+        dev = check_device(self.device, "TrainConfig.device")
         if dev == "auto":
             dev = "cuda" if torch.cuda.is_available() else "cpu"
         if dev.startswith("cuda") and not torch.cuda.is_available():
             raise ValueError(f"TrainConfig.device {dev!r}: CUDA is not available")
+        if dev.startswith("cuda:") and int(dev[5:]) >= torch.cuda.device_count():
+            raise ValueError(f"TrainConfig.device {dev!r}: only {torch.cuda.device_count()} "
+                             "CUDA device(s)")
         cuda = dev.startswith("cuda")
         out = TrainConfig(**{**self.__dict__, "device": dev})
         if out.num_worlds is None:
@@ -133,16 +201,59 @@ class TrainConfig:
             v = getattr(out, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= 1, got {v!r}")
-        for name in ("clip", "value_clip", "target_kl", "ent_coef", "vf_coef", "weight_decay",
-                     "eval_episodes"):
-            v = getattr(out, name)
-            if not isinstance(v, int | float) or not v >= 0:
-                raise ValueError(f"TrainConfig.{name} must be a number >= 0, got {v!r}")
-        if not 0 < out.gamma <= 1 or not 0 <= out.gae_lambda <= 1:
-            raise ValueError(f"TrainConfig.gamma ({out.gamma}) must be in (0, 1] and gae_lambda "
-                             f"({out.gae_lambda}) in [0, 1]")
-        if not 0 <= out.value_norm_decay < 1:
-            raise ValueError(f"TrainConfig.value_norm_decay must be in [0, 1), got "
-                             f"{out.value_norm_decay!r}")
+        check_ranges(out)
         self.env.validate()
+        if out.method == "maddpg":
+            m = self.maddpg.validate()
+            out.maddpg = MADDPGConfig(**{
+                **m.__dict__,
+                "buffer_episodes": m.buffer_episodes or (8192 if cuda else 64),
+                "batch_size": m.batch_size or (1024 if cuda else 256)})
         return out
+
+
+# Allowed ranges of the numeric fields: name -> (low, high, low_open, high_open); a field
+# that a config does not have is skipped.
+RANGES = {
+    "hidden": (1, None, False, False), "mc_layers": (1, None, False, False),
+    "e_layers": (1, None, False, False), "lr_ugv": (0.0, None, True, False),
+    "lr_uav": (0.0, None, True, False), "gamma": (0.0, 1.0, True, False),
+    "gae_lambda": (0.0, 1.0, False, False), "clip": (0.0, None, True, False),
+    "value_clip": (0.0, None, True, False), "vf_coef": (0.0, None, False, False),
+    "ent_coef": (0.0, None, False, False), "max_grad_norm": (0.0, None, True, False),
+    "threshold": (0.0, None, True, False), "max_minutes": (0.0, None, False, False),
+    "target_kl": (0.0, None, False, False), "weight_decay": (0.0, None, False, False),
+    "eval_episodes": (0, None, False, False), "value_norm_decay": (0.0, 1.0, False, True),
+}
+
+
+def check_ranges(cfg) -> None:
+    """Raise ``ValueError`` naming the first numeric field of ``cfg`` outside its range
+    (``None`` is allowed where the field is optional)."""
+    import math
+
+    for name, (lo, hi, lo_open, hi_open) in RANGES.items():
+        if not hasattr(cfg, name):
+            continue
+        v = getattr(cfg, name)
+        if v is None and name == "max_minutes":
+            continue
+        integer = type(lo) is int
+        ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (not integer or isinstance(v, int))
+        ok = ok and (lo is None or (v > lo if lo_open else v >= lo))
+        ok = ok and (hi is None or (v < hi if hi_open else v <= hi))
+        if not ok:
+            want = ("an integer" if integer else "a finite number") + \
+                (f" {'>' if lo_open else '>='} {lo}" if lo is not None else "") + \
+                (f" and {'<' if hi_open else '<='} {hi}" if hi is not None else "")
+            raise ValueError(f"TrainConfig.{name} must be {want}, got {v!r}")
+
+
+def check_device(device: str, what: str = "device") -> str:
+    """``device`` if it is cpu, cuda, cuda:N or auto, else ``ValueError`` naming it."""
+    import re
+
+    if not isinstance(device, str) or not re.fullmatch(r"cpu|auto|cuda(:\d+)?", device):
+        raise ValueError(f"{what} {device!r} is not one of cpu, cuda, cuda:N, auto")
+    return device
