@@ -247,9 +247,12 @@ def test_trainer_replays_the_rollout_exactly(tmp_path, method):
     obs = {k: flat(b[k]) for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
     actions = {k: flat(b[f"ugv_{k}"]) for k in ugv.action_keys()}
     state = {k[len("ugv_state_"):]: flat(b[k]) for k in keys}
+    mask = flat(b["ugv_target_mask"])
     with torch.no_grad():
-        logp, _, value, aux = ugv.evaluate(obs, flat(b["ugv_can_release"]), actions, state)
+        logp, _, value, aux = ugv.evaluate(obs, flat(b["ugv_can_release"]), actions, state, mask)
     acted = flat(b["ugv_acted"])
+    drove = acted & (flat(b["ugv_release"]) == 0)
+    assert mask.gather(2, actions["target"].unsqueeze(-1)).squeeze(-1)[drove].all()
     torch.testing.assert_close(logp[acted], flat(b["ugv_logp"])[acted], atol=1e-4, rtol=1e-4)
     torch.testing.assert_close(tr.ugv_norm.denormalise(value), flat(b["ugv_value"]),
                                atol=1e-4, rtol=1e-4)

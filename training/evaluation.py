@@ -82,8 +82,9 @@ def learned_policy(ugv, uav, env: BatchedEnvBase, deterministic: bool = False) -
             state = ugv.initial_state(W, env.num_ugvs)
         else:
             state = ugv.reset_state(state, info["done"])
-        can = (info or env.info)["ugv_can_release"]
-        a, _, _, state = ugv.act(obs, can, state, deterministic)
+        masks = info or env.info
+        a, _, _, state = ugv.act(obs, masks["ugv_can_release"], state, deterministic,
+                                 masks["ugv_target_mask"])
         move, _, _ = uav.act(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1),
                              deterministic)
         return {"ugv_release": a["release"], "ugv_target": a["target"],

@@ -230,6 +230,7 @@ class Trainer:
             "time_left": z(T, W), "ugv_last_value": z(W, U), "uav_last_value": z(W, N),
             "ugv_memory": z(T, W, U, B), "ugv_stop": z(T, W, U, dtype=torch.int32),
             "ugv_pos": z(T, W, U, 2), "ugv_can_release": z(T, W, U, dtype=torch.bool),
+            "ugv_target_mask": z(T, W, U, B, dtype=torch.bool),
             "ugv_logp": z(T, W, U), "ugv_value": z(T, W, U), "ugv_reward": z(T, W, U),
             "ugv_acted": z(T, W, U, dtype=torch.bool),
             "uav_crop": z(T, W, N, 3, S, S, dtype=crop_dtype), "uav_vec": z(T, W, N, 6),
@@ -255,14 +256,16 @@ class Trainer:
         obs = env.reset(episode=self.iteration)
         state = self.ugv.initial_state(W, env.num_ugvs)
         for t in range(T):
-            can_release = env.info["ugv_can_release"]
+            can_release, target_mask = env.info["ugv_can_release"], env.info["ugv_target_mask"]
             for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec"):
                 b[k][t].copy_(obs[k])
             b["ugv_can_release"][t].copy_(can_release)
+            b["ugv_target_mask"][t].copy_(target_mask)
             for k, v in state.items():
                 b[f"ugv_state_{k}"][t].copy_(v)
             with self._autocast():
-                a_ugv, lp_ugv, v_ugv, carried = self.ugv.act(obs, can_release, state)
+                a_ugv, lp_ugv, v_ugv, carried = self.ugv.act(obs, can_release, state,
+                                                              target_mask=target_mask)
                 move, lp_uav, v_uav = self.uav.act(obs["uav_crop"].flatten(0, 1),
                                                    obs["uav_vec"].flatten(0, 1))
             for k, v in a_ugv.items():
@@ -377,7 +380,7 @@ class Trainer:
         ugv_rows = flat(ugv_acted).any(dim=1).nonzero().squeeze(1)
         uav_rows = flat(uav_acted).flatten(0, 1).nonzero().squeeze(1)
         ugv_keys = ["time_left", "ugv_memory", "ugv_stop", "ugv_pos", "ugv_can_release",
-                    "ugv_logp", "ugv_acted"]
+                    "ugv_target_mask", "ugv_logp", "ugv_acted"]
         ugv_keys += [k for k in b if k.startswith("ugv_state_")]
         ugv_keys += [f"ugv_{k}" for k in self.ugv.action_keys()]
         ugv = {k: flat(b[k])[ugv_rows] for k in ugv_keys}
@@ -396,7 +399,7 @@ class Trainer:
             state = {k[len("ugv_state_"):]: v for k, v in mb.items() if k.startswith("ugv_state_")}
             with self._autocast():
                 logp, ent, value, aux = self.ugv.evaluate(obs, mb["ugv_can_release"], actions,
-                                                          state)
+                                                          state, mb["ugv_target_mask"])
             d = ppo_loss(logp.float(), mb["ugv_logp"], mb["adv"], value.float(),
                          mb["old_value"], mb["ret"], ent.float(), mb["ugv_acted"].float(), cfg)
             # A method's own auxiliary loss (AE-Comm's reconstruction; zero for the others).
