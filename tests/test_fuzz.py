@@ -246,9 +246,7 @@ def graphml_text(draw) -> str:
     out = ['<?xml version="1.0"?>', '<graphml xmlns="http://graphml.graphdrawing.org/xmlns">',
            '<key id="d0" for="node" attr.name="x"/>', '<key id="d1" for="node" attr.name="y"/>',
            '<key id="d2" for="edge" attr.name="geometry"/>',
-           '<key id="d3" for="edge" attr.name="highway"/>']
-    if draw(st.booleans()) or True:
-        out.append("<graph>")
+           '<key id="d3" for="edge" attr.name="highway"/>', "<graph>"]
     for i, (x, y) in nodes.items():
         out.append(f'<node id="{esc(i)}"><data key="d0">{esc(x)}</data>'
                    f'<data key="d1">{esc(y)}</data></node>')
