@@ -26,14 +26,15 @@ import torch
 from ..io import write_json
 from .env_bench import device_name, machine_info
 
-METRICS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio")
+METRICS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
+           "efficiency_eq6", "energy_ratio_eq6")
 AUTHORS_BUDGET = 2_000_000
 """World-steps of one of the authors' training runs (1e4 iterations x 2 envs x 100 slots)."""
 
 
 def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
     """``["key=value", ...]`` -> TrainConfig (or, with ``env``, EnvConfig) overrides, typed
-    by the field's default."""
+    by the field's annotation."""
     from garl_warp.env.config import EnvConfig
     from garl_warp.training.config import TrainConfig
 
@@ -45,14 +46,15 @@ def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
         if not sep or key not in known or key == "env":
             raise ValueError(f"{flag} {item!r}: expected FIELD=VALUE with FIELD one of "
                              f"{sorted(k for k in known if k != 'env')}")
-        default = known[key].default
-        if isinstance(default, bool):
+        # The annotation names the type (fields may default to None); bool before int.
+        kind = str(known[key].type)
+        if "bool" in kind:
             if raw not in ("true", "false"):
                 raise ValueError(f"{flag} {item!r}: {key} takes true or false")
             out[key] = raw == "true"
-        elif isinstance(default, int | float) and not isinstance(default, bool):
+        elif "int" in kind or "float" in kind:
             try:
-                out[key] = type(default)(float(raw)) if isinstance(default, int) else float(raw)
+                out[key] = float(raw) if "float" in kind else int(float(raw))
             except ValueError:
                 raise ValueError(f"{flag} {item!r}: {key} takes a number") from None
         else:
@@ -83,7 +85,12 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     """Train one (method, seed) and evaluate it; see the module docstring."""
     from garl_warp.env.config import EnvConfig
     from garl_warp.training.config import TrainConfig
-    from garl_warp.training.evaluation import compare, learned_policy, load_learned
+    from garl_warp.training.evaluation import (
+        compare,
+        learned_policy,
+        load_learned,
+        normalised_score,
+    )
     from garl_warp.training.ippo import BEST_CHECKPOINT, Trainer, _jsonable
 
     cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
@@ -118,8 +125,8 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
                       baselines=False, swaps=which == "final")
         pol = res["policies"]
         rec[which] = {m: pol["learned"][m]["mean"] for m in METRICS}
-        rec[which]["normalised_score"] = ((pol["learned"]["efficiency"]["mean"] - lam_random)
-                                          / (lam_greedy - lam_random))
+        rec[which]["normalised_score"] = normalised_score(pol["learned"]["efficiency"]["mean"],
+                                                          lam_random, lam_greedy)
         if which == "final":
             rec["swap"] = {n: pol[n]["efficiency"]["mean"] for n in pol if n != "learned"}
     return rec
@@ -291,9 +298,6 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {plot_curves(result, a.plot)}")
 
 
-if __name__ == "__main__":
-    main()
-
 
 def plot_curves(result: dict, path: str) -> Path:
     """Running training λ against world-steps: mean and 95 % band over seeds per method,
@@ -330,3 +334,7 @@ def plot_curves(result: dict, path: str) -> Path:
     fig.savefig(p, dpi=120)
     plt.close(fig)
     return p
+
+
+if __name__ == "__main__":
+    main()
