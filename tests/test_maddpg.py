@@ -155,4 +155,4 @@ def test_smoke_train_resume_eval(tmp_path):
     r = subprocess.run([sys.executable, "-m", "garl_warp", "eval", str(run), "--worlds", "2"],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "maddpg on kaist-like" in r.stdout and "λ efficiency" in r.stdout
+    assert "maddpg on kaist-like" in r.stdout and "held-out episodes" in r.stdout

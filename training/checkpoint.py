@@ -19,18 +19,21 @@ from garl_warp.io import atomic_write
 
 CHECKPOINT = "checkpoint.pt"
 FORMAT, VERSION = "garl_warp.checkpoint", 1
-# What a training state must hold (see ``Trainer.state``).
-STATE_KEYS = ("ugv", "uav", "opt_ugv", "opt_uav", "iteration", "config", "history")
+# What every training state holds; IPPO states (``Trainer.state``) also hold the two
+# policies and their optimisers, while a method with its own trainer keeps its own nets.
+STATE_KEYS = ("iteration", "config", "history")
+IPPO_KEYS = ("ugv", "uav", "opt_ugv", "opt_uav")
 
 
-def save_checkpoint(run_dir: Path, state: dict) -> Path:
-    """Write ``state`` to ``run_dir/checkpoint.pt`` atomically and durably."""
+def save_checkpoint(run_dir: Path, state: dict, name: str = CHECKPOINT) -> Path:
+    """Write ``state`` to ``run_dir/name`` (default ``checkpoint.pt``) atomically and
+    durably, with its checksum."""
     buf = io.BytesIO()
     torch.save(state, buf)
     payload = buf.getvalue()
     outer = {"format": FORMAT, "version": VERSION, "sha256": hashlib.sha256(payload).hexdigest(),
              "state": payload}
-    return atomic_write(Path(run_dir) / CHECKPOINT, lambda tmp: torch.save(outer, tmp))
+    return atomic_write(Path(run_dir) / name, lambda tmp: torch.save(outer, tmp))
 
 
 def find_checkpoint(path: str | Path) -> Path:
@@ -73,6 +76,19 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> dict:
     except Exception as e:  # noqa: BLE001
         raise ValueError(f"{p}: unreadable checkpoint state ({type(e).__name__}: {e})") from None
     missing = [k for k in STATE_KEYS if not isinstance(state, dict) or k not in state]
+    if not missing and _is_ippo(state["config"].get("method")):
+        missing = [k for k in IPPO_KEYS if k not in state]
     if missing:
         raise ValueError(f"{p}: checkpoint lacks {missing}")
     return state
+
+
+def _is_ippo(method) -> bool:
+    """Whether ``method`` trains with the IPPO trainer (unknown names count as IPPO, so
+    their states are checked the strictest way)."""
+    from garl_warp.models.registry import get_method
+
+    try:
+        return get_method(str(method)).kind != "trainer"
+    except ValueError:
+        return True

@@ -26,7 +26,7 @@ from torch import nn
 
 from garl_warp.env import make_env
 from garl_warp.env.base import METRIC_KEYS
-from garl_warp.io import atomic_write, remove_stale_temps, write_json
+from garl_warp.io import remove_stale_temps, write_json
 from garl_warp.maps import load_map
 from garl_warp.models import UAVPolicy, UGVGraph
 from garl_warp.models.registry import build_ugv_policy
@@ -448,9 +448,7 @@ class Trainer:
         self.best_lambda = running
         if self.rank != 0:
             return None
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        state = self.state()
-        return atomic_write(self.run_dir / BEST_CHECKPOINT, lambda tmp: torch.save(state, tmp))
+        return save_checkpoint(self.run_dir, self.state(), BEST_CHECKPOINT)
 
     def save(self, state: dict | None = None) -> Path | None:
         """Write the checkpoint of ``state`` (default: now) and ``history.json`` beside it

@@ -28,6 +28,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from garl_warp.env import make_env
+from garl_warp.io import remove_stale_temps
 from garl_warp.models import UGVGraph
 from garl_warp.models.maddpg import (
     MADDPGCritic,
@@ -39,6 +40,7 @@ from garl_warp.models.maddpg import (
 )
 
 from . import distributed as ddp
+from . import run
 from .checkpoint import load_checkpoint
 from .config import TrainConfig
 from .ippo import Trainer, _jsonable
@@ -97,7 +99,11 @@ class MADDPGTrainer(Trainer):
     """Builds env, actors, critics, targets, optimisers and the replay once; ``train()``
     (the IPPO trainer's loop) runs rollout and update per iteration."""
 
-    def __init__(self, cfg: TrainConfig):
+    def __init__(self, cfg: TrainConfig, explicit: set[str] | None = None):
+        """Args:
+            explicit: the trainer interface's (see :class:`Trainer`); unused here, as a
+                MADDPG resume takes the configuration it is given.
+        """
         cfg = cfg.resolved()
         if cfg.method != "maddpg":
             raise ValueError(f"MADDPGTrainer: TrainConfig.method must be 'maddpg', got {cfg.method!r}")
@@ -113,13 +119,15 @@ class MADDPGTrainer(Trainer):
         resume_state = None
         if cfg.resume:
             resume_state = load_checkpoint(cfg.resume, cfg.device)
-            self.run_dir = Path(cfg.resume)
-            if self.run_dir.is_file():
-                self.run_dir = self.run_dir.parent
+            self.run_dir = run.resume_dir(cfg.resume)
+            remove_stale_temps(self.run_dir)
         else:
             name = Path(str(cfg.map)).name
-            self.run_dir = (Path(cfg.run_dir)
-                            / f"{name}__{cfg.method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}")
+            self.run_dir = run.create_run_dir(
+                cfg.run_dir, f"{name}__{cfg.method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}")
+        self._lock = run.RunLock(self.run_dir)
+        self.interrupted: int | None = None
+        self.best_lambda = -math.inf
         torch.manual_seed(cfg.seed)
         env_kw = {k: v for k, v in asdict(cfg.env).items()}
         self.env = env = make_env(cfg.map, num_worlds=cfg.num_worlds, device=cfg.device,
@@ -145,6 +153,7 @@ class MADDPGTrainer(Trainer):
         self.history: list[dict] = []
         if resume_state is not None:
             self._load(resume_state)
+        self._saved_at = self.iteration if resume_state is not None else None
 
     def _alloc(self, state_dim: int) -> None:
         env, m = self.env, self.cfg.maddpg
@@ -333,6 +342,7 @@ class MADDPGTrainer(Trainer):
     # --------------------------------------------------------------------- state
     def state(self) -> dict:
         out = {"iteration": self.iteration, "config": _jsonable(self.cfg), "history": self.history,
+               "best_lambda": self.best_lambda, "world_size": self.world_size,
                **{k: v.state_dict() for k, v in self.nets.items()},
                "targets": {k: v.state_dict() for k, v in self.targets.items()},
                "opts": {k: v.state_dict() for k, v in self.opts.items()}}
@@ -341,6 +351,10 @@ class MADDPGTrainer(Trainer):
             out["samplers"] = {k: v.state_dict() for k, v in self.samplers.items()}
         return out
 
+    def _restore(self, snap: dict) -> None:
+        """Back to a snapshot taken by :meth:`Trainer._snapshot` (after a second signal)."""
+        self._load(snap)
+
     def _load(self, state: dict) -> None:
         for k, net in self.nets.items():
             net.load_state_dict(state[k])
@@ -348,6 +362,7 @@ class MADDPGTrainer(Trainer):
             self.opts[k].load_state_dict(state["opts"][k])
         self.iteration = int(state["iteration"])
         self.history = list(state.get("history", []))
+        self.best_lambda = float(state.get("best_lambda", -math.inf))
         if "replay" in state:
             self.replay.load_state_dict(state["replay"])
             for k, v in self.samplers.items():
