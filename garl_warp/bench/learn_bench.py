@@ -81,7 +81,8 @@ def _interval_dict(values: list[float]) -> dict:
 
 def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: int,
             device: str, overrides: dict, env_overrides: dict, run_dir: str, env,
-            per_world: int, lam_random: float, lam_greedy: float) -> dict:
+            per_world: int, lam_random: float, lam_greedy: float,
+            tmp_root: str | None = None) -> dict:
     """Train one (method, seed) and evaluate it; see the module docstring."""
     from garl_warp.env.config import EnvConfig
     from garl_warp.training.config import TrainConfig
@@ -106,8 +107,11 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     lam = [r["efficiency"] for r in hist]
     k = tr.cfg.best_window
     running = [float(np.mean(lam[max(0, i - k + 1):i + 1])) for i in range(len(lam))]
+    config = _jsonable(tr.cfg)
+    if run_dir == tmp_root:
+        config["run_dir"] = "(a temporary folder)"
     rec = {"method": method, "seed": seed, "iterations": len(hist), "world_steps": steps[-1],
-           "wall_s": wall, "device": device_name(tr.device), "config": _jsonable(tr.cfg),
+           "wall_s": wall, "device": device_name(tr.device), "config": config,
            "curve": {"world_steps": steps, "efficiency": lam, "running": running,
                      **{m: [r[m] for r in hist] for m in METRICS if m != "efficiency"}},
            "auc": float(np.mean(lam)),
@@ -172,7 +176,7 @@ def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
             for seed in seeds:
                 rec = run_one(method, seed, map_name, num_worlds, iterations, device, overrides,
                               env_overrides, run_dir or tmp, env, per_world, lam_random,
-                              lam_greedy)
+                              lam_greedy, tmp)
                 result["runs"].append(rec)
                 f, b = rec["final"], rec["best"]
                 print(f"{method:<13} seed {seed}: λ final {f['efficiency']:.4f} "
