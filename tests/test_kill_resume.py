@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 import torch
 
-SMALL = ["--num-worlds", "2", "--hidden", "16", "--epochs", "2", "--minibatches", "2",
+SMALL = ["--num-worlds", "2", "--hidden", "16", "--epochs", "2", "--uav-minibatch-size", "100",
          "--env.episode-slots", "8", "--checkpoint-every", "2", "--seed", "5", "--device", "cpu"]
 ITERATIONS = 4
 SLOTS, STEPS_PER_ITER = 8, 2 * 2 * 2  # env steps and optimiser steps per iteration

@@ -10,6 +10,7 @@ import argparse
 from pathlib import Path
 
 from ..env import make_env
+from ..experiments.paper import TABLE3
 from ..io import write_json
 from ..policies.heuristics import POLICIES
 from ..rollout import metric_summary, rollout
@@ -19,10 +20,8 @@ COLUMNS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_
            "efficiency_eq6", "energy_ratio_eq6")
 HEADER = ("λ", "ψ", "ξ", "ζ", "β", "λ₆", "β₆")
 PAPER_TABLE_III = {
-    "KAIST": {"GARL": (0.9970, 0.6198, 0.6391, 0.6760, 0.2786),
-              "GARL w/o MC, E": (0.5810, 0.4478, 0.4742, 0.6269, 0.2470)},
-    "UCLA": {"GARL": (0.6137, 0.4511, 0.4667, 0.7244, 0.2613),
-             "GARL w/o MC, E": (0.3396, 0.3200, 0.3343, 0.7033, 0.2356)},
+    campus.upper(): {"GARL": TABLE3[campus]["garl"], "GARL w/o MC, E": TABLE3[campus]["garl-no-mc-e"]}
+    for campus in ("kaist", "ucla")
 }
 """Paper Table III (U = 4, V' = 2): lambda, psi, xi, zeta, beta; made with the authors'
 code, so its beta is the authors' (``energy_ratio``), not eq. 6."""
