@@ -129,6 +129,8 @@ def _stop_memory(
     reach_start: wp.array(dtype=wp.int32),
     reach_sensor: wp.array(dtype=wp.int32),
     # Data in:
+    only_done: int,
+    done_in: wp.array(dtype=wp.int32),
     memory_dirty_in: wp.array2d(dtype=wp.int32),
     sensor_memory_in: wp.array3d(dtype=wp.float32),
     # Data out:
@@ -136,6 +138,8 @@ def _stop_memory(
 ):
     # Only UGVs whose memory changed this step are summed again (a drive or a recall).
     worldid, ugvid, stopid = wp.tid()
+    if only_done != 0 and done_in[worldid] == 0:
+        return
     if memory_dirty_in[worldid, ugvid] == 0:
         return
     s = float(0.0)
@@ -150,12 +154,16 @@ def _target_mask(
     params: Params,
     sp_dist: wp.array2d(dtype=wp.float32),
     # Data in:
+    only_done: int,
+    done_in: wp.array(dtype=wp.int32),
     ugv_stop_in: wp.array2d(dtype=wp.int32),
     ugv_waiting_in: wp.array2d(dtype=wp.int32),
     # Data out:
     ugv_target_mask_out: wp.array3d(dtype=wp.int32),
 ):
     worldid, ugvid, stopid = wp.tid()
+    if only_done != 0 and done_in[worldid] == 0:
+        return
     ok = int(0)
     if ugv_waiting_in[worldid, ugvid] == 0 and sp_dist[ugv_stop_in[worldid, ugvid], stopid] <= (
             params.ugv_max_travel):
@@ -168,11 +176,15 @@ def _time_left(
     # Model:
     params: Params,
     # Data in:
+    only_done: int,
+    done_in: wp.array(dtype=wp.int32),
     t_in: wp.array(dtype=wp.int32),
     # Data out:
     time_left_out: wp.array(dtype=wp.float32),
 ):
     worldid = wp.tid()
+    if only_done != 0 and done_in[worldid] == 0:
+        return
     time_left_out[worldid] = float(params.episode_slots - t_in[worldid]) / float(
         params.episode_slots)
 
@@ -182,6 +194,8 @@ def _ugv_masks(
     # Model:
     stop_free: wp.array(dtype=wp.int32),
     # Data in:
+    only_done: int,
+    done_in: wp.array(dtype=wp.int32),
     ugv_stop_in: wp.array2d(dtype=wp.int32),
     ugv_waiting_in: wp.array2d(dtype=wp.int32),
     # Data out:
@@ -189,6 +203,8 @@ def _ugv_masks(
     ugv_can_release_out: wp.array2d(dtype=wp.int32),
 ):
     worldid, ugvid = wp.tid()
+    if only_done != 0 and done_in[worldid] == 0:
+        return
     idle = int(0)
     if ugv_waiting_in[worldid, ugvid] == 0:
         idle = 1
@@ -205,12 +221,14 @@ for _dt in (wp.float32, wp.int32, wp.vec2):
 def observe(m: Model, d: Data, only_done: bool = False) -> None:
     """Build ``d.memory`` (W, U, B) where it changed, ``d.uav_crop`` (W, N, 3, S*S),
     ``d.uav_vec`` (W, N, 6), ``d.time_left`` (W,) and the UGV masks; with ``only_done`` the
-    crops and vectors just for the worlds whose ``d.done`` is set (after their reset)."""
+    same just for the worlds whose ``d.done`` is set (after their reset; the other worlds'
+    observations of this step are already built)."""
     dev = d.d.device
     W, N, U, B = d.num_worlds, m.params.num_uavs, m.params.num_ugvs, m.params.num_stops
     flag = 1 if only_done else 0
     wp.launch(_stop_memory, dim=(W, U, B),
-              inputs=[m.reach_start, m.reach_sensor, d.memory_dirty, d.sensor_memory],
+              inputs=[m.reach_start, m.reach_sensor, flag, d.done, d.memory_dirty,
+                      d.sensor_memory],
               outputs=[d.memory], device=dev)
     S = m.params.crop_cells
     per = S if only_done else 1
@@ -221,11 +239,13 @@ def observe(m: Model, d: Data, only_done: bool = False) -> None:
               inputs=[m.params, m.sensor_pos, m.stop_pos, flag, d.done, d.t, d.d, d.ugv_stop,
                       d.uav_pos, d.uav_energy, d.uav_released, d.uav_window],
               outputs=[d.uav_crop, d.uav_vec], device=dev)
-    wp.launch(_time_left, dim=W, inputs=[m.params, d.t], outputs=[d.time_left], device=dev)
+    wp.launch(_time_left, dim=W, inputs=[m.params, flag, d.done, d.t], outputs=[d.time_left],
+              device=dev)
     wp.launch(_ugv_masks, dim=(W, U),
-              inputs=[m.stop_free, d.ugv_stop, d.ugv_waiting],
+              inputs=[m.stop_free, flag, d.done, d.ugv_stop, d.ugv_waiting],
               outputs=[d.ugv_can_act, d.ugv_can_release], device=dev)
-    wp.launch(_target_mask, dim=(W, U, B), inputs=[m.params, m.sp_dist, d.ugv_stop, d.ugv_waiting],
+    wp.launch(_target_mask, dim=(W, U, B),
+              inputs=[m.params, m.sp_dist, flag, d.done, d.ugv_stop, d.ugv_waiting],
               outputs=[d.ugv_target_mask], device=dev)
 
 
