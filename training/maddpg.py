@@ -34,10 +34,10 @@ from garl_warp.models.maddpg import (
     MADDPGCritic,
     MADDPGUAVActor,
     MADDPGUGVActor,
-    UAVEncoder,
     UGVMemoryFeatures,
     ugv_choice,
 )
+from garl_warp.models.uav_encoder import UAVEncoder
 
 from . import distributed as ddp
 from . import run

@@ -3,8 +3,9 @@
 from .ecomm import EComm, ECommLayer
 from .gcn import GCN, GCNLayer, normalized_laplacian
 from .mcgcn import MCGCN, MCGCNLayer, structure_features
+from .uav_encoder import UAVEncoder
 from .uav_policy import UAVPolicy
 from .ugv_policy import METHODS, UGVGraph, UGVPolicy
 
 __all__ = ["METHODS", "EComm", "ECommLayer", "GCN", "GCNLayer", "MCGCN", "MCGCNLayer",
-           "UAVPolicy", "UGVGraph", "UGVPolicy", "normalized_laplacian", "structure_features"]
+           "UAVEncoder", "UAVPolicy", "UGVGraph", "UGVPolicy", "normalized_laplacian", "structure_features"]

@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .gcn import GCN, normalized_laplacian
+from .uav_encoder import UAVEncoder
 from .ugv_policy import UGVGraph
 
 NEG = -1e9  # logit of a masked choice: finite, so gradients stay finite
@@ -99,34 +100,6 @@ class MADDPGUGVActor(nn.Module):
         logits = torch.cat([drive, self.release_head(h)], dim=-1)
         mask = self.mask(stop, can_release)
         return logits.masked_fill(~mask, NEG), mask
-
-
-class UAVEncoder(nn.Module):
-    """The UAV policy's CNN (eq. 17) over the local crop plus the vector.
-
-    Args:
-        crop_cells: S. vec_dim: size of the vector. data_norm: GB per unit of the data
-        channel. hidden: feature size.
-
-    Shapes: crop (M, 3, S, S), vec (M, vec_dim) -> (M, hidden).
-    """
-
-    def __init__(self, crop_cells: int = 16, vec_dim: int = 6, data_norm: float = 1.5,
-                 hidden: int = 64):
-        super().__init__()
-        self.data_norm = data_norm
-        self.cnn = nn.Sequential(
-            nn.Conv2d(3, 16, 3, padding=1), nn.ReLU(),
-            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(32, 32, 3, stride=2, padding=1), nn.ReLU(), nn.Flatten())
-        with torch.no_grad():
-            n = self.cnn(torch.zeros(1, 3, crop_cells, crop_cells)).shape[1]
-        self.body = nn.Sequential(nn.Linear(n + vec_dim, hidden), nn.ReLU())
-
-    def forward(self, crop: torch.Tensor, vec: torch.Tensor) -> torch.Tensor:
-        c = crop.float()
-        c = torch.cat([c[:, :1], c[:, 1:2] / self.data_norm, c[:, 2:]], dim=1)
-        return self.body(torch.cat([self.cnn(c), vec.float()], dim=-1))
 
 
 class UGVMemoryFeatures(nn.Module):

@@ -19,12 +19,14 @@ import torch
 from torch import nn
 from torch.distributions import Beta, Normal
 
+from .uav_encoder import UAVEncoder
+
 UAV_DISTS = ("beta", "normal")
 _EDGE = 1e-5  # Beta samples are kept this far inside (0, 1), so log-probs stay finite
 
 
-class UAVPolicy(nn.Module):
-    """Actor-critic shared by all UAVs.
+class UAVPolicy(UAVEncoder):
+    """Actor-critic shared by all UAVs: the :class:`UAVEncoder` with a move head and a value.
 
     Args:
         crop_cells: S, cells a side of the crop. vec_dim: size of the vector.
@@ -38,17 +40,10 @@ class UAVPolicy(nn.Module):
 
     def __init__(self, crop_cells: int = 16, vec_dim: int = 6, data_norm: float = 1.5,
                  hidden: int = 128, dist: str = "beta"):
-        super().__init__()
         if dist not in UAV_DISTS:
             raise ValueError(f"UAVPolicy: unknown dist {dist!r}; choose from {UAV_DISTS}")
-        self.data_norm, self.dist_kind = data_norm, dist
-        self.cnn = nn.Sequential(
-            nn.Conv2d(3, 16, 3, padding=1), nn.ReLU(),
-            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(32, 32, 3, stride=2, padding=1), nn.ReLU(), nn.Flatten())
-        with torch.no_grad():
-            n = self.cnn(torch.zeros(1, 3, crop_cells, crop_cells)).shape[1]
-        self.body = nn.Sequential(nn.Linear(n + vec_dim, hidden), nn.ReLU())  # phi_v
+        super().__init__(crop_cells, vec_dim, data_norm, hidden)
+        self.dist_kind = dist
         # beta: 4 outputs (a and b per axis); normal: 2 (the mean per axis).
         self.head = nn.Linear(hidden, 4 if dist == "beta" else 2)
         # normal: exp(tanh(-0.55)) = 0.61, a start as broad as the beta head's (std 0.48).
@@ -58,9 +53,8 @@ class UAVPolicy(nn.Module):
         nn.init.orthogonal_(self.head.weight, gain=0.01)
 
     def features(self, crop: torch.Tensor, vec: torch.Tensor) -> torch.Tensor:
-        c = crop.float()
-        c = torch.cat([c[:, :1], c[:, 1:2] / self.data_norm, c[:, 2:]], dim=1)
-        return self.body(torch.cat([self.cnn(c), vec.float()], dim=-1))
+        """The encoder's features (M, hidden)."""
+        return UAVEncoder.forward(self, crop, vec)
 
     def dist(self, crop: torch.Tensor, vec: torch.Tensor):
         """The move distribution (over x in (0, 1)^2 for beta, over the move for normal)
