@@ -86,8 +86,10 @@ def machine_info() -> dict:
     if torch.cuda.is_available():
         info["gpu"] = torch.cuda.get_device_name(0)
     try:
+        # The project's own commit, wherever the command was started from.
         info["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True,
-                                            text=True, check=True).stdout.strip()
+                                            text=True, check=True,
+                                            cwd=Path(__file__).parent).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         info["git_commit"] = "unknown"
     return info

@@ -24,23 +24,20 @@ REPORTED = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy
 
 
 def _device(device: str) -> str:
-    if device == "auto":
+    """``device`` checked (``check_device``) with ``auto`` resolved; CUDA must exist."""
+    from garl_warp.training.config import check_device
+
+    if check_device(device, "--device") == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError(f"--device {device!r}: CUDA is not available on this machine")
-    if not (device == "cpu" or device.startswith("cuda")):
-        raise ValueError(f"--device {device!r} is not cpu, cuda, cuda:N or auto")
     return device
 
 
 def _commit() -> str:
-    import subprocess
+    from ..bench.env_bench import machine_info
 
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True, cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+    return machine_info()["git_commit"][:7]
 
 
 def _summarise(metrics: dict[str, np.ndarray]) -> dict[str, float]:
