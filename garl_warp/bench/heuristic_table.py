@@ -15,6 +15,7 @@ from ..io import write_json
 from ..policies.heuristics import POLICIES
 from ..rollout import metric_summary, rollout
 from .env_bench import machine_info
+from .suite import SHARED
 
 COLUMNS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
            "efficiency_eq6", "energy_ratio_eq6")
@@ -25,7 +26,7 @@ PAPER_TABLE_III = {
 }
 """Paper Table III (U = 4, V' = 2): lambda, psi, xi, zeta, beta; made with the authors'
 code, so its beta is the authors' (``energy_ratio``), not eq. 6."""
-DEFAULT_REAL_KAIST = Path(__file__).resolve().parents[3] / "shared" / "maps" / "kaist"
+DEFAULT_REAL_KAIST = SHARED / "kaist"
 
 
 def run_table(maps: list[tuple[str, str, dict]], worlds: int = 64, episodes: int = 4,
