@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole GPU measurement in one go: the test suite on CUDA (parity cases included), the
-# per-stage profile, `bench all` up to 65536 worlds and `bench train`. Logs and JSON go to
+# per-stage profile, `bench all` up to 65536 worlds, `bench train`, a probe of training
+# runs side by side on the one card, and the Table III learning benchmark (docs/learning.md). Logs and JSON go to
 # the folder given as the first argument (default gpu-results/). Expects garl_warp and
 # warp-lang importable (an installed .venv, or PYTHONPATH set to a source checkout).
 set -uo pipefail
@@ -24,4 +25,29 @@ fi
 if [[ ",$part," == *",train,"* ]]; then
     timeout "${TRAIN_TIMEOUT:-200}" "$py" -m garl_warp.bench.train_bench --worlds 2048 --iterations "${TRAIN_ITERATIONS:-5}" \
         --methods "${TRAIN_METHODS:-garl,garl-no-mc,garl-no-e,garl-no-mc-e}" --device cuda --out "$out/train.json" 2>&1 | grep -v "^Module " | tee "$out/train.log"
+fi
+if [[ ",$part," == *",probe,"* ]]; then
+    # Seconds per training iteration at the learning benchmark's size: one run alone, then
+    # PROBE_JOBS runs at once (the learning part's --jobs), with their peak memory.
+    w="${LEARN_WORLDS:-1024}"
+    timeout "${PROBE_TIMEOUT:-150}" "$py" -m garl_warp.bench.train_bench --worlds "$w" --iterations 3 \
+        --methods garl,garl-no-mc-e --device cuda --out "$out/probe-1.json" 2>&1 | grep -v "^Module " | tee "$out/probe.log"
+    for j in $(seq 1 "${PROBE_JOBS:-10}"); do
+        timeout "${PROBE_TIMEOUT:-150}" "$py" -m garl_warp.bench.train_bench --worlds "$w" --iterations 3 \
+            --methods garl --device cuda --seed "$j" --out "$out/probe-par-$j.json" > "$out/probe-par-$j.log" 2>&1 &
+    done
+    sleep 45; nvidia-smi --query-gpu=memory.used,utilization.gpu --format=csv | tee -a "$out/probe.log"
+    wait
+    grep -h "world-steps/s" "$out"/probe-par-*.log | tee -a "$out/probe.log"
+fi
+if [[ ",$part," == *",learn,"* ]]; then
+    # Table III on each map: 4 methods x LEARN_SEEDS seeds, LEARN_JOBS runs at a time, each
+    # capped at LEARN_MINUTES of training; γ per campus as the authors set it.
+    for m in ${LEARN_MAPS:-kaist-like:0.8 ucla-like:0.7}; do
+        timeout "${LEARN_TIMEOUT:-570}" "$py" -m garl_warp bench learn --device cuda --map "${m%:*}" \
+            --learn-worlds "${LEARN_WORLDS:-1024}" --seeds "${LEARN_SEEDS:-5}" --jobs "${LEARN_JOBS:-10}" \
+            --world-steps "${LEARN_WORLD_STEPS:-2e7}" --methods "${LEARN_METHODS:-garl,garl-no-e,garl-no-mc,garl-no-mc-e}" \
+            --set gamma="${m#*:}" --set max_minutes="${LEARN_MINUTES:-4}" ${LEARN_SET:-} --eval-episodes 100 \
+            --out "$out/learn-${m%:*}.json" --plot "$out/learn-${m%:*}.png" 2>&1 | grep -v "^Module " | tee "$out/learn-${m%:*}.log"
+    done
 fi

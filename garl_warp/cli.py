@@ -172,7 +172,18 @@ def _bench(a: argparse.Namespace) -> None:
             raise ValueError(f"--seeds must be >= 1 and --seed-start >= 0, got {a.seeds}, "
                              f"{a.seed_start}")
         seeds = tuple(range(a.seed_start, a.seed_start + a.seeds))
-        run_learn_bench(tuple(a.methods.split(",")), seeds, int(a.world_steps or 2e5),
+        methods = tuple(a.methods.split(","))
+        if a.jobs > 1:
+            from .bench.learn_bench import run_parallel
+
+            parse_overrides(a.set), parse_overrides(a.env, env=True)  # fail before starting
+            shared = ["--map", a.map, "--world-steps", str(int(a.world_steps or 2e5)),
+                      "--learn-worlds", str(a.learn_worlds), "--device", a.device,
+                      "--eval-episodes", str(a.eval_episodes)]
+            shared += [f"--set={x}" for x in a.set or ()] + [f"--env={x}" for x in a.env or ()]
+            run_parallel(methods, seeds, a.jobs, shared, a.out, a.plot)
+            return
+        run_learn_bench(methods, seeds, int(a.world_steps or 2e5),
                         a.learn_worlds, a.map, a.device, a.eval_episodes,
                         parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot)
     elif a.what == "train":
@@ -284,6 +295,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="an EnvConfig field for training and evaluation (repeatable), e.g. "
                          "num_ugvs=8")
     lg.add_argument("--plot", help="write the learning curves to this image")
+    lg.add_argument("--jobs", type=int, default=1,
+                    help="(method, seed) runs at a time, each its own process (a GPU runs "
+                         "several small training runs at once faster than in turn)")
 
     xp = sub.add_parser("experiment", help="run one of the paper's experiments (tables, figures)")
     xp.add_argument("name", choices=("table2", "table3", "table4", "fig3-6", "fig7", "all"))

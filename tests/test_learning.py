@@ -133,6 +133,16 @@ def test_bench_learn_smoke_and_combine(tmp_path):
     with pytest.raises(ValueError, match="more than once"):
         combine([outs[0], outs[0]])
     assert main(["bench", "learn", "--seeds", "1", "--set", "nope=1"]) == 2
+    # The same two runs, two processes at once: the same results as one after the other.
+    par = tmp_path / "par.json"
+    assert main(["bench", "learn", "--methods", "garl-no-mc-e", "--seeds", "2", "--jobs", "2",
+                 "--world-steps", "96", "--learn-worlds", "2", "--eval-episodes", "2",
+                 "--device", "cpu", "--set", "hidden=8", "--set", "best_window=1",
+                 "--env", "episode_slots=24", "--out", str(par)]) == 0
+    got = json.loads(par.read_text())
+    assert got["jobs"] == 2 and not got["failed_runs"]
+    assert ([r["final"]["efficiency"] for r in got["runs"]]
+            == [r["final"]["efficiency"] for r in both["runs"]])
 
 
 def test_deterministic_ugv_takes_the_joint_mode():

@@ -15,6 +15,9 @@ difference of the final lambda. JSON plus a plot of the curves.
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import fields
@@ -94,9 +97,12 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     )
     from garl_warp.training.ippo import BEST_CHECKPOINT, Trainer, _jsonable
 
+    # max_minutes (a --set field) caps a run's wall time; the run then reports the
+    # world-steps it reached.
+    overrides = {"max_minutes": None, **overrides}
     cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                       iterations=iterations, device=device, seed=seed, run_dir=run_dir,
-                      checkpoint_every=iterations, max_minutes=None,
+                      checkpoint_every=iterations,
                       env=EnvConfig.from_kwargs(**env_overrides), **overrides)
     t0 = time.perf_counter()
     tr = Trainer(cfg)
@@ -195,6 +201,67 @@ def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
     return result
 
 
+def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, args: list[str],
+                 out: str | None = None, plot: str | None = None) -> dict:
+    """The benchmark with ``jobs`` (method, seed) runs at a time, each in its own process
+    (``garl-warp bench learn ARGS --methods M --seeds 1 --seed-start S``), joined with
+    :func:`combine` into one result; ``out`` is rewritten after every finished run.
+
+    One GPU runs several small training processes at once faster than one after the other
+    (each is bound by kernel launches, not by the card). ``args`` are the command-line
+    arguments every run shares (map, worlds, budget, --set, --env, --eval-episodes, device).
+    """
+    if jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {jobs}")
+    pairs = [(m, s) for m in methods for s in seeds]
+    # Torch's CPU threads of all runs together should not exceed the machine's cores.
+    threads = str(max(1, (os.cpu_count() or 1) // min(jobs, len(pairs))))
+    child_env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
+    with tempfile.TemporaryDirectory() as tmp:
+        def tmp_path(m: str, s: int) -> Path:
+            return Path(tmp) / f"{m}__{s}.json"
+
+        waiting, running, done, failed = list(pairs), {}, [], []
+        while waiting or running:
+            while waiting and len(running) < jobs:
+                m, s = waiting.pop(0)
+                part = tmp_path(m, s)
+                log = open(Path(tmp) / f"{m}__{s}.log", "w")  # noqa: SIM115 - closed below
+                cmd = [sys.executable, "-m", "garl_warp", "bench", "learn", *args,
+                       "--methods", m, "--seeds", "1", "--seed-start", str(s), "--out", str(part)]
+                running[(m, s)] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                                    env=child_env), log, part)
+            time.sleep(1.0)
+            for key, (proc, log, part) in list(running.items()):
+                if proc.poll() is None:
+                    continue
+                log.close()
+                del running[key]
+                text = Path(log.name).read_text().splitlines()
+                if proc.returncode == 0 and part.is_file():
+                    done.append(str(part))
+                    done.sort(key=lambda q: [str(tmp_path(m, s)) for m, s in pairs].index(q))
+                    line = next((t for t in text if t.startswith(key[0] + " ")), "")
+                    print(line or f"{key[0]} seed {key[1]}: done", flush=True)
+                    if out:
+                        write_json(out, combine(done))
+                else:
+                    failed.append(key)
+                    print(f"{key[0]} seed {key[1]} failed (exit {proc.returncode}): "
+                          + " | ".join(text[-3:]), flush=True)
+        if not done:
+            raise RuntimeError(f"bench learn: every run failed ({failed})")
+        result = combine(done)
+    result["failed_runs"] = [{"method": m, "seed": s} for m, s in failed]
+    result["jobs"] = jobs
+    print(format_summary(result))
+    if out:
+        print(f"wrote {write_json(out, result)}")
+    if plot:
+        print(f"wrote {plot_curves(result, plot)}")
+    return result
+
+
 def summarise_runs(result: dict) -> dict:
     """Fill ``summary`` (per method, over seeds) and ``paired_final_lambda`` (per pair of
     methods, over the seeds both ran) from ``result["runs"]``; returns ``result``."""
@@ -238,8 +305,10 @@ def combine(paths: list[str]) -> dict:
             if other[key] != first[key]:
                 raise ValueError(f"{p}: {key} {other[key]!r} differs from {paths[0]}'s "
                                  f"{first[key]!r}")
-        if other["eval"]["greedy"] != first["eval"]["greedy"]:
-            raise ValueError(f"{p}: its held-out greedy result differs from {paths[0]}'s")
+        # Same episodes, same greedy λ; on CUDA float atomics may move the last digits.
+        a, b = (x["eval"]["greedy"]["efficiency"]["mean"] for x in (other, first))
+        if not math.isclose(a, b, rel_tol=1e-5):
+            raise ValueError(f"{p}: its held-out greedy λ {a} differs from {paths[0]}'s {b}")
     out = {k: v for k, v in first.items() if k not in ("summary", "paired_final_lambda")}
     out["runs"] = [r for p in parts for r in p["runs"]]
     keys = [(r["method"], r["seed"]) for r in out["runs"]]

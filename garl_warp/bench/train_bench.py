@@ -49,7 +49,9 @@ def run_train_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
         print(f"{method:<13} {rec['device'][:34]:<34} W={num_worlds:>5} "
               f"{sps:10.4g} world-steps/s  rollout {rec['rollout_s']:.2f}s "
               f"update {rec['update_s']:.2f}s  λ {rec['efficiency_first']:.3f} -> "
-              f"{rec['efficiency_last3']:.3f}", flush=True)
+              f"{rec['efficiency_last3']:.3f}"
+              + (f"  peak {rec['peak_mem_bytes'] / 2**30:.1f} GiB" if "peak_mem_bytes" in rec else ""),
+              flush=True)
         del tr
     if out:
         write_json(out, {"machine": machine_info(), "records": records})
@@ -63,7 +65,8 @@ if __name__ == "__main__":
     ap.add_argument("--worlds", type=int, default=2048)
     ap.add_argument("--iterations", type=int, default=10)
     ap.add_argument("--device", default="auto")
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="bench_train.json")
     a = ap.parse_args()
     run_train_bench(tuple(a.methods.split(",")), a.map, a.worlds, a.iterations, a.device,
-                    out=a.out)
+                    seed=a.seed, out=a.out)
