@@ -100,6 +100,39 @@ def test_minibatches_follow_the_batch_and_kl_stops(tmp_path):
     assert logs["uav_early_stop"].item() == 1 and logs["uav_steps"].item() < 2 * want
 
 
+def test_release_threshold_and_ugv_gamma(tmp_path, monkeypatch):
+    def trainer(**kw):
+        torch.manual_seed(0)
+        return Trainer(TrainConfig(num_worlds=2, hidden=8, iterations=1, run_dir=str(tmp_path),
+                                   env=EnvConfig(episode_slots=30), **kw))
+
+    plain = trainer(release_threshold=0.0)
+    plain.rollout()
+    costly = trainer(release_threshold=2.5)  # x the KAIST UGV reward factor 3
+    costly.rollout()
+    b0, b1 = plain.buf, costly.buf
+    assert torch.equal(b0["ugv_release"], b1["ugv_release"])  # same seeds, same actions
+    released = (b0["ugv_release"].bool() & b0["ugv_can_release"] & b0["ugv_acted"]).float()
+    assert released.sum() > 0
+    assert costly.release_cost == 7.5
+    assert torch.allclose(b1["ugv_reward"], b0["ugv_reward"] - 7.5 * released)
+    # The UGV's GAE runs with ugv_gamma, the UAVs' with gamma.
+    seen = []
+    real = Trainer.__init__.__globals__["masked_gae"]
+
+    def spy(rewards, values, acted, last, gamma, lam, *rest):
+        seen.append(gamma)
+        return real(rewards, values, acted, last, gamma, lam, *rest)
+
+    monkeypatch.setitem(Trainer.__init__.__globals__, "masked_gae", spy)
+    tr = trainer(gamma=0.8, ugv_gamma=0.95)
+    tr.rollout()
+    tr.update(torch.Generator().manual_seed(0))
+    assert seen == [0.95, 0.8]
+    with pytest.raises(ValueError, match="ugv_gamma"):
+        trainer(ugv_gamma=1.5)
+
+
 def test_interval_and_score():
     m, h = interval([1.0, 2.0, 3.0])
     assert m == 2.0 and h == pytest.approx(4.302653 * 1.0 / math.sqrt(3), rel=1e-5)

@@ -107,6 +107,17 @@ class TrainConfig:
     gamma: float = 0.8
     """Discount per decision: per UGV decision and per UAV flying slot (the authors' KAIST
     value; theirs for UCLA is 0.7)."""
+    ugv_gamma: float | None = None
+    """Discount per UGV decision where it should differ from ``gamma`` (None = ``gamma``,
+    the authors' one value for both agent types)."""
+    release_threshold: float = 1.0
+    """Data per energy (the UGV reward's data unit per kJ, xi-weighted) a release must
+    reach to be worth making: the trainer subtracts ``f * release_threshold`` from the UGV's
+    reward for every release it decides, f the campus's UGV reward factor (ours; 0 = the
+    authors' reward). Their per-release reward clip(f xi D / E, 0, 10) is positive wherever
+    the UAVs find any data, so more releases always earn more, while lambda (data per
+    energy over the episode) falls with every release less efficient than the fleet's
+    average; with the threshold such releases lose (docs/learning.md)."""
     gae_lambda: float = 0.95
     """GAE lambda (the authors')."""
     bootstrap_end: bool = True
@@ -218,6 +229,7 @@ RANGES = {
     "hidden": (1, None, False, False), "mc_layers": (1, None, False, False),
     "e_layers": (1, None, False, False), "lr_ugv": (0.0, None, True, False),
     "lr_uav": (0.0, None, True, False), "gamma": (0.0, 1.0, True, False),
+    "ugv_gamma": (0.0, 1.0, True, False), "release_threshold": (0.0, None, False, False),
     "gae_lambda": (0.0, 1.0, False, False), "clip": (0.0, None, True, False),
     "value_clip": (0.0, None, True, False), "vf_coef": (0.0, None, False, False),
     "ent_coef": (0.0, None, False, False), "max_grad_norm": (0.0, None, True, False),
@@ -236,7 +248,7 @@ def check_ranges(cfg) -> None:
         if not hasattr(cfg, name):
             continue
         v = getattr(cfg, name)
-        if v is None and name == "max_minutes":
+        if v is None and name in ("max_minutes", "ugv_gamma"):
             continue
         integer = type(lo) is int
         ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)

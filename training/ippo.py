@@ -172,6 +172,8 @@ class Trainer:
                                 seed=cfg.seed, validate=False,
                                 world_offset=self.rank * cfg.num_worlds, **env_kw)
             env = self.env
+            # The release cost in the UGV reward's units (TrainConfig.release_threshold).
+            self.release_cost = cfg.release_threshold * float(env.cfg.ugv_reward_factor)
             self.ugv, self.uav = make_policies(env, cfg)
             self._alloc()
         except (torch.OutOfMemoryError, MemoryError) as e:
@@ -280,6 +282,10 @@ class Trainer:
                                                 "ugv_target": a_ugv["target"],
                                                 "uav_move": move})
             b["ugv_reward"][t].copy_(rew["ugv"])
+            if self.release_cost:
+                # can_release is a view of the env's masks, already this step's outcome.
+                released = a_ugv["release"].bool() & b["ugv_can_release"][t] & info["ugv_acted"]
+                b["ugv_reward"][t].sub_(self.release_cost * released.float())
             b["uav_reward"][t].copy_(rew["uav"])
             b["ugv_acted"][t].copy_(info["ugv_acted"])
             b["uav_acted"][t].copy_(info["uav_acted"])
@@ -364,7 +370,8 @@ class Trainer:
         cfg, b = self.cfg, self.buf
         ugv_acted, uav_acted = b["ugv_acted"], b["uav_acted"]
         adv_u, ret_u = masked_gae(b["ugv_reward"], b["ugv_value"], ugv_acted,
-                                  b["ugv_last_value"], cfg.gamma, cfg.gae_lambda)
+                                  b["ugv_last_value"], cfg.gamma if cfg.ugv_gamma is None
+                                  else cfg.ugv_gamma, cfg.gae_lambda)
         ends = flight_ends(uav_acted) if cfg.uav_flight_segments else None
         adv_v, ret_v = masked_gae(b["uav_reward"], b["uav_value"], uav_acted,
                                   b["uav_last_value"], cfg.gamma, cfg.gae_lambda, ends)
