@@ -57,3 +57,26 @@ def test_soak_drift_flags_growing_memory():
     assert _drift([500 * mib, 400 * mib, 400 * mib, 401 * mib])["flat"]
     grown = _drift([500 * mib, 400 * mib, 400 * mib, 480 * mib])
     assert not grown["flat"] and grown["drift_bytes"] == 80 * mib
+
+
+def test_behaviour_counts_agree_with_the_episode():
+    import pytest
+
+    from garl_warp.bench.behaviour import behaviour
+    from garl_warp.env import make_env
+    from garl_warp.policies.heuristics import GreedyPolicy
+    from garl_warp.training.evaluation import run_policy
+
+    env = make_env("kaist-like", num_worlds=3, seed=5, episode_slots=40)
+    got = behaviour(env, GreedyPolicy, 1)
+    ref = run_policy(env, GreedyPolicy, 1, 0)  # the same episodes, the greedy policy
+    assert got["efficiency"] == pytest.approx(float(ref["efficiency"].mean()), rel=1e-6)
+    # A release keeps its UAVs out release_slots + recall_slots slots; none is cut short
+    # before the 40th slot except the last, so flying slots follow the release count.
+    c = env.cfg
+    per_release = c.release_slots
+    assert 0 < got["releases_per_ugv"] <= 40 / (c.release_slots + c.recall_slots) + 1
+    flying_per_ugv = got["flying_slots_per_uav"]  # each UAV flies with its UGV's releases
+    assert flying_per_ugv <= got["releases_per_ugv"] * (per_release + c.recall_slots) + 1e-9
+    assert flying_per_ugv >= (got["releases_per_ugv"] - 1) * per_release - 1e-9
+    assert 0.0 <= got["hover_fraction"] <= 1.0 and 0.0 < got["move_m"] <= c.uav_max_travel * 1.5
