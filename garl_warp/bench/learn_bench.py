@@ -192,7 +192,12 @@ def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
                 if out:  # the runs so far, so that a long benchmark cut short keeps them
                     write_json(out, summarise_runs({**result, "methods": list(dict.fromkeys(
                         r["method"] for r in result["runs"]))}))
-    summarise_runs(result)
+    return report(summarise_runs(result), out, plot)
+
+
+def report(result: dict, out: str | None, plot: str | None) -> dict:
+    """Print the summary table, write the JSON and the plot where asked; returns
+    ``result``."""
     print(format_summary(result))
     if out:
         print(f"wrote {write_json(out, result)}")
@@ -254,12 +259,7 @@ def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, ar
         result = combine(done)
     result["failed_runs"] = [{"method": m, "seed": s} for m, s in failed]
     result["jobs"] = jobs
-    print(format_summary(result))
-    if out:
-        print(f"wrote {write_json(out, result)}")
-    if plot:
-        print(f"wrote {plot_curves(result, plot)}")
-    return result
+    return report(result, out, plot)
 
 
 def summarise_runs(result: dict) -> dict:
@@ -364,11 +364,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("inputs", nargs="+")
     ap.add_argument("--plot")
     a = ap.parse_args(argv)
-    result = combine(a.inputs)
-    print(format_summary(result))
-    print(f"wrote {write_json(a.out, result)}")
-    if a.plot:
-        print(f"wrote {plot_curves(result, a.plot)}")
+    report(combine(a.inputs), a.out, a.plot)
 
 
 
