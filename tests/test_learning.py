@@ -100,15 +100,15 @@ def test_minibatches_follow_the_batch_and_kl_stops(tmp_path):
     assert logs["uav_early_stop"].item() == 1 and logs["uav_steps"].item() < 2 * want
 
 
-def test_release_threshold_and_ugv_gamma(tmp_path, monkeypatch):
+def test_reward_costs_and_ugv_gamma(tmp_path, monkeypatch):
     def trainer(**kw):
         torch.manual_seed(0)
         return Trainer(TrainConfig(num_worlds=2, hidden=8, iterations=1, run_dir=str(tmp_path),
                                    env=EnvConfig(episode_slots=30), **kw))
 
-    plain = trainer(release_threshold=0.0)
+    plain = trainer(release_threshold=0.0, uav_energy_cost=0.0)
     plain.rollout()
-    costly = trainer(release_threshold=2.5)  # x the KAIST UGV reward factor 3
+    costly = trainer(release_threshold=2.5, uav_energy_cost=0.0)  # x KAIST's UGV factor 3
     costly.rollout()
     b0, b1 = plain.buf, costly.buf
     assert torch.equal(b0["ugv_release"], b1["ugv_release"])  # same seeds, same actions
@@ -116,6 +116,14 @@ def test_release_threshold_and_ugv_gamma(tmp_path, monkeypatch):
     assert released.sum() > 0
     assert costly.release_cost == 7.5
     assert torch.allclose(b1["ugv_reward"], b0["ugv_reward"] - 7.5 * released)
+    # A UAV's energy cost: kappa per kJ spent in the slot, at most one full move's 1 kJ.
+    energetic = trainer(release_threshold=0.0, uav_energy_cost=2.0)
+    energetic.rollout()
+    assert torch.equal(energetic.buf["uav_move"], b0["uav_move"])
+    diff = energetic.buf["uav_reward"] - b0["uav_reward"]
+    cfg = energetic.env.cfg
+    assert (diff <= 1e-6).all() and (diff < -1e-3).any()
+    assert diff.min() >= -2.0 * cfg.uav_max_travel * cfg.uav_energy_per_m - 1e-5
     # The UGV's GAE runs with ugv_gamma, the UAVs' with gamma.
     seen = []
     real = Trainer.__init__.__globals__["masked_gae"]

@@ -107,6 +107,10 @@ class TrainConfig:
     gamma: float = 0.8
     """Discount per decision: per UGV decision and per UAV flying slot (the authors' KAIST
     value; theirs for UCLA is 0.7)."""
+    uav_energy_cost: float = 2.0
+    """Subtracted from a UAV's reward per kJ it spends in a slot (ours; 0 = the authors'
+    reward, whose clip makes a collecting slot worth the same moving or hovering, and an
+    empty one worth nothing however far the UAV flies; docs/learning.md)."""
     ugv_gamma: float | None = None
     """Discount per UGV decision where it should differ from ``gamma`` (None = ``gamma``,
     the authors' one value for both agent types)."""
@@ -230,6 +234,7 @@ RANGES = {
     "e_layers": (1, None, False, False), "lr_ugv": (0.0, None, True, False),
     "lr_uav": (0.0, None, True, False), "gamma": (0.0, 1.0, True, False),
     "ugv_gamma": (0.0, 1.0, True, False), "release_threshold": (0.0, None, False, False),
+    "uav_energy_cost": (0.0, None, False, False),
     "gae_lambda": (0.0, 1.0, False, False), "clip": (0.0, None, True, False),
     "value_clip": (0.0, None, True, False), "vf_coef": (0.0, None, False, False),
     "ent_coef": (0.0, None, False, False), "max_grad_norm": (0.0, None, True, False),
