@@ -223,15 +223,12 @@ def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, ar
     threads = str(max(1, (os.cpu_count() or 1) // min(jobs, len(pairs))))
     child_env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
     with tempfile.TemporaryDirectory() as tmp:
-        def tmp_path(m: str, s: int) -> Path:
-            return Path(tmp) / f"{m}__{s}.json"
-
-        waiting, running, done, failed = list(pairs), {}, [], []
+        waiting, running, done, failed = list(pairs), {}, {}, []
         while waiting or running:
             while waiting and len(running) < jobs:
                 m, s = waiting.pop(0)
-                part = tmp_path(m, s)
-                log = open(Path(tmp) / f"{m}__{s}.log", "w")  # noqa: SIM115 - closed below
+                part = Path(tmp) / f"{m}__{s}.json"
+                log = open(part.with_suffix(".log"), "w")  # noqa: SIM115 - closed below
                 cmd = [sys.executable, "-m", "garl_warp", "bench", "learn", *args,
                        "--methods", m, "--seeds", "1", "--seed-start", str(s), "--out", str(part)]
                 running[(m, s)] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
@@ -244,19 +241,19 @@ def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, ar
                 del running[key]
                 text = Path(log.name).read_text().splitlines()
                 if proc.returncode == 0 and part.is_file():
-                    done.append(str(part))
-                    done.sort(key=lambda q: [str(tmp_path(m, s)) for m, s in pairs].index(q))
+                    done[key] = str(part)
                     line = next((t for t in text if t.startswith(key[0] + " ")), "")
                     print(line or f"{key[0]} seed {key[1]}: done", flush=True)
                     if out:
-                        write_json(out, combine(done))
+                        write_json(out, combine([done[k] for k in pairs if k in done]))
                 else:
                     failed.append(key)
                     print(f"{key[0]} seed {key[1]} failed (exit {proc.returncode}): "
                           + " | ".join(text[-3:]), flush=True)
         if not done:
             raise RuntimeError(f"bench learn: every run failed ({failed})")
-        result = combine(done)
+        # In the order of the pairs, whatever order the runs finished in.
+        result = combine([done[k] for k in pairs if k in done])
     result["failed_runs"] = [{"method": m, "seed": s} for m, s in failed]
     result["jobs"] = jobs
     return report(result, out, plot)
