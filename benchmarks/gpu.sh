@@ -1,37 +1,87 @@
 #!/usr/bin/env bash
-# The whole GPU measurement in one go: the test suite on CUDA (parity cases included), the
-# per-stage profile, `bench all` up to 65536 worlds, `bench train`, a probe of training
-# runs side by side on the one card, and the Table III learning benchmark (docs/learning.md). Logs and JSON go to
-# the folder given as the first argument (default gpu-results/). Expects garl_warp and
-# warp-lang importable (an installed .venv, or PYTHONPATH set to a source checkout).
+# The whole GPU measurement, most valuable part first; every part writes its JSON into the
+# output folder (first argument, default gpu-results/) as soon as it finishes, so a run cut
+# short still leaves what it measured. Parts (PARTS, comma-separated, in this order):
+#   tests    the suite on CUDA (parity on both presets, graph step vs plain launches) -> pytest.json
+#   profile  per-stage time of a step                                                  -> profile.json
+#   bench    `bench all`: warp graph / plain, torch, NumPy reference; scaling; policy; Table IV -> bench.json
+#   train    training iterations of GARL and the ablations, one run                    -> train.json
+#   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
+#   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
+#   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
+# Expects garl_warp and warp-lang importable (an installed .venv, or PYTHONPATH set to a
+# source checkout); GARL_WARP_COMMIT names the commit when the checkout has no .git.
 set -uo pipefail
 out="${1:-gpu-results}"
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
 py="${PYTHON:-python3}"
-nvidia-smi -L | tee "$out/card.txt"
-"$py" -c "import warp, torch; print('warp', warp.__version__, 'torch', torch.__version__)" | tee -a "$out/card.txt"
 part="${PARTS:-tests,profile,bench,train}"
-if [[ ",$part," == *",tests,"* ]]; then
-    timeout "${TEST_TIMEOUT:-240}" "$py" -m pytest -q -p no:cacheprovider ${PYTEST_ARGS:--n 8} ${TESTS:-tests} -rf 2>&1 | tail -60 | tee "$out/pytest.log"
+has() { [[ ",$part," == *",$1,"* ]]; }
+stamp() { echo "{\"part\": \"$1\", \"rc\": $2, \"seconds\": $3}" >> "$out/parts.jsonl"; }
+"$py" - "$out/card.json" <<'PY'
+import json, os, subprocess, sys
+import torch, warp
+q = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version,memory.total,clocks.max.sm",
+                    "--format=csv,noheader"], capture_output=True, text=True).stdout.strip()
+rec = {"nvidia_smi": q.splitlines(), "torch": torch.__version__, "warp": warp.__version__,
+       "cuda_device": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+       "commit": os.environ.get("GARL_WARP_COMMIT", "unknown")}
+json.dump(rec, open(sys.argv[1], "w"), indent=1)
+print(rec)
+PY
+if has tests; then
+    t0=$SECONDS
+    timeout "${TEST_TIMEOUT:-240}" "$py" -m pytest -q -p no:cacheprovider ${PYTEST_ARGS:--n 8} ${TESTS:-tests} \
+        -rfs --junitxml="$out/pytest.xml" 2>&1 | tail -40 | tee "$out/pytest.log"
+    rc=${PIPESTATUS[0]}
+    "$py" - "$out/pytest.xml" "$out/pytest.json" <<'PY'
+import json, sys, xml.etree.ElementTree as ET
+try:
+    root = ET.parse(sys.argv[1]).getroot()
+except (OSError, ET.ParseError) as e:
+    json.dump({"error": f"no junit file: {e}"}, open(sys.argv[2], "w")); sys.exit()
+cases, out = root.iter("testcase"), {"passed": [], "failed": [], "skipped": []}
+for c in cases:
+    name = f"{c.get('classname')}::{c.get('name')}"
+    kind = "failed" if c.find("failure") is not None or c.find("error") is not None else (
+        "skipped" if c.find("skipped") is not None else "passed")
+    out[kind].append(name)
+summary = {k: len(v) for k, v in out.items()}
+cuda = [n for n in out["passed"] if "cuda" in n or "graph" in n]
+json.dump({"summary": summary, "cuda_passed": cuda, "failed": out["failed"],
+           "skipped": out["skipped"]}, open(sys.argv[2], "w"), indent=1)
+print(summary, "cuda/graph cases passed:", len(cuda))
+PY
+    stamp tests "$rc" $((SECONDS - t0))
 fi
-if [[ ",$part," == *",profile,"* ]]; then
-    "$py" -m garl_warp.bench.profile --device cuda --worlds 4096,65536 --out "$out/profile.json" 2>&1 | tee "$out/profile.log"
+if has profile; then
+    t0=$SECONDS
+    timeout 120 "$py" -m garl_warp.bench.profile --device cuda --worlds 1024,65536 --out "$out/profile.json" 2>&1 \
+        | grep -v "^Module " | tee "$out/profile.log"
+    stamp profile "${PIPESTATUS[0]}" $((SECONDS - t0))
 fi
-if [[ ",$part," == *",bench,"* ]]; then
-    timeout "${BENCH_TIMEOUT:-330}" "$py" -m garl_warp bench all --worlds "${WORLDS:-1,256,4096,16384,65536,131072}" ${DEVICES:+--devices $DEVICES} \
-        --parts "${BENCH_PARTS:-backends,scaling,policy,table4}" --out "$out/bench.json" 2>&1 | grep -v "^Module " | tee "$out/bench.log"
+if has bench; then
+    t0=$SECONDS
+    timeout "${BENCH_TIMEOUT:-330}" "$py" -m garl_warp bench all --worlds "${WORLDS:-1,1024,4096,16384,65536,131072}" \
+        ${DEVICES:+--devices $DEVICES} --parts "${BENCH_PARTS:-backends,scaling,policy,table4}" --out "$out/bench.json" \
+        2>&1 | grep -v "^Module " | tee "$out/bench.log"
+    stamp bench "${PIPESTATUS[0]}" $((SECONDS - t0))
 fi
-if [[ ",$part," == *",train,"* ]]; then
-    timeout "${TRAIN_TIMEOUT:-200}" "$py" -m garl_warp.bench.train_bench --worlds 2048 --iterations "${TRAIN_ITERATIONS:-5}" \
-        --methods "${TRAIN_METHODS:-garl,garl-no-mc,garl-no-e,garl-no-mc-e}" --device cuda --out "$out/train.json" 2>&1 | grep -v "^Module " | tee "$out/train.log"
+if has train; then
+    t0=$SECONDS
+    timeout "${TRAIN_TIMEOUT:-200}" "$py" -m garl_warp.bench.train_bench --worlds "${TRAIN_WORLDS:-2048}" \
+        --iterations "${TRAIN_ITERATIONS:-5}" --methods "${TRAIN_METHODS:-garl,garl-no-mc,garl-no-e,garl-no-mc-e}" \
+        --device cuda --out "$out/train.json" 2>&1 | grep -v "^Module " | tee "$out/train.log"
+    stamp train "${PIPESTATUS[0]}" $((SECONDS - t0))
 fi
-if [[ ",$part," == *",probe,"* ]]; then
+if has probe; then
     # Seconds per training iteration at the learning benchmark's size: one run alone, then
     # PROBE_JOBS runs at once (the learning part's --jobs), with their peak memory.
+    t0=$SECONDS
     w="${LEARN_WORLDS:-1024}"
     timeout "${PROBE_TIMEOUT:-150}" "$py" -m garl_warp.bench.train_bench --worlds "$w" --iterations 3 \
-        --methods garl,garl-no-mc-e --device cuda --out "$out/probe-1.json" 2>&1 | grep -v "^Module " | tee "$out/probe.log"
+        --methods garl --device cuda --out "$out/probe-1.json" 2>&1 | grep -v "^Module " | tee "$out/probe.log"
     for j in $(seq 1 "${PROBE_JOBS:-10}"); do
         timeout "${PROBE_TIMEOUT:-150}" "$py" -m garl_warp.bench.train_bench --worlds "$w" --iterations 3 \
             --methods garl --device cuda --seed "$j" --out "$out/probe-par-$j.json" > "$out/probe-par-$j.log" 2>&1 &
@@ -39,15 +89,26 @@ if [[ ",$part," == *",probe,"* ]]; then
     sleep 45; nvidia-smi --query-gpu=memory.used,utilization.gpu --format=csv | tee -a "$out/probe.log"
     wait
     grep -h "world-steps/s" "$out"/probe-par-*.log | tee -a "$out/probe.log"
+    stamp probe 0 $((SECONDS - t0))
 fi
-if [[ ",$part," == *",learn,"* ]]; then
-    # Table III on each map: 4 methods x LEARN_SEEDS seeds, LEARN_JOBS runs at a time, each
-    # capped at LEARN_MINUTES of training; γ per campus as the authors set it.
+if has learn; then
+    # Table III on each map: LEARN_METHODS x LEARN_SEEDS seeds, LEARN_JOBS runs at a time,
+    # each capped at LEARN_MINUTES of training; γ per campus as the authors set it.
     for m in ${LEARN_MAPS:-kaist-like:0.8 ucla-like:0.7}; do
+        t0=$SECONDS
         timeout "${LEARN_TIMEOUT:-570}" "$py" -m garl_warp bench learn --device cuda --map "${m%:*}" \
             --learn-worlds "${LEARN_WORLDS:-1024}" --seeds "${LEARN_SEEDS:-5}" --jobs "${LEARN_JOBS:-10}" \
             --world-steps "${LEARN_WORLD_STEPS:-2e7}" --methods "${LEARN_METHODS:-garl,garl-no-e,garl-no-mc,garl-no-mc-e}" \
-            --set gamma="${m#*:}" --set max_minutes="${LEARN_MINUTES:-4}" ${LEARN_SET:-} --eval-episodes 100 \
+            --set gamma="${m#*:}" --set max_minutes="${LEARN_MINUTES:-4}" ${LEARN_SET:-} \
+            --eval-episodes "${LEARN_EVAL_EPISODES:-100}" \
             --out "$out/learn-${m%:*}.json" --plot "$out/learn-${m%:*}.png" 2>&1 | grep -v "^Module " | tee "$out/learn-${m%:*}.log"
+        stamp "learn-${m%:*}" "${PIPESTATUS[0]}" $((SECONDS - t0))
     done
 fi
+if has soak; then
+    t0=$SECONDS
+    timeout "${SOAK_TIMEOUT:-300}" "$py" -m garl_warp bench soak --devices cuda --soak-worlds "${SOAK_WORLDS:-65536}" \
+        --world-steps "${SOAK_STEPS:-1e9}" --out "$out/soak.json" 2>&1 | grep -v "^Module " | tail -20 | tee "$out/soak.log"
+    stamp soak "${PIPESTATUS[0]}" $((SECONDS - t0))
+fi
+cat "$out/parts.jsonl" 2>/dev/null

@@ -8,6 +8,7 @@ bytes its arrays must move per world over the device's measured copy bandwidth.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import statistics
 import subprocess
@@ -91,7 +92,9 @@ def machine_info() -> dict:
                                             text=True, check=True,
                                             cwd=Path(__file__).parent).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        info["git_commit"] = "unknown"
+        # A copy of the source without its .git (e.g. shipped to a GPU host) names its
+        # commit through the environment.
+        info["git_commit"] = os.environ.get("GARL_WARP_COMMIT", "unknown")
     return info
 
 
