@@ -8,7 +8,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from .env.base import METRIC_KEYS, RETURN_KEYS, BatchedEnvBase
+from .env.base import BatchedEnvBase
+from .metrics import EPISODE_KEYS, PRINT_ORDER
 
 
 def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
@@ -28,7 +29,7 @@ def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
     obs = env.reset()
     info: dict | None = None
     T = env.cfg.episode_slots
-    found: dict[str, list[np.ndarray]] = {k: [] for k in METRIC_KEYS + RETURN_KEYS}
+    found: dict[str, list[np.ndarray]] = {k: [] for k in EPISODE_KEYS}
     traj: dict[str, list] = {"ugv_xy": [], "uav_xy": [], "uav_out": []}
 
     def record():
@@ -67,14 +68,6 @@ def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
     return out
 
 
-METRIC_NAMES = {"efficiency": "λ efficiency", "collection_ratio": "ψ collection",
-                "fairness": "ξ fairness", "cooperation": "ζ cooperation",
-                "energy_ratio": "β energy", "efficiency_eq6": "λ₆ (eq. 6 β)",
-                "energy_ratio_eq6": "β₆ (eq. 6)", "return_ugv": "UGV return",
-                "return_uav": "UAV return"}
-"""Display names of the episode metrics (``METRIC_KEYS`` and the returns)."""
-
-
 def metric_summary(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
     """Mean, standard deviation and count of each metric, for JSON."""
     return {k: {"mean": float(v.mean()), "std": float(v.std()), "n": int(len(v))}
@@ -83,11 +76,9 @@ def metric_summary(metrics: dict[str, np.ndarray]) -> dict[str, dict[str, float]
 
 def metric_table(metrics: dict[str, np.ndarray]) -> str:
     """'name  mean ± std' lines for the paper's metrics (both betas) and the returns."""
-    names = METRIC_NAMES
     lines = []
-    for k in ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
-              "efficiency_eq6", "energy_ratio_eq6", "return_ugv", "return_uav"):
-        v = metrics.get(k)
+    for m in PRINT_ORDER:
+        v = metrics.get(m.key)
         if v is not None and len(v):
-            lines.append(f"{names[k]:<16} {v.mean():8.4f} ± {v.std():.4f}")
+            lines.append(f"{m.name:<16} {v.mean():8.4f} ± {v.std():.4f}")
     return "\n".join(lines)

@@ -12,6 +12,7 @@ def train_main(argv: list[str]) -> int:
     import tyro
 
     from garl_warp.cli import announce_map
+    from garl_warp.metrics import PAPER_METRICS, TABLE_METRICS
     from garl_warp.models.registry import get_method
     from garl_warp.training import run
     from garl_warp.training.config import TrainConfig
@@ -29,10 +30,9 @@ def train_main(argv: list[str]) -> int:
     hist = trainer.train()
     if hist:
         last = hist[-1]
-        print(f"iteration {last['iteration']}: λ={last['efficiency']:.4f} "
-              f"ψ={last['collection_ratio']:.4f} ξ={last['fairness']:.4f} "
-              f"ζ={last['cooperation']:.4f} β={last['energy_ratio']:.4f} "
-              f"(eq. 6: λ₆={last['efficiency_eq6']:.4f} β₆={last['energy_ratio_eq6']:.4f}) "
+        paper = " ".join(f"{m.symbol}={last[m.key]:.4f}" for m in PAPER_METRICS)
+        eq6 = " ".join(f"{m.symbol}={last[m.key]:.4f}" for m in TABLE_METRICS if not m.paper)
+        print(f"iteration {last['iteration']}: {paper} (eq. 6: {eq6}) "
               f"world-steps/s={last['world_steps_per_s']:.4g}")
     print(f"checkpoint: {trainer.run_dir / 'checkpoint.pt'}")
     if trainer.interrupted is not None:

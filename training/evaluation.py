@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 from garl_warp.env import make_env
-from garl_warp.env.base import METRIC_KEYS, RETURN_KEYS, BatchedEnvBase
+from garl_warp.env.base import BatchedEnvBase
+from garl_warp.metrics import EPISODE_KEYS, PAPER_METRICS
 from garl_warp.models.registry import get_method
 from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
 from garl_warp.rollout import rollout
@@ -46,7 +47,7 @@ def interval(x) -> tuple[float, float]:
 def summarise(metrics: dict[str, np.ndarray]) -> dict:
     """{key: {"mean", "ci95", "n"}} over the episodes of one policy."""
     out = {}
-    for k in METRIC_KEYS + RETURN_KEYS:
+    for k in EPISODE_KEYS:
         v = metrics.get(k)
         if v is None:
             continue
@@ -190,8 +191,7 @@ def evaluate_checkpoint(checkpoint: str, episodes: int = 50, worlds: int | None 
 
 def format_table(result: dict) -> str:
     """One line per policy: λ ψ ξ ζ β as mean ± 95 % half-width, and the normalised score."""
-    names = (("efficiency", "λ"), ("collection_ratio", "ψ"), ("fairness", "ξ"),
-             ("cooperation", "ζ"), ("energy_ratio", "β"))
+    names = [(m.key, m.symbol) for m in PAPER_METRICS]
     width = max(len(n) for n in result["policies"]) + 2
     head = f"{'policy':<{width}}" + "".join(f"{s:>17}" for _, s in names) + "     score"
     lines = [head]

@@ -25,9 +25,9 @@ import torch
 from torch import nn
 
 from garl_warp.env import make_env
-from garl_warp.env.base import METRIC_KEYS
 from garl_warp.io import remove_stale_temps, write_json
 from garl_warp.maps import load_map
+from garl_warp.metrics import EPISODE_METRICS
 from garl_warp.models import UAVPolicy, UGVGraph
 from garl_warp.models.registry import build_ugv_policy
 from garl_warp.models.ugv_base import UGVActorCritic
@@ -606,14 +606,8 @@ class Trainer:
 
     def _log(self, writer, row: dict, agents: int) -> None:
         it = row["iteration"]
-        names = {"efficiency": "lambda_efficiency", "collection_ratio": "psi_collection",
-                 "fairness": "xi_fairness", "cooperation": "zeta_cooperation",
-                 "energy_ratio": "beta_energy", "efficiency_eq6": "lambda_efficiency_eq6",
-                 "energy_ratio_eq6": "beta_energy_eq6"}
-        for k in METRIC_KEYS:
-            writer.add_scalar(f"charts/{names[k]}", row[k], it)
-        writer.add_scalar("charts/episode_return_ugv", row["return_ugv"], it)
-        writer.add_scalar("charts/episode_return_uav", row["return_uav"], it)
+        for m in EPISODE_METRICS:
+            writer.add_scalar(f"charts/{m.tag}", row[m.key], it)
         for k, v in row.items():
             if k.startswith("loss_"):
                 writer.add_scalar(f"losses/{k[5:]}", v, it)

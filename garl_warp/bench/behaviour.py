@@ -18,9 +18,12 @@ import torch
 
 from ..env.base import BatchedEnvBase
 from ..io import write_json
+from ..metrics import BY_KEY
 
 HOVER_M = 5.0
 """A UAV move shorter than this (m) counts as a hover."""
+BEHAVIOUR_METRICS = ("efficiency", "collection_ratio", "energy_ratio")
+"""The episode metrics shown beside the counts: λ and the two it trades off, ψ and β."""
 
 
 @torch.no_grad()
@@ -39,8 +42,7 @@ def behaviour(env: BatchedEnvBase, make: Callable, episodes_per_world: int,
     W, U, N, T = env.num_worlds, env.num_ugvs, env.num_uavs, env.cfg.episode_slots
     releases = drives = flying = hovers = 0
     metres = 0.0
-    metrics: dict[str, list[np.ndarray]] = {"efficiency": [], "collection_ratio": [],
-                                            "energy_ratio": []}
+    metrics: dict[str, list[np.ndarray]] = {k: [] for k in BEHAVIOUR_METRICS}
     for _ in range(episodes_per_world * T):
         a = policy(obs, info)
         # The env's masks are views it rewrites in step(): read them first.
@@ -90,8 +92,8 @@ def behaviour_table(checkpoint: str, episodes: int = 50, device: str = "cpu") ->
 
 
 def format_behaviour(result: dict) -> str:
-    cols = (("efficiency", "λ", ".3f"), ("collection_ratio", "ψ", ".3f"),
-            ("energy_ratio", "β", ".3f"), ("releases_per_ugv", "releases/UGV", ".2f"),
+    cols = (*((k, BY_KEY[k].symbol, ".3f") for k in BEHAVIOUR_METRICS),
+            ("releases_per_ugv", "releases/UGV", ".2f"),
             ("drive_slots_per_ugv", "drive slots/UGV", ".1f"),
             ("flying_slots_per_uav", "flying slots/UAV", ".1f"), ("move_m", "move m", ".1f"),
             ("hover_fraction", "hover", ".2f"))

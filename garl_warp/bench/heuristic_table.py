@@ -10,16 +10,16 @@ import argparse
 from pathlib import Path
 
 from ..env import make_env
-from ..experiments.paper import TABLE3
 from ..io import write_json
+from ..metrics import PAPER_METRICS, TABLE_METRICS
+from ..paper import TABLE3
 from ..policies.heuristics import POLICIES
 from ..rollout import metric_summary, rollout
 from .env_bench import machine_info
 from .suite import SHARED
 
-COLUMNS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
-           "efficiency_eq6", "energy_ratio_eq6")
-HEADER = ("λ", "ψ", "ξ", "ζ", "β", "λ₆", "β₆")
+COLUMNS = tuple(m.key for m in TABLE_METRICS)
+HEADER = tuple(m.symbol for m in TABLE_METRICS)
 PAPER_TABLE_III = {
     campus.upper(): {"GARL": TABLE3[campus]["garl"], "GARL w/o MC, E": TABLE3[campus]["garl-no-mc-e"]}
     for campus in ("kaist", "ucla")
@@ -53,8 +53,9 @@ def markdown(rows: list[dict]) -> str:
                      + " |")
     for campus, methods in PAPER_TABLE_III.items():
         for method, vals in methods.items():
+            blank = " |" * (len(TABLE_METRICS) - len(PAPER_METRICS))
             lines.append(f"| {campus} (paper) | {method} | "
-                         + " | ".join(f"{v:.3f}" for v in vals) + " | | |")
+                         + " | ".join(f"{v:.3f}" for v in vals) + " |" + blank)
     return "\n".join(lines)
 
 

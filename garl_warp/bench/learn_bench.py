@@ -27,12 +27,11 @@ import numpy as np
 import torch
 
 from ..io import write_json
+from ..metrics import PAPER_METRICS, TABLE_METRICS
+from ..paper import AUTHORS_BUDGET
 from .env_bench import device_name, machine_info
 
-METRICS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
-           "efficiency_eq6", "energy_ratio_eq6")
-AUTHORS_BUDGET = 2_000_000
-"""World-steps of one of the authors' training runs (1e4 iterations x 2 envs x 100 slots)."""
+METRICS = tuple(m.key for m in TABLE_METRICS)
 
 
 def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
@@ -321,8 +320,8 @@ def format_summary(result: dict) -> str:
     """A markdown table: one row per method, mean ± 95 % interval over seeds."""
     cols = (("final_efficiency", "λ final"), ("best_efficiency", "λ best"),
             ("final_normalised_score", "score final"), ("best_normalised_score", "score best"),
-            ("final_collection_ratio", "ψ"), ("final_fairness", "ξ"),
-            ("final_cooperation", "ζ"), ("final_energy_ratio", "β"), ("auc", "AUC"))
+            *((f"final_{m.key}", m.symbol) for m in PAPER_METRICS if m.key != "efficiency"),
+            ("auc", "AUC"))
     lines = ["| method | " + " | ".join(c for _, c in cols) + " | to random | to greedy | "
              "learned UGV × greedy UAV | greedy UGV × learned UAV | train λ at 2e6 | wall s |",
              "|---" * (len(cols) + 7) + "|"]

@@ -2,10 +2,10 @@
 
 Every step: no NaN/inf in the state, observations or rewards; UAV energy within [0, e0];
 sensor data never negative and never growing within an episode; at each episode's end
-0 <= ψ, ξ, ζ <= 1, β >= 0 and λ >= 0, all finite. The checks are accumulated on the
-device and read once per episode (no host sync per step on a GPU). Resident memory (and
-device memory on CUDA) is sampled once per episode; its drift after the warm-up episodes
-is reported. Prints a table and writes JSON.
+every metric of ``garl_warp.metrics`` finite and >= 0, the fractions (ψ, ξ, ζ) <= 1.
+The checks are accumulated on the device and read once per episode (no host sync per
+step on a GPU). Resident memory (and device memory on CUDA) is sampled once per episode;
+its drift after the warm-up episodes is reported. Prints a table and writes JSON.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import torch
 
 from ..env import make_env
 from ..io import write_json
+from ..metrics import EPISODE_METRICS
 from .env_bench import device_name, machine_info
 
 CHECKS = ("non_finite_state", "non_finite_obs", "non_finite_reward", "energy_out_of_range",
@@ -97,11 +98,10 @@ def run_soak(map_name: str = "kaist-like", backend: str = "warp", device: str = 
                 prev.copy_(data)
                 # Episode metrics are valid where a world ended (masked, not indexed: no sync).
                 ep = info["episode"]
-                for k in ("collection_ratio", "fairness", "cooperation", "energy_ratio",
-                          "efficiency"):
-                    v = ep[k]
+                for m in (m for m in EPISODE_METRICS if m.kind == "metric"):
+                    v = ep[m.key]
                     wrong = (v < 0) | ~torch.isfinite(v)
-                    if k in ("collection_ratio", "fairness", "cooperation"):
+                    if m.bounded:
                         wrong |= v > 1
                     bad["metric_out_of_range"] += (wrong & term).sum()
             finished += int(term.sum())

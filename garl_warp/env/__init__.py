@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from .base import METRIC_KEYS, BatchedEnvBase
+from ..metrics import METRIC_KEYS
+from .base import BatchedEnvBase
 from .config import EnvConfig
 
 BACKENDS = ("warp", "torch", "numpy")

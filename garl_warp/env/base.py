@@ -27,15 +27,11 @@ import torch
 
 from ..maps import Map, load_map
 from ..maps.model import MapOptions
+
+# The episode keys are defined by the metric table; re-exported where they always were.
+from ..metrics import EPISODE_KEYS, METRIC_KEYS, RETURN_KEYS  # noqa: F401
 from .config import EnvConfig
 from .static import StaticWorld, build_static
-
-METRIC_KEYS = ("collection_ratio", "fairness", "cooperation", "energy_ratio", "efficiency",
-               "energy_ratio_eq6", "efficiency_eq6")
-"""The episode metrics of SPEC §2. ``energy_ratio`` / ``efficiency``: beta and lambda as the
-authors' code computes them (beta = energy used / (N delta_max T eta)), or eq. 6 under
-``semantics="paper-text"``; ``energy_ratio_eq6`` / ``efficiency_eq6``: always eq. 6."""
-RETURN_KEYS = ("return_ugv", "return_uav")
 
 
 def split_options(options: dict) -> tuple[dict, dict]:

@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .base import METRIC_KEYS, RETURN_KEYS, BatchedEnvBase, as_numpy
+from ..metrics import EPISODE_KEYS
+from .base import BatchedEnvBase, as_numpy
 from .reference import ReferenceWorld
 
 
@@ -80,10 +81,10 @@ class NumpyEnv(BatchedEnvBase):
         dev = self.device
         reward = {"ugv": torch.as_tensor(np.stack([o["ugv"] for o in outs]), device=dev),
                   "uav": torch.as_tensor(np.stack([o["uav"] for o in outs]), device=dev)}
-        episode = {k: torch.zeros(W, device=dev) for k in METRIC_KEYS + RETURN_KEYS}
+        episode = {k: torch.zeros(W, device=dev) for k in EPISODE_KEYS}
         for i, o in enumerate(outs):
             if o["done"]:
-                for k in METRIC_KEYS + RETURN_KEYS:
+                for k in EPISODE_KEYS:
                     episode[k][i] = float(o["episode"][k])
         terminated = torch.as_tensor(done, device=dev)
         info = {"ugv_acted": torch.as_tensor(np.stack([o["ugv_acted"] for o in outs]), device=dev),

@@ -11,6 +11,7 @@ import warp as wp
 from garl_warp.kernels import pipeline
 from garl_warp.kernels.types import Data, Model
 
+from ..metrics import EPISODE_METRICS
 from .base import BatchedEnvBase
 
 wp.config.quiet = True
@@ -91,11 +92,7 @@ class WarpEnv(BatchedEnvBase):
                          "ugv_target_mask": t(d.ugv_target_mask)}
         self._flags = {k: torch.zeros(v.shape, dtype=torch.bool, device=dev)
                        for k, v in self._flags_i.items()}
-        episode = {"collection_ratio": t(d.ep_psi), "fairness": t(d.ep_xi),
-                   "cooperation": t(d.ep_zeta), "energy_ratio": t(d.ep_beta),
-                   "efficiency": t(d.ep_lambda), "energy_ratio_eq6": t(d.ep_beta6),
-                   "efficiency_eq6": t(d.ep_lambda6), "return_ugv": t(d.ep_ret_ugv),
-                   "return_uav": t(d.ep_ret_uav)}
+        episode = {m.key: t(getattr(d, m.field)) for m in EPISODE_METRICS}
         final = {"ugv_memory": t(d.final_memory), "ugv_stop": t(d.final_ugv_stop),
                  "ugv_pos": t(d.final_ugv_pos),
                  "uav_crop": t(d.final_uav_crop).view(W, N, 3, S, S),

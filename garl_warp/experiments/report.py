@@ -9,10 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paper
+from .. import paper
+from ..metrics import BY_KEY, EPISODE_METRICS, PAPER_KEYS
 from .plan import ABLATIONS, FIG7_METHODS
 
-COLS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio")
+COLS = PAPER_KEYS
 
 
 def _fmt(cell: dict | None) -> str:
@@ -44,7 +45,7 @@ def _table3(c: _Cells, checkpoint: str) -> list[str]:
         camp = paper.campus(m)
         pub = paper.TABLE3.get(camp, {}) if camp else {}
         head = [f"### Table III — {m} (U = 4, V' = 2; {checkpoint} checkpoints)", "",
-                  "| method | " + " | ".join(f"{paper.SYMBOLS[k]} ours | {paper.SYMBOLS[k]} paper"
+                  "| method | " + " | ".join(f"{BY_KEY[k].symbol} ours | {BY_KEY[k].symbol} paper"
                                             for k in COLS) + " | λ eq. 6 ours |",
                   "|---|" + "---:|" * (2 * len(COLS) + 1)]
         body = []
@@ -72,7 +73,7 @@ def _table2(c: _Cells) -> list[str]:
         for which, label in (("mc_layers", "L^MC (L^E = 3)"), ("e_layers", "L^E (L^MC = 3)")):
             pub = paper.TABLE2.get(camp, {}).get(which, {}) if camp else {}
             lines += [f"### Table II — {m}, varying {label}", "",
-                      "| layers | " + " | ".join(f"{paper.SYMBOLS[k]} ours | {paper.SYMBOLS[k]} paper"
+                      "| layers | " + " | ".join(f"{BY_KEY[k].symbol} ours | {BY_KEY[k].symbol} paper"
                                                 for k in COLS) + " |",
                       "|---|" + "---:|" * (2 * len(COLS))]
             for n in range(1, 6):
@@ -125,8 +126,8 @@ def _figures(c: _Cells, out: Path) -> list[str]:
     rows = [r for r in c.rows if r["experiment"] == "fig3-6" and r["checkpoint"] == "final"]
     methods = sorted({r["method"] for r in rows})
     lines = ["### Figs. 3–6", ""]
-    for num, metric in ((3, "efficiency"), (4, "collection_ratio"), (5, "fairness"),
-                        (6, "cooperation")):
+    plotted = sorted((m for m in EPISODE_METRICS if m.figure is not None), key=lambda m: m.figure)
+    for num, metric in ((m.figure, m.key) for m in plotted):
         fig, axes = plt.subplots(2, len(maps), figsize=(5 * len(maps), 8), squeeze=False)
         for j, m in enumerate(maps):
             for i, (var, fixed, label) in enumerate((("U", ("V", 2), "No. of UGVs (U), V' = 2"),
@@ -140,7 +141,7 @@ def _figures(c: _Cells, out: Path) -> list[str]:
                         x, y, e = zip(*pts, strict=True)
                         ax.errorbar(x, y, yerr=e, marker="o", ms=3, capsize=2, label=method)
                 ax.set_xlabel(label)
-                ax.set_ylabel(f"{paper.SYMBOLS[metric]} ({metric})")
+                ax.set_ylabel(f"{BY_KEY[metric].symbol} ({metric})")
                 ax.set_title(m)
         axes[0][0].legend(fontsize=7)
         path = save_figure(fig, out / f"fig{num}.png")

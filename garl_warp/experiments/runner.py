@@ -14,13 +14,12 @@ import numpy as np
 import torch
 
 from ..io import write_json
+from ..metrics import METRIC_KEYS
 from .plan import Plan, RunSpec
 
 EVAL_SEED_OFFSET = 1_000_003
 """Held-out evaluation: the env seed of training seed s is s + this (training uses s)."""
 RESULTS = "results.jsonl"
-REPORTED = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
-            "efficiency_eq6", "energy_ratio_eq6")
 
 
 def _device(device: str) -> str:
@@ -41,7 +40,7 @@ def _commit() -> str:
 
 
 def _summarise(metrics: dict[str, np.ndarray]) -> dict[str, float]:
-    return {k: float(np.mean(v)) for k, v in metrics.items() if k in REPORTED and len(v)}
+    return {k: float(np.mean(v)) for k, v in metrics.items() if k in METRIC_KEYS and len(v)}
 
 
 def _policy_maker(checkpoint: Path, env, deterministic: bool = False):

@@ -1,5 +1,6 @@
 """The paper's published numbers, read off its text (Tables II-IV and the trends it states
-for Figs. 3-6). Metric columns are λ, ψ, ξ, ζ, β (the authors' metrics, SPEC §2).
+for Figs. 3-6). Metric columns are λ, ψ, ξ, ζ, β (the authors' metrics, SPEC §2), the rows
+of ``garl_warp.metrics.PAPER_METRICS``.
 
 Table II's UCLA λ and ψ rows did not survive the paper's text extraction; they are absent
 here rather than guessed.
@@ -7,9 +8,12 @@ here rather than guessed.
 
 from __future__ import annotations
 
-METRICS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio")
-SYMBOLS = {"efficiency": "λ", "collection_ratio": "ψ", "fairness": "ξ", "cooperation": "ζ",
-           "energy_ratio": "β"}
+from .metrics import PAPER_KEYS
+
+METRICS = PAPER_KEYS
+"""The metric keys in the order of the tuples below."""
+AUTHORS_BUDGET = 2_000_000
+"""World-steps of one of the authors' training runs (1e4 iterations x 2 envs x 100 slots)."""
 
 # Table III (U = 4, V' = 2): method -> (λ, ψ, ξ, ζ, β).
 TABLE3 = {
