@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import torch
+
 from garl_warp.models.registry import method_names
 
 KEYS = {"kind", "backend", "device", "worlds", "world_steps_per_s", "agent_steps_per_s"}
@@ -80,3 +82,34 @@ def test_behaviour_counts_agree_with_the_episode():
     assert flying_per_ugv <= got["releases_per_ugv"] * (per_release + c.recall_slots) + 1e-9
     assert flying_per_ugv >= (got["releases_per_ugv"] - 1) * per_release - 1e-9
     assert 0.0 <= got["hover_fraction"] <= 1.0 and 0.0 < got["move_m"] <= c.uav_max_travel * 1.5
+
+
+def test_profile_covers_the_pipeline(monkeypatch):
+    import warp as wp
+
+    from garl_warp.bench.profile import profile_stages
+    from garl_warp.env import make_env
+    from garl_warp.kernels import pipeline
+
+    rows = profile_stages("kaist-like", worlds=2, steps=1)
+    assert [r["stage"] for r in rows] == [s.name for s in pipeline.STAGES]
+    # Every launch of a step belongs to a stage: a step and the stages run one by one
+    # launch the same kernels over the same shapes in the same order.
+    env = make_env("kaist-like", num_worlds=2, validate=False)
+    env.reset()
+    env.load_action(env.random_action(torch.Generator().manual_seed(0)))
+    launched = []
+    real = wp.launch
+
+    def spy(kernel, dim, *args, **kwargs):
+        launched.append((kernel.key, dim))
+        return real(kernel, dim, *args, **kwargs)
+
+    monkeypatch.setattr(wp, "launch", spy)
+    with env.launch_scope():
+        pipeline.step(env.model, env.data)
+        by_step = list(launched)
+        launched.clear()
+        for stage in pipeline.STAGES:
+            stage.run(env.model, env.data)
+    assert by_step and launched == by_step

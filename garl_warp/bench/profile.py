@@ -1,5 +1,6 @@
 """Time of each stage of a Warp step (the launches of ``kernels.pipeline.step``), measured
-by synchronising the device around every stage. Prints a table and writes JSON.
+by synchronising the device around every stage. Prints a table and writes JSON. The stages
+are ``kernels.pipeline.STAGES``, the sequence ``pipeline.step`` runs.
 
 Usage: ``python -m garl_warp.bench.profile --device cuda --worlds 16384 --out prof.json``
 """
@@ -13,26 +14,11 @@ import time
 import torch
 import warp as wp
 
-from garl_warp.kernels.collection import collect
-from garl_warp.kernels.metrics import episode_step
-from garl_warp.kernels.observations import keep_final, observe
-from garl_warp.kernels.reset import reset_worlds
-from garl_warp.kernels.rewards import uav_rewards
-from garl_warp.kernels.uav_motion import uav_move
-from garl_warp.kernels.uav_return import uav_return
-from garl_warp.kernels.ugv import ugv_act
+from garl_warp.kernels.pipeline import STAGES
 
 from ..env import make_env
 from ..io import write_json
 from .env_bench import device_name, machine_info
-
-# The stages in pipeline order (the final two only touch worlds whose episode ended).
-STAGES = (
-    ("ugv_act", ugv_act), ("uav_move", uav_move), ("collect", collect),
-    ("uav_rewards", uav_rewards), ("uav_return", uav_return), ("episode_step", episode_step),
-    ("observe", observe), ("keep_final", keep_final), ("reset_worlds", reset_worlds),
-    ("observe_done", lambda m, d: observe(m, d, only_done=True)),
-)
 
 
 def profile_stages(map_name: str = "kaist-like", worlds: int = 4096, device: str = "cpu",
@@ -40,7 +26,8 @@ def profile_stages(map_name: str = "kaist-like", worlds: int = 4096, device: str
     """Mean seconds per step of each stage over ``steps`` random-action steps.
 
     Returns:
-        one dict per stage: ``stage``, ``seconds``, ``share`` (of the summed stage time).
+        one dict per stage of ``kernels.pipeline.STAGES``, in its order: ``stage``,
+        ``seconds``, ``share`` (of the summed stage time).
     """
     env = make_env(map_name, num_worlds=worlds, device=device, validate=False, use_graph=False,
                    **env_options)
@@ -48,20 +35,17 @@ def profile_stages(map_name: str = "kaist-like", worlds: int = 4096, device: str
     pool = [env.random_action(g) for _ in range(4)]
     env.reset()
     m, d = env.model, env.data
-    times = {name: [] for name, _ in STAGES}
-    with wp.ScopedDevice(env.wp_device), wp.ScopedStream(env._stream):
+    times = {stage.name: [] for stage in STAGES}
+    with env.launch_scope():
         for i in range(steps + 3):
-            a = pool[i % len(pool)]
-            env._act_release.copy_(a["ugv_release"])
-            env._act_target.copy_(a["ugv_target"])
-            env._act_move.copy_(a["uav_move"])
+            env.load_action(pool[i % len(pool)])
             wp.synchronize_device(env.wp_device)
-            for name, fn in STAGES:
+            for stage in STAGES:
                 t0 = time.perf_counter()
-                fn(m, d)
+                stage.run(m, d)
                 wp.synchronize_device(env.wp_device)
                 if i >= 3:
-                    times[name].append(time.perf_counter() - t0)
+                    times[stage.name].append(time.perf_counter() - t0)
     total = sum(statistics.fmean(v) for v in times.values())
     return [{"stage": k, "seconds": statistics.fmean(v), "share": statistics.fmean(v) / total}
             for k, v in times.items()]

@@ -4,6 +4,7 @@ seen by torch zero-copy. On CUDA the step is one captured graph by default."""
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 
 import torch
 import warp as wp
@@ -60,7 +61,7 @@ class WarpEnv(BatchedEnvBase):
             wp.synchronize_device(self.wp_device)
         if self.use_graph:
             wp.force_load(device=self.wp_device)
-            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            with self.launch_scope():
                 # One plain step first, so every module and overload is built before capture.
                 pipeline.reset(self.model, self.data)
                 pipeline.step(self.model, self.data)
@@ -122,7 +123,7 @@ class WarpEnv(BatchedEnvBase):
             t = wp.to_torch(self.data.episode)
             t.fill_(int(episode))
         with self._ordered():
-            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            with self.launch_scope():
                 pipeline.reset(self.model, self.data)
             self._done_i.zero_()
             self._refresh_flags()
@@ -134,16 +135,28 @@ class WarpEnv(BatchedEnvBase):
         if self.validate:
             self.check_action(action)
         with self._ordered():
-            self._act_release.copy_(action["ugv_release"])
-            self._act_target.copy_(action["ugv_target"])
-            self._act_move.copy_(action["uav_move"])
-            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            self.load_action(action)
+            with self.launch_scope():
                 if self._graph is not None:
                     wp.capture_launch(self._graph)
                 else:
                     pipeline.step(self.model, self.data)
             self._refresh_flags()
         return self.obs, self.reward, self.terminated, self.truncated, self.info
+
+    def load_action(self, action: dict) -> None:
+        """Copy ``action`` (the dict :meth:`step` takes) into the device arrays the kernels
+        read. :meth:`step` does this itself; the per-stage profile calls it, then runs
+        ``kernels.pipeline.STAGES`` one at a time inside :meth:`launch_scope`."""
+        self._act_release.copy_(action["ugv_release"])
+        self._act_target.copy_(action["ugv_target"])
+        self._act_move.copy_(action["uav_move"])
+
+    @contextlib.contextmanager
+    def launch_scope(self) -> Iterator[None]:
+        """Warp's device and the env's stream, where every launch of this env runs."""
+        with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            yield
 
     @contextlib.contextmanager
     def _ordered(self):
