@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .console import announce_map
+
 _MAP_COLUMNS = (
     ("map", "name", "{}"), ("extent m", None, ""), ("stops", "stops", "{}"), ("edges", "edges", "{}"),
     ("edge median m", "edge_median_m", "{:.1f}"), ("p10 m", "edge_p10_m", "{:.1f}"),
@@ -24,16 +26,6 @@ def map_table(summaries: list[dict]) -> str:
     return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w)
                                for i, (c, w) in enumerate(zip(r, widths, strict=True)))
                      for r in rows)
-
-
-def announce_map(source: str) -> None:
-    """A line before a map file is built (real campuses take up to a minute)."""
-    from pathlib import Path
-
-    from .maps.builtin import BUILTIN
-
-    if source not in BUILTIN and Path(source).exists():
-        print(f"building the map of {source} (stops, shortest paths) ...", flush=True)
 
 
 def _positive(name: str, v, allow_zero: bool = False) -> None:

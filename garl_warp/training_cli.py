@@ -11,7 +11,7 @@ def train_main(argv: list[str]) -> int:
 
     import tyro
 
-    from garl_warp.cli import announce_map
+    from garl_warp.console import announce_map
     from garl_warp.metrics import PAPER_METRICS, TABLE_METRICS
     from garl_warp.models.registry import get_method
     from garl_warp.training import run

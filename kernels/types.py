@@ -7,11 +7,16 @@ never allocates.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import warp as wp
 
-from garl_warp.env.config import CROP_CHANNELS, UAV_VEC, EnvConfig
-from garl_warp.env.static import StaticWorld
+from garl_warp.layout import CROP_CHANNELS, UAV_VEC
+
+if TYPE_CHECKING:  # annotations only: the env package imports the kernels, not the reverse
+    from garl_warp.env.config import EnvConfig
+    from garl_warp.env.static import StaticWorld
 
 
 @wp.struct

@@ -15,6 +15,9 @@ from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
+# Re-exported: the backends read the observation layout from here.
+from ..layout import CROP_CHANNELS, UAV_VEC  # noqa: F401
+
 SEMANTICS = ("authors", "paper-text")
 
 # Values of the fields left at None, per preset (SPEC §1, OFFICIAL.md for the authors' code).
@@ -207,11 +210,3 @@ class EnvConfig:
         if bad:
             raise ValueError(f"unknown EnvConfig field(s) {bad}; known: {sorted(known)}")
         return cls(**kwargs).validate()
-
-
-CROP_CHANNELS = 3
-"""UAV crop channels: 0 obstacles (1 inside or outside the workzone), 1 remaining sensor
-data in the cell (GB), 2 other airborne UAVs in the cell (count)."""
-UAV_VEC = 6
-"""UAV vector: battery / e0, flying slots left / t_rls, offset to its UGV / l (x, y),
-airborne flag, episode slots left / T."""
