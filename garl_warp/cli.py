@@ -126,14 +126,14 @@ def _int_list(flag: str, text: str) -> tuple[int, ...]:
 
 
 def _bench(a: argparse.Namespace) -> None:
-    from .bench.env_bench import DEFAULT_WORLDS, run_env_bench
+    from .bench.env_bench import DEFAULT_WORLDS, QUICK_WORLDS, run_env_bench
     from .bench.suite import PARTS
     from .io import check_output_path
     from .training.config import check_device
 
     worlds = _int_list("--worlds", a.worlds) if a.worlds else DEFAULT_WORLDS
     if a.quick and not a.worlds:
-        worlds = (1, 16, 256)
+        worlds = QUICK_WORLDS
     devices = tuple(a.devices.split(",")) if a.devices else None
     for d in devices or ():
         check_device(d, "--devices entry")
@@ -149,16 +149,17 @@ def _bench(a: argparse.Namespace) -> None:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
     check_output_path(a.out, "--out", (".json",))
     if a.what == "soak":
-        from .bench.soak import run_soak
+        from .bench.soak import SOAK_WORLD_STEPS, run_soak
 
         run_soak(map_name=a.map, backend=a.backend, device=(devices or ("cpu",))[0],
-                 world_steps=a.world_steps or 1e7, num_worlds=a.soak_worlds, seed=a.seed, out=a.out)
+                 world_steps=a.world_steps or SOAK_WORLD_STEPS, num_worlds=a.soak_worlds,
+                 seed=a.seed, out=a.out)
     elif a.what == "env":
         run_env_bench(a.map, worlds=worlds, devices=devices, quick=a.quick, out=a.out,
                       backends=("warp", "torch", "numpy"), budget_s=1.0 if a.quick else 5.0)
         print(f"wrote {a.out}")
     elif a.what == "learn":
-        from .bench.learn_bench import parse_overrides, run_learn_bench
+        from .bench.learn_bench import LEARN_WORLD_STEPS, parse_overrides, run_learn_bench
 
         if a.seeds < 1 or a.seed_start < 0:
             raise ValueError(f"--seeds must be >= 1 and --seed-start >= 0, got {a.seeds}, "
@@ -169,13 +170,13 @@ def _bench(a: argparse.Namespace) -> None:
             from .bench.learn_bench import run_parallel
 
             parse_overrides(a.set), parse_overrides(a.env, env=True)  # fail before starting
-            shared = ["--map", a.map, "--world-steps", str(int(a.world_steps or 2e5)),
+            shared = ["--map", a.map, "--world-steps", str(int(a.world_steps or LEARN_WORLD_STEPS)),
                       "--learn-worlds", str(a.learn_worlds), "--device", a.device,
                       "--eval-episodes", str(a.eval_episodes)]
             shared += [f"--set={x}" for x in a.set or ()] + [f"--env={x}" for x in a.env or ()]
             run_parallel(methods, seeds, a.jobs, shared, a.out, a.plot)
             return
-        run_learn_bench(methods, seeds, int(a.world_steps or 2e5),
+        run_learn_bench(methods, seeds, int(a.world_steps or LEARN_WORLD_STEPS),
                         a.learn_worlds, a.map, a.device, a.eval_episodes,
                         parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot)
     elif a.what == "train":
@@ -198,7 +199,28 @@ def _methods(a: argparse.Namespace) -> None:
               f"{'':<22} source: {m.source}")
 
 
+def _counts(xs: tuple[int, ...]) -> str:
+    return ",".join(map(str, xs))
+
+
+def _e(x: float) -> str:
+    """1e7 for 10,000,000: how the help texts write world-step counts."""
+    return f"{x:.0e}".replace("e+0", "e").replace("e+", "e")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    # The defaults shown here are the functions' own, read from where they are defined.
+    from .bench.env_bench import DEFAULT_WORLDS, QUICK_WORLDS
+    from .bench.learn_bench import LEARN_SEEDS, LEARN_WORLD_STEPS, LEARN_WORLDS
+    from .bench.soak import SOAK_WORLD_STEPS, SOAK_WORLDS
+    from .bench.train_bench import TRAIN_ITERATIONS, TRAIN_WORLDS, TRAIN_WORLDS_CPU
+    from .env import BACKENDS, EnvConfig
+    from .env.config import SEMANTICS
+    from .experiments.plan import EXPERIMENTS, PRESETS
+    from .maps.model import MapOptions
+    from .models import METHODS
+    from .training.evaluation import EVAL_EPISODES
+
     fmt = argparse.ArgumentDefaultsHelpFormatter
     ap = argparse.ArgumentParser(prog="garl-warp", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -213,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("source", help="built-in name, .geojson/.json, .osm, or map folder")
         p.add_argument("-o", "--output", required=True, help=f"file to write ({out})")
         p.add_argument("--stop-spacing", type=float,
-                       help="longest road distance between stops, metres (map default: 100)")
+                       help="longest road distance between stops, metres (map default: "
+                            f"{MapOptions.stop_spacing:g})")
         p.add_argument("--num-sensors", type=int,
                        help="sensors wanted; missing ones are placed on building outlines "
                             "(default: the source's own)")
@@ -230,13 +253,13 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--map", default="kaist-like", help="built-in name, map file or folder")
     rp.add_argument("--worlds", type=int, default=16, help="worlds stepped together")
     rp.add_argument("--episodes", type=int, default=1, help="episodes per world (T slots each)")
-    rp.add_argument("--ugvs", type=int, default=4, help="U, UGVs per world")
-    rp.add_argument("--uavs-per-ugv", type=int, default=2, help="V', UAVs each UGV carries")
+    rp.add_argument("--ugvs", type=int, default=EnvConfig.num_ugvs, help="U, UGVs per world")
+    rp.add_argument("--uavs-per-ugv", type=int, default=EnvConfig.uavs_per_ugv,
+                    help="V', UAVs each UGV carries")
     rp.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N")
-    rp.add_argument("--backend", choices=("warp", "torch", "numpy"), default="warp",
-                    help="env implementation")
+    rp.add_argument("--backend", choices=BACKENDS, default="warp", help="env implementation")
     rp.add_argument("--seed", type=int, default=0, help="run seed (the d0 draws)")
-    rp.add_argument("--semantics", choices=("authors", "paper-text"), default="authors",
+    rp.add_argument("--semantics", choices=SEMANTICS, default=EnvConfig.semantics,
                     help="world semantics preset: the authors' code or the printed equations")
     rp.add_argument("--num-sensors", type=int, help="sensors wanted on the map (default: the map's)")
     rp.add_argument("--json", help="also write the metrics (mean, std, n) to this JSON file")
@@ -255,31 +278,34 @@ def build_parser() -> argparse.ArgumentParser:
                          "memory drift")
     bp.add_argument("--quick", action="store_true", help="a < 1 minute run on the CPU")
     bp.add_argument("--map", default="kaist-like", help="built-in name, map file or folder")
-    bp.add_argument("--worlds", help="comma-separated world counts (default: 1,16,256,4096,16384; "
-                                     "1,16,256 with --quick)")
+    bp.add_argument("--worlds", help=f"comma-separated world counts (default: "
+                                     f"{_counts(DEFAULT_WORLDS)}; {_counts(QUICK_WORLDS)} with "
+                                     f"--quick)")
     bp.add_argument("--devices", help="comma-separated devices (default: cpu and cuda if any)")
     bp.add_argument("--out", default="bench.json", help="JSON file to write")
     bp.add_argument("--parts", type=lambda x: [p for p in x.split(",") if p],
                     help="with 'all': comma-separated subset of backends,scaling,policy,table4,"
                          "train (default: all of them)")
-    bp.add_argument("--train-worlds", type=int, default=2048,
-                    help="worlds of the training part on CUDA (16 on the CPU)")
-    bp.add_argument("--train-iterations", type=int, default=10,
+    bp.add_argument("--train-worlds", type=int, default=TRAIN_WORLDS,
+                    help=f"worlds of the training part on CUDA ({TRAIN_WORLDS_CPU} on the CPU)")
+    bp.add_argument("--train-iterations", type=int, default=TRAIN_ITERATIONS,
                     help="iterations of the training part")
     bp.add_argument("--world-steps", type=float,
-                    help="soak: world-steps to run (worlds x slots; default 1e7); learn: "
-                         "world-steps per training run (default 2e5)")
-    bp.add_argument("--soak-worlds", type=int, default=256, help="soak: worlds stepped together")
-    bp.add_argument("--backend", choices=("warp", "torch", "numpy"), default="warp",
+                    help=f"soak: world-steps to run (worlds x slots; default "
+                         f"{_e(SOAK_WORLD_STEPS)}); learn: world-steps per training run "
+                         f"(default {_e(LEARN_WORLD_STEPS)})")
+    bp.add_argument("--soak-worlds", type=int, default=SOAK_WORLDS,
+                    help="soak: worlds stepped together")
+    bp.add_argument("--backend", choices=BACKENDS, default="warp",
                     help="soak: env implementation")
     bp.add_argument("--seed", type=int, default=0, help="soak: env and action seed")
     lg = bp.add_argument_group("learn")
-    lg.add_argument("--methods", default="garl,garl-no-mc,garl-no-e,garl-no-mc-e")
-    lg.add_argument("--seeds", type=int, default=5, help="runs per method (seeds "
+    lg.add_argument("--methods", default=",".join(METHODS))
+    lg.add_argument("--seeds", type=int, default=LEARN_SEEDS, help="runs per method (seeds "
                     "seed-start ... seed-start + N - 1)")
     lg.add_argument("--seed-start", type=int, default=0)
-    lg.add_argument("--learn-worlds", type=int, default=16, help="worlds per training run")
-    lg.add_argument("--eval-episodes", type=int, default=50)
+    lg.add_argument("--learn-worlds", type=int, default=LEARN_WORLDS, help="worlds per training run")
+    lg.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES)
     lg.add_argument("--device", default="auto", help="training and evaluation device")
     lg.add_argument("--set", action="append", metavar="FIELD=VALUE",
                     help="a TrainConfig field for every run (repeatable), e.g. hidden=32")
@@ -292,8 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "several small training runs at once faster than in turn)")
 
     xp = sub.add_parser("experiment", help="run one of the paper's experiments (tables, figures)")
-    xp.add_argument("name", choices=("table2", "table3", "table4", "fig3-6", "fig7", "all"))
-    xp.add_argument("--preset", choices=("full", "smoke"), default="full",
+    xp.add_argument("name", choices=(*EXPERIMENTS, "all"))
+    xp.add_argument("--preset", choices=tuple(PRESETS), default="full",
                     help="full: the authors' budget, 5 seeds, both campuses (default); "
                          "smoke: every experiment at a tiny budget on the CPU in minutes")
     xp.add_argument("--budget", type=int, help="world-steps per training run (preset's default)")

@@ -4,7 +4,8 @@ Every backend reports these keys in ``info["episode"]``; the rollout, the evalua
 protocol, the tensorboard log, the experiment results, the report and the benchmarks all
 read their keys, symbols, tags and columns from :data:`EPISODE_METRICS`. Adding a metric is
 one row here plus its computation: the Warp kernel (``kernels/metrics.py``, writing the
-``Data`` array named in ``field``), the torch backend and the NumPy reference.
+(W,) array of ``kernels.types.Data`` named in ``field``), the torch backend and the NumPy
+reference.
 """
 
 from __future__ import annotations
@@ -32,8 +33,7 @@ class EpisodeMetric:
     """``"metric"`` (the paper's eq. 3-7) or ``"return"`` (mean return per agent)."""
     column: int
     """Its place in printed tables: the paper's column order λ ψ ξ ζ β, then the eq. 6 pair,
-    then the returns. The table itself is in the order the episode computes them (λ last
-    of each set: it is made of the others)."""
+    then the returns."""
     field: str
     """The ``kernels.types.Data`` array (W,) the Warp kernel writes it to."""
     follows_semantics: bool = False
@@ -48,32 +48,38 @@ class EpisodeMetric:
 
 
 EPISODE_METRICS: tuple[EpisodeMetric, ...] = (
-    EpisodeMetric("collection_ratio", "ψ", "ψ collection", "psi_collection", "eq. 3",
-                  "1 - sum d_T / sum d_0", "metric", 1, "ep_psi", paper=True, figure=4,
-                  bounded=True),
-    EpisodeMetric("fairness", "ξ", "ξ fairness", "xi_fairness", "eq. 4",
-                  "Jain's index over the per-sensor collected fractions", "metric", 2, "ep_xi",
-                  paper=True, figure=5, bounded=True),
-    EpisodeMetric("cooperation", "ζ", "ζ cooperation", "zeta_cooperation", "eq. 5",
-                  "effective flights / flights, counted at recall", "metric", 3, "ep_zeta",
-                  paper=True, figure=6, bounded=True),
-    EpisodeMetric("energy_ratio", "β", "β energy", "beta_energy", "authors' code; eq. 6",
-                  "energy used / (N delta_max T eta) (authors' code); eq. 6 under paper-text",
-                  "metric", 4, "ep_beta", follows_semantics=True, paper=True),
-    EpisodeMetric("efficiency", "λ", "λ efficiency", "lambda_efficiency", "eq. 7",
-                  "psi xi zeta / beta", "metric", 0, "ep_lambda", follows_semantics=True,
-                  paper=True, figure=3),
-    EpisodeMetric("energy_ratio_eq6", "β₆", "β₆ (eq. 6)", "beta_energy_eq6", "eq. 6",
-                  "energy used / (sum e0 + sum recharged)", "metric", 6, "ep_beta6"),
-    EpisodeMetric("efficiency_eq6", "λ₆", "λ₆ (eq. 6 β)", "lambda_efficiency_eq6", "eq. 7",
-                  "psi xi zeta / beta_eq6", "metric", 5, "ep_lambda6"),
-    EpisodeMetric("return_ugv", "UGV return", "UGV return", "episode_return_ugv", "eq. 12",
-                  "sum over slots of the mean UGV reward", "return", 7, "ep_ret_ugv",
-                  follows_semantics=True),
-    EpisodeMetric("return_uav", "UAV return", "UAV return", "episode_return_uav", "eq. 13",
-                  "sum over slots of the mean UAV reward", "return", 8, "ep_ret_uav",
-                  follows_semantics=True),
+    EpisodeMetric(key="collection_ratio", symbol="ψ", name="ψ collection", tag="psi_collection",
+                  equation="eq. 3", definition="1 - sum d_T / sum d_0", kind="metric",
+                  column=1, field="ep_psi", paper=True, figure=4, bounded=True),
+    EpisodeMetric(key="fairness", symbol="ξ", name="ξ fairness", tag="xi_fairness",
+                  equation="eq. 4", definition="Jain's index of the per-sensor collected fractions",
+                  kind="metric", column=2, field="ep_xi", paper=True, figure=5, bounded=True),
+    EpisodeMetric(key="cooperation", symbol="ζ", name="ζ cooperation", tag="zeta_cooperation",
+                  equation="eq. 5", definition="effective flights / flights, counted at recall",
+                  kind="metric", column=3, field="ep_zeta", paper=True, figure=6, bounded=True),
+    EpisodeMetric(key="energy_ratio", symbol="β", name="β energy", tag="beta_energy",
+                  equation="authors' code (eq. 6 under paper-text)",
+                  definition="energy used / (N delta_max T eta)", kind="metric", column=4,
+                  field="ep_beta", follows_semantics=True, paper=True),
+    EpisodeMetric(key="efficiency", symbol="λ", name="λ efficiency", tag="lambda_efficiency",
+                  equation="eq. 7", definition="psi xi zeta / beta", kind="metric", column=0,
+                  field="ep_lambda", follows_semantics=True, paper=True, figure=3),
+    EpisodeMetric(key="energy_ratio_eq6", symbol="β₆", name="β₆ (eq. 6)", tag="beta_energy_eq6",
+                  equation="eq. 6", definition="energy used / (sum e0 + sum recharged)",
+                  kind="metric", column=6, field="ep_beta6"),
+    EpisodeMetric(key="efficiency_eq6", symbol="λ₆", name="λ₆ (eq. 6 β)",
+                  tag="lambda_efficiency_eq6", equation="eq. 7 with eq. 6",
+                  definition="psi xi zeta / beta_eq6", kind="metric", column=5, field="ep_lambda6"),
+    EpisodeMetric(key="return_ugv", symbol="UGV return", name="UGV return",
+                  tag="episode_return_ugv", equation="eq. 12",
+                  definition="sum over slots of the mean UGV reward", kind="return", column=7,
+                  field="ep_ret_ugv", follows_semantics=True),
+    EpisodeMetric(key="return_uav", symbol="UAV return", name="UAV return",
+                  tag="episode_return_uav", equation="eq. 13",
+                  definition="sum over slots of the mean UAV reward", kind="return", column=8,
+                  field="ep_ret_uav", follows_semantics=True),
 )
+"""The rows, in the order the episode computes them (β and λ after the fractions)."""
 
 BY_KEY: dict[str, EpisodeMetric] = {m.key: m for m in EPISODE_METRICS}
 """The rows by key."""

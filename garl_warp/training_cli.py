@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from garl_warp.training.evaluation import EVAL_EPISODES, EVAL_WORLDS
+
 
 def train_main(argv: list[str]) -> int:
     """``garl-warp train``; returns the exit status (130 / 143 after SIGINT / SIGTERM)."""
@@ -63,7 +65,7 @@ def _final_eval(trainer) -> None:
     print(f"wrote {write_json(trainer.run_dir / 'eval.json', out)}")
 
 
-def evaluate(checkpoint: str, episodes: int = 50, worlds: int | None = None,
+def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
              device: str = "auto", seed: int | None = None, deterministic: bool = False,
              baselines: bool = True, swaps: bool = True, render: str | None = None) -> dict:
     """The evaluation protocol for a checkpoint (``training.evaluation``): ``episodes``
@@ -110,9 +112,9 @@ def eval_main(argv: list[str]) -> None:
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("checkpoint", help="a run folder (its checkpoint.pt), or a .pt file "
                     "such as the run's best.pt")
-    ap.add_argument("--episodes", type=int, default=50, help="held-out episodes")
+    ap.add_argument("--episodes", type=int, default=EVAL_EPISODES, help="held-out episodes")
     ap.add_argument("--worlds", type=int, help="worlds stepped together (default: "
-                    "min(episodes, 64))")
+                    f"min(episodes, {EVAL_WORLDS}))")
     ap.add_argument("--device", default="auto", help="cpu | cuda | cuda:N | auto")
     ap.add_argument("--seed", type=int, default=EVAL_SEED,
                     help=f"env seed of the held-out episodes (default {EVAL_SEED})")

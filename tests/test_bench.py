@@ -113,3 +113,25 @@ def test_profile_covers_the_pipeline(monkeypatch):
         for stage in pipeline.STAGES:
             stage.run(env.model, env.data)
     assert by_step and launched == by_step
+
+
+def test_command_line_defaults_are_the_functions():
+    import inspect
+
+    from garl_warp.bench.learn_bench import LEARN_SEEDS, run_learn_bench
+    from garl_warp.bench.soak import run_soak
+    from garl_warp.bench.train_bench import run_train_bench
+    from garl_warp.cli import build_parser
+
+    a = build_parser().parse_args(["bench"])
+
+    def default(fn, name):
+        return inspect.signature(fn).parameters[name].default
+
+    assert a.learn_worlds == default(run_learn_bench, "num_worlds")
+    assert a.eval_episodes == default(run_learn_bench, "eval_episodes")
+    assert tuple(a.methods.split(",")) == default(run_learn_bench, "methods")
+    assert tuple(range(a.seeds)) == default(run_learn_bench, "seeds") == tuple(range(LEARN_SEEDS))
+    assert a.soak_worlds == default(run_soak, "num_worlds")
+    assert a.train_worlds == default(run_train_bench, "num_worlds")
+    assert a.train_iterations == default(run_train_bench, "iterations")

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from garl_warp.experiments.plan import build_plan
+from garl_warp.experiments.plan import RunSpec, build_plan
 from garl_warp.experiments.stats import interval
 
 METHODS = ("garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e")
@@ -21,7 +21,37 @@ def test_plan_shares_runs_between_experiments():
     shared = set(plan.members["table2"]) & set(plan.members["table3"])
     assert shared and all(plan.runs[k].method == "garl" for k in shared)
     for s in plan.trained_runs:
-        assert s.iterations * s.num_worlds * 100 >= s.budget
+        assert s.world_steps >= s.budget > s.world_steps - s.world_steps_per_iteration
+
+
+def test_run_spec_defaults_are_the_configs():
+    from dataclasses import MISSING, fields
+
+    from garl_warp.env.config import EnvConfig
+    from garl_warp.paper import AUTHORS_BUDGET
+    from garl_warp.training.config import TrainConfig
+
+    spec = RunSpec("kaist-like", "garl")
+    env, train = EnvConfig(), TrainConfig()
+    shared = 0
+    for f in fields(RunSpec):
+        for cfg in (env, train):
+            # Aside: fields without a default (map, method), those a config leaves to the
+            # device (num_worlds) and those the spec leaves to training (hidden=None).
+            if (f.default not in (MISSING, None)) and getattr(cfg, f.name, None) is not None:
+                assert getattr(spec, f.name) == getattr(cfg, f.name), f.name
+                shared += 1
+    assert shared == 5  # U, V', both layer counts, the seed
+    assert spec.budget == AUTHORS_BUDGET
+    assert spec.world_steps_per_iteration == spec.num_worlds * env.episode_slots
+    # What the runner trains: every field the spec shares with the configs, handed over.
+    s = RunSpec("ucla-like", "garl-no-e", num_ugvs=6, uavs_per_ugv=3, mc_layers=2, seed=4,
+                budget=5000, num_worlds=8, hidden=16)
+    cfg = s.train_config(device="cpu", run_dir="runs")
+    assert cfg == TrainConfig(method="garl-no-e", map="ucla-like", num_worlds=8,
+                              iterations=s.iterations, seed=4, device="cpu", run_dir="runs",
+                              mc_layers=2, hidden=16, env=EnvConfig(num_ugvs=6, uavs_per_ugv=3))
+    assert RunSpec("m", "garl").train_config().hidden == train.hidden
 
 
 def test_plan_errors_name_the_input():

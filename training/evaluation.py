@@ -27,6 +27,10 @@ from .config import TrainConfig
 
 EVAL_SEED = 1_000_000
 """Env seed of the held-out evaluation episodes."""
+EVAL_EPISODES = 50
+"""Held-out episodes per policy when none is asked for (SPEC §5: at least 50)."""
+EVAL_WORLDS = 64
+"""Most worlds stepped together for the held-out episodes when none is asked for."""
 
 Policy = Callable[[dict, dict | None], dict]
 
@@ -122,7 +126,7 @@ def eval_env(map_name: str, env_cfg: dict, episodes: int, worlds: int | None, de
     """The env of the held-out episodes and the episodes each of its worlds runs."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    w = min(episodes, worlds or 64)
+    w = min(episodes, worlds or EVAL_WORLDS)
     env = make_env(map_name, num_worlds=w, device=device, seed=seed, validate=False, **env_cfg)
     return env, math.ceil(episodes / w)
 
@@ -167,7 +171,7 @@ def load_learned(checkpoint: str, env: BatchedEnvBase):
     return ugv.eval(), uav.eval(), tc
 
 
-def evaluate_checkpoint(checkpoint: str, episodes: int = 50, worlds: int | None = None,
+def evaluate_checkpoint(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
                         device: str = "cpu", seed: int = EVAL_SEED, deterministic: bool = False,
                         baselines: bool = True, swaps: bool = True) -> dict:
     """The protocol for one checkpoint (module docstring). Returns :func:`compare`'s dict

@@ -16,6 +16,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from garl_warp.training.evaluation import EVAL_EPISODES
+
 from ..env.base import BatchedEnvBase
 from ..io import write_json
 from ..metrics import BY_KEY
@@ -67,7 +69,7 @@ def behaviour(env: BatchedEnvBase, make: Callable, episodes_per_world: int,
     return res
 
 
-def behaviour_table(checkpoint: str, episodes: int = 50, device: str = "cpu") -> dict:
+def behaviour_table(checkpoint: str, episodes: int = EVAL_EPISODES, device: str = "cpu") -> dict:
     """:func:`behaviour` of a checkpoint's policy, random, greedy and both swaps."""
     from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
     from garl_warp.training.checkpoint import load_checkpoint
@@ -107,7 +109,7 @@ def format_behaviour(result: dict) -> str:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("checkpoint")
-    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--episodes", type=int, default=EVAL_EPISODES)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--json")
     a = ap.parse_args()

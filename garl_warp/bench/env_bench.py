@@ -20,6 +20,9 @@ from ..env import make_env
 from ..io import write_json
 
 DEFAULT_WORLDS = (1, 16, 256, 4096, 16384)
+"""World counts of the env benchmark when none are asked for."""
+QUICK_WORLDS = (1, 16, 256)
+"""The same with ``--quick``."""
 
 
 def _sync(device: torch.device) -> None:

@@ -27,9 +27,14 @@ PAPER_TABLE_III = {
 """Paper Table III (U = 4, V' = 2): lambda, psi, xi, zeta, beta; made with the authors'
 code, so its beta is the authors' (``energy_ratio``), not eq. 6."""
 DEFAULT_REAL_KAIST = SHARED / "kaist"
+TABLE_WORLDS = 64
+"""Worlds per map and policy when none are asked for."""
+TABLE_EPISODES = 4
+"""Episodes per world when none are asked for."""
 
 
-def run_table(maps: list[tuple[str, str, dict]], worlds: int = 64, episodes: int = 4,
+def run_table(maps: list[tuple[str, str, dict]], worlds: int = TABLE_WORLDS,
+              episodes: int = TABLE_EPISODES,
               seed: int = 0, device: str = "cpu") -> list[dict]:
     """Random and greedy on each ``(label, source, map options)``; one row per pair."""
     rows = []
@@ -63,8 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m garl_warp.bench.heuristic_table",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", help="write rows, table and machine info to this JSON file")
-    ap.add_argument("--worlds", type=int, default=64)
-    ap.add_argument("--episodes", type=int, default=4)
+    ap.add_argument("--worlds", type=int, default=TABLE_WORLDS)
+    ap.add_argument("--episodes", type=int, default=TABLE_EPISODES)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--real-kaist", default=str(DEFAULT_REAL_KAIST),

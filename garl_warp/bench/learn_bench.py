@@ -26,12 +26,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from garl_warp.training.evaluation import EVAL_EPISODES
+
 from ..io import write_json
 from ..metrics import PAPER_METRICS, TABLE_METRICS
+from ..models import METHODS
 from ..paper import AUTHORS_BUDGET
 from .env_bench import device_name, machine_info
 
 METRICS = tuple(m.key for m in TABLE_METRICS)
+LEARN_WORLDS = 16
+"""Worlds per training run when none is asked for."""
+LEARN_WORLD_STEPS = 200_000
+"""World-steps per training run when none is asked for."""
+LEARN_SEEDS = 5
+"""Seeds (runs per method) when none are asked for: 0, 1, ..."""
 
 
 def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
@@ -141,11 +150,11 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     return rec
 
 
-def run_learn_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e",
-                                                "garl-no-mc-e"),
-                    seeds: tuple[int, ...] = (0, 1, 2, 3, 4), world_steps: int = 200_000,
-                    num_worlds: int = 16, map_name: str = "kaist-like", device: str = "auto",
-                    eval_episodes: int = 50, overrides: dict | None = None,
+def run_learn_bench(methods: tuple[str, ...] = METHODS,
+                    seeds: tuple[int, ...] = tuple(range(LEARN_SEEDS)),
+                    world_steps: int = LEARN_WORLD_STEPS, num_worlds: int = LEARN_WORLDS,
+                    map_name: str = "kaist-like", device: str = "auto",
+                    eval_episodes: int = EVAL_EPISODES, overrides: dict | None = None,
                     env_overrides: dict | None = None, out: str | None = None, plot: str | None = None,
                     run_dir: str | None = None) -> dict:
     """Run the benchmark (module docstring); returns the JSON-ready dict."""

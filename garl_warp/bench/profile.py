@@ -20,9 +20,14 @@ from ..env import make_env
 from ..io import write_json
 from .env_bench import device_name, machine_info
 
+PROFILE_WORLDS = 4096
+"""Worlds profiled when no count is asked for."""
+PROFILE_STEPS = 50
+"""Timed steps per world count (after three warm-up steps)."""
 
-def profile_stages(map_name: str = "kaist-like", worlds: int = 4096, device: str = "cpu",
-                   steps: int = 50, **env_options) -> list[dict]:
+
+def profile_stages(map_name: str = "kaist-like", worlds: int = PROFILE_WORLDS, device: str = "cpu",
+                   steps: int = PROFILE_STEPS, **env_options) -> list[dict]:
     """Mean seconds per step of each stage over ``steps`` random-action steps.
 
     Returns:
@@ -55,8 +60,8 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--map", default="kaist-like")
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--worlds", default="4096", help="comma-separated world counts")
-    ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--worlds", default=str(PROFILE_WORLDS), help="comma-separated world counts")
+    ap.add_argument("--steps", type=int, default=PROFILE_STEPS)
     ap.add_argument("--out", default="profile.json")
     a = ap.parse_args(argv)
     records = []

@@ -24,6 +24,10 @@ from .env_bench import device_name, machine_info
 
 CHECKS = ("non_finite_state", "non_finite_obs", "non_finite_reward", "energy_out_of_range",
           "data_negative", "data_grew", "metric_out_of_range")
+SOAK_WORLDS = 256
+"""Worlds stepped together when none is asked for."""
+SOAK_WORLD_STEPS = 1e7
+"""World-steps to run when none is asked for."""
 WARMUP_EPISODES = 2
 # Memory counts as flat when it drifts less than this after the warm-up (bytes, share).
 FLAT_BYTES, FLAT_SHARE = 32 * 2**20, 0.05
@@ -57,7 +61,7 @@ def _drift(samples: list[int]) -> dict:
 
 
 def run_soak(map_name: str = "kaist-like", backend: str = "warp", device: str = "cpu",
-             world_steps: float = 1e7, num_worlds: int = 256, seed: int = 0,
+             world_steps: float = SOAK_WORLD_STEPS, num_worlds: int = SOAK_WORLDS, seed: int = 0,
              out: str | None = None, progress: bool = True) -> dict:
     """Step ``num_worlds`` worlds with uniform random actions until ``world_steps``
     world-steps are done (rounded up to whole episodes); returns the record (also written

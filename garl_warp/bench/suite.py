@@ -27,6 +27,8 @@ from .env_bench import (
 )
 
 PARTS = ("backends", "scaling", "policy", "table4", "train")
+TABLE4_WORLDS = {"cpu": 16, "cuda": 1024}
+"""Worlds of the batched Table IV timing, by device type."""
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "maps"
 
 
@@ -48,8 +50,9 @@ def bench_scaling(device: str, worlds: int, quick: bool, budget_s: float) -> lis
     """Warp env throughput while U, V', the sensor count and the map change."""
     recs = []
     graph = device.startswith("cuda")
-    sweeps = [("U", {"num_ugvs": u, "uavs_per_ugv": 2}) for u in (2, 4, 8, 16, 30)]
-    sweeps += [("V'", {"num_ugvs": 4, "uavs_per_ugv": v}) for v in (1, 2, 5)]
+    # One of U, V' varies; the other stays at its EnvConfig default.
+    sweeps = [("U", {"num_ugvs": u}) for u in (2, 4, 8, 16, 30)]
+    sweeps += [("V'", {"uavs_per_ugv": v}) for v in (1, 2, 5)]
     sweeps += [("sensors", {"num_sensors": 138 * k}) for k in (1, 4, 16)]
     if quick:
         sweeps = sweeps[:2]
@@ -156,6 +159,11 @@ def _time(step, obs, can, dev, repeats: int) -> float:
     return statistics.median(times)
 
 
+def table4_worlds(device: str) -> int:
+    """:data:`TABLE4_WORLDS` for a device string (``cpu``, ``cuda``, ``cuda:N``)."""
+    return TABLE4_WORLDS["cuda" if device.startswith("cuda") else "cpu"]
+
+
 def bench_table4(device: str, worlds: int, maps: tuple[str, ...] = ("kaist-like", "ucla-like"),
                  methods: tuple[str, ...] | None = None, repeats: int = 10) -> list[dict]:
     """Paper Table IV for every registered method on each map: per-UGV latency from
@@ -205,7 +213,7 @@ def bench_table4(device: str, worlds: int, maps: tuple[str, ...] = ("kaist-like"
 
 def run_suite(a, worlds=DEFAULT_WORLDS, devices=None) -> dict:
     """``garl-warp bench all``: every part above plus training, in one run."""
-    from .train_bench import run_train_bench
+    from .train_bench import TRAIN_WORLDS_CPU, run_train_bench
 
     quick = a.quick
     if devices is None:
@@ -227,14 +235,14 @@ def run_suite(a, worlds=DEFAULT_WORLDS, devices=None) -> dict:
         recs += bench_policy(main, (16, 64) if main == "cpu" else (256, 4096, 16384), budget)
     if "table4" in parts:
         print("== per-UGV inference (Table IV layout) ==")
-        recs += bench_table4(main, 16 if main == "cpu" else 1024,
+        recs += bench_table4(main, table4_worlds(main),
                              maps=("kaist-like",) if quick else ("kaist-like", "ucla-like"),
                              repeats=3 if quick else 10)
     if "train" in parts:
         print("== training iterations ==")
         recs += run_train_bench(methods=("garl",) if quick else METHODS,
                                 num_worlds=8 if quick else (a.train_worlds if main == "cuda"
-                                                            else 16),
+                                                            else TRAIN_WORLDS_CPU),
                                 iterations=2 if quick else a.train_iterations, device=main)
     write_json(a.out, out)
     print(f"wrote {a.out}")

@@ -10,12 +10,19 @@ import tempfile
 import torch
 
 from ..io import write_json
+from ..models import METHODS
 from .env_bench import device_name, machine_info
 
+TRAIN_WORLDS = 2048
+"""Worlds of a timed training run on CUDA when none is asked for."""
+TRAIN_WORLDS_CPU = 16
+"""Worlds of the training part of ``bench all`` on the CPU."""
+TRAIN_ITERATIONS = 10
+"""Timed training iterations when none are asked for."""
 
-def run_train_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e",
-                                                "garl-no-mc-e"),
-                    map_name: str = "kaist-like", num_worlds: int = 2048, iterations: int = 10,
+
+def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-like",
+                    num_worlds: int = TRAIN_WORLDS, iterations: int = TRAIN_ITERATIONS,
                     device: str = "auto", seed: int = 0, out: str | None = None) -> list[dict]:
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.ippo import Trainer
@@ -60,10 +67,10 @@ def run_train_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--methods", default="garl,garl-no-mc,garl-no-e,garl-no-mc-e")
+    ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--map", default="kaist-like")
-    ap.add_argument("--worlds", type=int, default=2048)
-    ap.add_argument("--iterations", type=int, default=10)
+    ap.add_argument("--worlds", type=int, default=TRAIN_WORLDS)
+    ap.add_argument("--iterations", type=int, default=TRAIN_ITERATIONS)
     ap.add_argument("--device", default="auto")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="bench_train.json")

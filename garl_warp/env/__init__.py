@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from ..metrics import METRIC_KEYS
-from .base import BatchedEnvBase
+from .base import DEFAULT_NUM_WORLDS, BatchedEnvBase
 from .config import EnvConfig
 
 BACKENDS = ("warp", "torch", "numpy")
 
 
-def make_env(map="kaist-like", num_worlds: int = 1, num_ugvs: int = 4, uavs_per_ugv: int = 2,
+def make_env(map="kaist-like", num_worlds: int = DEFAULT_NUM_WORLDS,
+             num_ugvs: int = EnvConfig.num_ugvs, uavs_per_ugv: int = EnvConfig.uavs_per_ugv,
              device: str = "cpu", seed: int = 0, backend: str = "warp", **config) -> BatchedEnvBase:
     """Build a batched env.
 

@@ -16,6 +16,9 @@ from pettingzoo import ParallelEnv
 from . import make_env
 from .config import CROP_CHANNELS, UAV_VEC
 
+VECTOR_ENVS = 4
+"""Worlds of a Gymnasium vector env built without ``num_envs``."""
+
 
 def _np(x: torch.Tensor) -> np.ndarray:
     return x.detach().cpu().numpy()
@@ -52,7 +55,7 @@ class GarlVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, map="kaist-like", num_envs: int = 4, **kwargs):
+    def __init__(self, map="kaist-like", num_envs: int = VECTOR_ENVS, **kwargs):
         self.env = make_env(map, num_worlds=num_envs, **kwargs)
         self.num_envs = num_envs
         self.single_observation_space = _obs_space(self.env)
@@ -86,7 +89,7 @@ class GarlVectorEnv(VectorEnv):
         return self._obs(obs), _np(team), _np(term), _np(trunc), out_info
 
 
-def vector_env(map="kaist-like", num_envs: int = 4, **kwargs) -> GarlVectorEnv:
+def vector_env(map="kaist-like", num_envs: int = VECTOR_ENVS, **kwargs) -> GarlVectorEnv:
     """A Gymnasium vector env of ``num_envs`` worlds (``make_env`` keyword arguments)."""
     return GarlVectorEnv(map, num_envs=num_envs, **kwargs)
 

@@ -33,6 +33,9 @@ from ..metrics import EPISODE_KEYS, METRIC_KEYS, RETURN_KEYS  # noqa: F401
 from .config import EnvConfig
 from .static import StaticWorld, build_static
 
+DEFAULT_NUM_WORLDS = 1
+"""W of an env built without ``num_worlds`` (every backend's constructor and ``make_env``)."""
+
 
 def split_options(options: dict) -> tuple[dict, dict]:
     """Split keyword options into map options and ``EnvConfig`` fields."""
@@ -64,8 +67,8 @@ class BatchedEnvBase:
 
     backend = "base"
 
-    def __init__(self, map: Map | str, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
-                 validate: bool | None = None, world_offset: int = 0, **options):
+    def __init__(self, map: Map | str, num_worlds: int = DEFAULT_NUM_WORLDS, device: str = "cpu",
+                 seed: int = 0, validate: bool | None = None, world_offset: int = 0, **options):
         if not isinstance(num_worlds, int) or isinstance(num_worlds, bool) or num_worlds < 1:
             raise ValueError(f"num_worlds must be an integer >= 1, got {num_worlds!r}")
         map_opts, env_opts = split_options(options)

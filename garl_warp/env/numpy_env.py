@@ -10,14 +10,14 @@ import numpy as np
 import torch
 
 from ..metrics import EPISODE_KEYS
-from .base import BatchedEnvBase, as_numpy
+from .base import DEFAULT_NUM_WORLDS, BatchedEnvBase, as_numpy
 from .reference import ReferenceWorld
 
 
 class NumpyEnv(BatchedEnvBase):
     backend = "numpy"
 
-    def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
+    def __init__(self, map, num_worlds: int = DEFAULT_NUM_WORLDS, device: str = "cpu", seed: int = 0,
                  validate: bool | None = None, world_offset: int = 0, **options):
         super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)
         self.worlds = [ReferenceWorld(self.static, self.cfg, self.seed, world_offset + w)

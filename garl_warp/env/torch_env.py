@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import torch
 
-from .base import BatchedEnvBase
+from .base import DEFAULT_NUM_WORLDS, BatchedEnvBase
 
 MASK32 = 0xFFFFFFFF
 
@@ -64,7 +64,7 @@ class TorchEnv(BatchedEnvBase):
 
     backend = "torch"
 
-    def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
+    def __init__(self, map, num_worlds: int = DEFAULT_NUM_WORLDS, device: str = "cpu", seed: int = 0,
                  validate: bool | None = None, edge_chunk: int = 256, world_offset: int = 0,
                  **options):
         super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)

@@ -13,7 +13,7 @@ from garl_warp.kernels import pipeline
 from garl_warp.kernels.types import Data, Model
 
 from ..metrics import EPISODE_METRICS
-from .base import BatchedEnvBase
+from .base import DEFAULT_NUM_WORLDS, BatchedEnvBase
 
 wp.config.quiet = True
 
@@ -33,7 +33,7 @@ class WarpEnv(BatchedEnvBase):
 
     backend = "warp"
 
-    def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
+    def __init__(self, map, num_worlds: int = DEFAULT_NUM_WORLDS, device: str = "cpu", seed: int = 0,
                  validate: bool | None = None, use_graph: bool | None = None,
                  world_offset: int = 0, **options):
         super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)

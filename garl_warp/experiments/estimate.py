@@ -42,6 +42,6 @@ def estimate_seconds(plan: Plan, device: str) -> tuple[float | None, str]:
         # Per-world throughput scales with the world count until the device is full; an
         # estimate from another count is scaled by the ratio, capped at the measured rate.
         rate = best["world_steps_per_s"] * min(1.0, s.num_worlds / best["worlds"])
-        total += s.iterations * s.num_worlds * 100 / rate
+        total += s.world_steps / rate
     src = ", ".join(sorted({r["file"] for r in recs}))
     return total, f"from measured training throughput in {src}"

@@ -9,10 +9,16 @@ once: a run's key does not name the experiment.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+
+from ..env.config import EnvConfig
+from ..models import METHODS
+from ..paper import AUTHORS_BUDGET
+from ..training.config import TrainConfig
 
 EXPERIMENTS = ("table2", "table3", "table4", "fig3-6", "fig7")
-ABLATIONS = ("garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e")
+ABLATIONS = METHODS
+"""GARL and its ablations (Table III)."""
 FIG7_METHODS = ("garl", "ae-comm", "dgn", "gam", "gat")
 UNTRAINED = ("random", "greedy")
 """Methods evaluated without training (greedy is ours: a reference, not in the paper)."""
@@ -44,7 +50,7 @@ class Preset:
 
 PRESETS = {
     # The authors' budget: 1e4 iterations x 2 envs x 100 slots = 2e6 world-steps per run.
-    "full": Preset(budget=2_000_000, num_worlds=1024, seeds=(0, 1, 2, 3, 4),
+    "full": Preset(budget=AUTHORS_BUDGET, num_worlds=1024, seeds=(0, 1, 2, 3, 4),
                    maps=("kaist-like", "ucla-like"), eval_episodes=64,
                    ugv_counts=(2, 4, 6, 8, 10, 15, 20, 25, 30), uav_counts=(1, 2, 3, 4, 5),
                    layers=(1, 2, 3, 4, 5)),
@@ -57,28 +63,57 @@ PRESETS = {
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One training run (or, for ``random`` / ``greedy``, one evaluation without training)."""
+    """One training run (or, for ``random`` / ``greedy``, one evaluation without training).
+
+    Fields named like an ``EnvConfig`` or ``TrainConfig`` field are that field (defaults
+    included); :meth:`env_config` and :meth:`train_config` hand them over.
+    """
 
     map: str
     method: str
-    num_ugvs: int = 4
-    uavs_per_ugv: int = 2
-    mc_layers: int = 3
-    e_layers: int = 3
-    seed: int = 0
-    budget: int = 2_000_000
-    num_worlds: int = 1024
+    num_ugvs: int = EnvConfig.num_ugvs
+    uavs_per_ugv: int = EnvConfig.uavs_per_ugv
+    mc_layers: int = TrainConfig.mc_layers
+    e_layers: int = TrainConfig.e_layers
+    seed: int = TrainConfig.seed
+    budget: int = PRESETS["full"].budget
+    """World-steps of training."""
+    num_worlds: int = PRESETS["full"].num_worlds
     hidden: int | None = None
+    """UGV feature size; None: the training default."""
 
     @property
     def trained(self) -> bool:
         return self.method not in UNTRAINED
 
+    def env_overrides(self) -> dict:
+        """The ``EnvConfig`` fields this run sets (``make_env`` keyword arguments)."""
+        return {name: getattr(self, name) for name in _ENV_FIELDS}
+
+    def env_config(self) -> EnvConfig:
+        """The world of this run."""
+        return EnvConfig(**self.env_overrides())
+
+    def train_config(self, **settings) -> TrainConfig:
+        """The ``TrainConfig`` of this run, with ``settings`` (device, run folder ...) added."""
+        own = {name: getattr(self, name) for name in _TRAIN_FIELDS
+               if getattr(self, name) is not None}
+        return TrainConfig(**own, iterations=self.iterations, env=self.env_config(), **settings)
+
+    @property
+    def world_steps_per_iteration(self) -> int:
+        """One T-slot episode per world."""
+        return self.num_worlds * self.env_config().episode_slots
+
     @property
     def iterations(self) -> int:
-        """Training iterations that cover the budget (one T = 100-slot episode per world
-        each; the last iteration may overshoot)."""
-        return max(1, math.ceil(self.budget / (self.num_worlds * 100)))
+        """Training iterations that cover the budget (the last one may overshoot)."""
+        return max(1, math.ceil(self.budget / self.world_steps_per_iteration))
+
+    @property
+    def world_steps(self) -> int:
+        """World-steps the run trains for: whole iterations, at least the budget."""
+        return self.iterations * self.world_steps_per_iteration
 
     @property
     def key(self) -> str:
@@ -92,6 +127,12 @@ class RunSpec:
     def to_dict(self) -> dict:
         return asdict(self)
 
+
+# RunSpec fields that are EnvConfig / TrainConfig fields: matched by name, so a field added
+# to RunSpec under a config's name is handed over without another line.
+_ENV_FIELDS = tuple(f.name for f in fields(RunSpec) if f.name in {g.name for g in fields(EnvConfig)})
+_TRAIN_FIELDS = tuple(f.name for f in fields(RunSpec)
+                      if f.name in {g.name for g in fields(TrainConfig)})
 
 @dataclass
 class Plan:
@@ -116,7 +157,7 @@ class Plan:
 
     @property
     def world_steps(self) -> int:
-        return sum(s.iterations * s.num_worlds * 100 for s in self.trained_runs)
+        return sum(s.world_steps for s in self.trained_runs)
 
 
 def build_plan(names: list[str], preset: str = "full", budget: int | None = None,
@@ -161,21 +202,21 @@ def build_plan(names: list[str], preset: str = "full", budget: int | None = None
 
     for m in maps:
         for seed in seeds:
-            if "table2" in names:
+            if "table2" in names:  # one layer count varies, the other stays at the default
                 for n in p.layers:
-                    plan.add("table2", spec(m, "garl", seed, mc_layers=n, e_layers=3))
-                    plan.add("table2", spec(m, "garl", seed, mc_layers=3, e_layers=n))
+                    plan.add("table2", spec(m, "garl", seed, mc_layers=n))
+                    plan.add("table2", spec(m, "garl", seed, e_layers=n))
             if "table3" in names:
                 for method in (x for x in ABLATIONS if not methods or x in methods):
                     plan.add("table3", spec(m, method, seed))
                 for method in UNTRAINED:
                     plan.add("table3", spec(m, method, seed))
-            if "fig3-6" in names:
+            if "fig3-6" in names:  # U or V' varies, the other stays at the default
                 for method in sweep_methods + ("greedy",):
                     for u in p.ugv_counts:
-                        plan.add("fig3-6", spec(m, method, seed, num_ugvs=u, uavs_per_ugv=2))
+                        plan.add("fig3-6", spec(m, method, seed, num_ugvs=u))
                     for v in p.uav_counts:
-                        plan.add("fig3-6", spec(m, method, seed, num_ugvs=4, uavs_per_ugv=v))
+                        plan.add("fig3-6", spec(m, method, seed, uavs_per_ugv=v))
         if "fig7" in names:
             for method in FIG7_METHODS:
                 if method not in available:

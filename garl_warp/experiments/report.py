@@ -11,9 +11,14 @@ import numpy as np
 
 from .. import paper
 from ..metrics import BY_KEY, EPISODE_METRICS, PAPER_KEYS
-from .plan import ABLATIONS, FIG7_METHODS
+from .plan import ABLATIONS, FIG7_METHODS, RunSpec
 
 COLS = PAPER_KEYS
+
+
+def _setting() -> str:
+    """U and V' of the runs that do not sweep them."""
+    return f"U = {RunSpec.num_ugvs}, V' = {RunSpec.uavs_per_ugv}"
 
 
 def _fmt(cell: dict | None) -> str:
@@ -44,7 +49,7 @@ def _table3(c: _Cells, checkpoint: str) -> list[str]:
     for m in c.maps("table3"):
         camp = paper.campus(m)
         pub = paper.TABLE3.get(camp, {}) if camp else {}
-        head = [f"### Table III — {m} (U = 4, V' = 2; {checkpoint} checkpoints)", "",
+        head = [f"### Table III — {m} ({_setting()}; {checkpoint} checkpoints)", "",
                   "| method | " + " | ".join(f"{BY_KEY[k].symbol} ours | {BY_KEY[k].symbol} paper"
                                             for k in COLS) + " | λ eq. 6 ours |",
                   "|---|" + "---:|" * (2 * len(COLS) + 1)]
@@ -70,15 +75,15 @@ def _table2(c: _Cells) -> list[str]:
     lines = []
     for m in c.maps("table2"):
         camp = paper.campus(m)
-        for which, label in (("mc_layers", "L^MC (L^E = 3)"), ("e_layers", "L^E (L^MC = 3)")):
+        for which, label in (("mc_layers", f"L^MC (L^E = {RunSpec.e_layers})"),
+                             ("e_layers", f"L^E (L^MC = {RunSpec.mc_layers})")):
             pub = paper.TABLE2.get(camp, {}).get(which, {}) if camp else {}
             lines += [f"### Table II — {m}, varying {label}", "",
                       "| layers | " + " | ".join(f"{BY_KEY[k].symbol} ours | {BY_KEY[k].symbol} paper"
                                                 for k in COLS) + " |",
                       "|---|" + "---:|" * (2 * len(COLS))]
             for n in range(1, 6):
-                kw = {"mc_layers": n, "e_layers": 3} if which == "mc_layers" else {
-                    "mc_layers": 3, "e_layers": n}
+                kw = {"mc_layers": RunSpec.mc_layers, "e_layers": RunSpec.e_layers, which: n}
                 cells = [c.get(experiment="table2", map=m, method="garl", metric=k, **kw)
                          for k in COLS]
                 if all(x is None for x in cells):
@@ -130,8 +135,9 @@ def _figures(c: _Cells, out: Path) -> list[str]:
     for num, metric in ((m.figure, m.key) for m in plotted):
         fig, axes = plt.subplots(2, len(maps), figsize=(5 * len(maps), 8), squeeze=False)
         for j, m in enumerate(maps):
-            for i, (var, fixed, label) in enumerate((("U", ("V", 2), "No. of UGVs (U), V' = 2"),
-                                                     ("V", ("U", 4), "No. of UAVs (V'), U = 4"))):
+            U, V = RunSpec.num_ugvs, RunSpec.uavs_per_ugv
+            for i, (var, fixed, label) in enumerate((("U", ("V", V), f"No. of UGVs (U), V' = {V}"),
+                                                     ("V", ("U", U), f"No. of UAVs (V'), U = {U}"))):
                 ax = axes[i][j]
                 for method in methods:
                     pts = sorted((r[var], r["mean"], r["ci95"] or 0.0) for r in rows
@@ -185,7 +191,8 @@ def _fig7(out: Path) -> list[str]:
         spec = plan["runs"].get(f.stem)
         if spec:
             by_map.setdefault(spec["map"], []).append((spec["method"], f))
-    lines = ["### Fig. 7 — trajectories after 100 slots (U = 4, V' = 2, world 0)", ""]
+    slots = RunSpec("", "").env_config().episode_slots
+    lines = [f"### Fig. 7 — trajectories after {slots} slots ({_setting()}, world 0)", ""]
     for k, (m, items) in enumerate(sorted(by_map.items())):
         items.sort(key=lambda x: FIG7_METHODS.index(x[0]) if x[0] in FIG7_METHODS else 99)
         mp = load_map(m)

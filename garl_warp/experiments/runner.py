@@ -59,17 +59,13 @@ def _policy_maker(checkpoint: Path, env, deterministic: bool = False):
     return lambda e: learned_policy(ugv, uav, e, deterministic)
 
 
-def _env_cfg(spec: RunSpec) -> dict:
-    return {"num_ugvs": spec.num_ugvs, "uavs_per_ugv": spec.uavs_per_ugv}
-
-
 def evaluate_untrained(spec: RunSpec, episodes: int, device: str) -> dict[str, float]:
     """Random or greedy on the held-out episodes of ``spec.seed`` (the same episodes the
     trained runs of that seed are evaluated on)."""
     from ..policies.heuristics import POLICIES
     from ..training.evaluation import eval_env, run_policy
 
-    env, per_world = eval_env(spec.map, _env_cfg(spec), episodes, None, device,
+    env, per_world = eval_env(spec.map, spec.env_overrides(), episodes, None, device,
                               spec.seed + EVAL_SEED_OFFSET)
     return _summarise(run_policy(env, POLICIES[spec.method], per_world, 0))
 
@@ -82,12 +78,12 @@ def evaluate_checkpoint(path: Path, spec: RunSpec, episodes: int, device: str,
     from ..training.evaluation import eval_env, run_policy
 
     seed = spec.seed + EVAL_SEED_OFFSET
-    env, per_world = eval_env(spec.map, _env_cfg(spec), episodes, None, device, seed)
+    env, per_world = eval_env(spec.map, spec.env_overrides(), episodes, None, device, seed)
     make = _policy_maker(path, env)
     metrics = _summarise(run_policy(env, make, per_world, 0))
     traj = None
     if trajectory:
-        one, _ = eval_env(spec.map, _env_cfg(spec), 1, 1, device, seed)
+        one, _ = eval_env(spec.map, spec.env_overrides(), 1, 1, device, seed)
         traj = rollout(one, _policy_maker(path, one)(one), record_world=0)["trajectory"]
     return metrics, traj
 
@@ -100,19 +96,11 @@ def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> Path:
     from garl_warp.training.ippo import Trainer
 
     existing = sorted(p.parent for p in folder.glob("*/checkpoint.pt"))
-    kw = {"hidden": spec.hidden} if spec.hidden else {}
     if resume and existing:
         cfg = TrainConfig(resume=str(existing[-1]), device=device)
     else:
-        from garl_warp.env.config import EnvConfig
-
-        cfg = TrainConfig(method=spec.method, map=spec.map, num_worlds=spec.num_worlds,
-                          iterations=spec.iterations, seed=spec.seed, device=device,
-                          run_dir=str(folder), max_minutes=0.0, mc_layers=spec.mc_layers,
-                          e_layers=spec.e_layers,
-                          checkpoint_every=max(1, spec.iterations // 10),
-                          env=EnvConfig(num_ugvs=spec.num_ugvs, uavs_per_ugv=spec.uavs_per_ugv),
-                          **kw)
+        cfg = spec.train_config(device=device, run_dir=str(folder), max_minutes=0.0,
+                                checkpoint_every=max(1, spec.iterations // 10))
     method = get_method(spec.method)
     trainer = (method.trainer_class() if method.kind == "trainer" else Trainer)(cfg)
     trainer.train(progress=False)
@@ -182,9 +170,9 @@ def _device_label(device: str) -> str:
 
 def _table4(plan: Plan, out: Path, device: str, log: Callable[[str], None]) -> None:
     """Per-UGV inference latency, parameters and memory of every method on each map."""
-    from ..bench.suite import bench_table4
+    from ..bench.suite import bench_table4, table4_worlds
 
-    recs = bench_table4(device, 1024 if device.startswith("cuda") else 16, maps=plan.maps)
+    recs = bench_table4(device, table4_worlds(device), maps=plan.maps)
     write_json(out / "table4.json", {"records": recs, "commit": _commit(),
                                      "device": _device_label(device)})
     log(f"table4: {len(recs)} records")
