@@ -203,7 +203,7 @@ def _counts(xs: tuple[int, ...]) -> str:
     return ",".join(map(str, xs))
 
 
-def _e(x: float) -> str:
+def _sci(x: float) -> str:
     """1e7 for 10,000,000: how the help texts write world-step counts."""
     return f"{x:.0e}".replace("e+0", "e").replace("e+", "e")
 
@@ -292,8 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="iterations of the training part")
     bp.add_argument("--world-steps", type=float,
                     help=f"soak: world-steps to run (worlds x slots; default "
-                         f"{_e(SOAK_WORLD_STEPS)}); learn: world-steps per training run "
-                         f"(default {_e(LEARN_WORLD_STEPS)})")
+                         f"{_sci(SOAK_WORLD_STEPS)}); learn: world-steps per training run "
+                         f"(default {_sci(LEARN_WORLD_STEPS)})")
     bp.add_argument("--soak-worlds", type=int, default=SOAK_WORLDS,
                     help="soak: worlds stepped together")
     bp.add_argument("--backend", choices=BACKENDS, default="warp",

@@ -94,7 +94,7 @@ class RunSpec:
         """The world of this run."""
         return EnvConfig(**self.env_overrides())
 
-    def train_config(self, **settings) -> TrainConfig:
+    def train_config(self, **settings: object) -> TrainConfig:
         """The ``TrainConfig`` of this run, with ``settings`` (device, run folder ...) added."""
         own = {name: getattr(self, name) for name in _TRAIN_FIELDS
                if getattr(self, name) is not None}
@@ -133,6 +133,7 @@ class RunSpec:
 _ENV_FIELDS = tuple(f.name for f in fields(RunSpec) if f.name in {g.name for g in fields(EnvConfig)})
 _TRAIN_FIELDS = tuple(f.name for f in fields(RunSpec)
                       if f.name in {g.name for g in fields(TrainConfig)})
+
 
 @dataclass
 class Plan:
