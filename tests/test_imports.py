@@ -144,6 +144,13 @@ def test_the_walk_sees_the_whole_package():
     assert "garl_warp.env.base" in graph["garl_warp.rollout"]
 
 
+def test_every_package_is_installed():
+    # A folder missing from pyproject's list is left out of a wheel, and its importers fail.
+    setup = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = {mod for mod, path in _modules().items() if path.name == "__init__.py"}
+    assert found == set(setup["packages"])
+
+
 def test_no_cycle_between_modules():
     graph = import_graph()
     cycles = _cycles({m: set(t) for m, t in graph.items()})
