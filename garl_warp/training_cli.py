@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from garl_warp.training.evaluation import EVAL_EPISODES, EVAL_WORLDS
+
 
 def train_main(argv: list[str]) -> int:
     """``garl-warp train``; returns the exit status (130 / 143 after SIGINT / SIGTERM)."""
@@ -11,7 +13,8 @@ def train_main(argv: list[str]) -> int:
 
     import tyro
 
-    from garl_warp.cli import announce_map
+    from garl_warp.console import announce_map
+    from garl_warp.metrics import PAPER_METRICS, TABLE_METRICS
     from garl_warp.models.registry import get_method
     from garl_warp.training import run
     from garl_warp.training.config import TrainConfig
@@ -29,10 +32,9 @@ def train_main(argv: list[str]) -> int:
     hist = trainer.train()
     if hist:
         last = hist[-1]
-        print(f"iteration {last['iteration']}: λ={last['efficiency']:.4f} "
-              f"ψ={last['collection_ratio']:.4f} ξ={last['fairness']:.4f} "
-              f"ζ={last['cooperation']:.4f} β={last['energy_ratio']:.4f} "
-              f"(eq. 6: λ₆={last['efficiency_eq6']:.4f} β₆={last['energy_ratio_eq6']:.4f}) "
+        paper = " ".join(f"{m.symbol}={last[m.key]:.4f}" for m in PAPER_METRICS)
+        eq6 = " ".join(f"{m.symbol}={last[m.key]:.4f}" for m in TABLE_METRICS if not m.paper)
+        print(f"iteration {last['iteration']}: {paper} (eq. 6: {eq6}) "
               f"world-steps/s={last['world_steps_per_s']:.4g}")
     print(f"checkpoint: {trainer.run_dir / 'checkpoint.pt'}")
     if trainer.interrupted is not None:
@@ -63,7 +65,7 @@ def _final_eval(trainer) -> None:
     print(f"wrote {write_json(trainer.run_dir / 'eval.json', out)}")
 
 
-def evaluate(checkpoint: str, episodes: int = 50, worlds: int | None = None,
+def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
              device: str = "auto", seed: int | None = None, deterministic: bool = False,
              baselines: bool = True, swaps: bool = True, render: str | None = None) -> dict:
     """The evaluation protocol for a checkpoint (``training.evaluation``): ``episodes``
@@ -110,9 +112,9 @@ def eval_main(argv: list[str]) -> None:
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("checkpoint", help="a run folder (its checkpoint.pt), or a .pt file "
                     "such as the run's best.pt")
-    ap.add_argument("--episodes", type=int, default=50, help="held-out episodes")
+    ap.add_argument("--episodes", type=int, default=EVAL_EPISODES, help="held-out episodes")
     ap.add_argument("--worlds", type=int, help="worlds stepped together (default: "
-                    "min(episodes, 64))")
+                    f"min(episodes, {EVAL_WORLDS}))")
     ap.add_argument("--device", default="auto", help="cpu | cuda | cuda:N | auto")
     ap.add_argument("--seed", type=int, default=EVAL_SEED,
                     help=f"env seed of the held-out episodes (default {EVAL_SEED})")

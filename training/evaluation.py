@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 from garl_warp.env import make_env
-from garl_warp.env.base import METRIC_KEYS, RETURN_KEYS, BatchedEnvBase
+from garl_warp.env.base import BatchedEnvBase
+from garl_warp.metrics import EPISODE_KEYS, PAPER_METRICS
 from garl_warp.models.registry import get_method
 from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
 from garl_warp.rollout import rollout
@@ -26,6 +27,10 @@ from .config import TrainConfig
 
 EVAL_SEED = 1_000_000
 """Env seed of the held-out evaluation episodes."""
+EVAL_EPISODES = 50
+"""Held-out episodes per policy when none is asked for (SPEC §5: at least 50)."""
+EVAL_WORLDS = 64
+"""Most worlds stepped together for the held-out episodes when none is asked for."""
 
 Policy = Callable[[dict, dict | None], dict]
 
@@ -46,7 +51,7 @@ def interval(x) -> tuple[float, float]:
 def summarise(metrics: dict[str, np.ndarray]) -> dict:
     """{key: {"mean", "ci95", "n"}} over the episodes of one policy."""
     out = {}
-    for k in METRIC_KEYS + RETURN_KEYS:
+    for k in EPISODE_KEYS:
         v = metrics.get(k)
         if v is None:
             continue
@@ -121,7 +126,7 @@ def eval_env(map_name: str, env_cfg: dict, episodes: int, worlds: int | None, de
     """The env of the held-out episodes and the episodes each of its worlds runs."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    w = min(episodes, worlds or 64)
+    w = min(episodes, worlds or EVAL_WORLDS)
     env = make_env(map_name, num_worlds=w, device=device, seed=seed, validate=False, **env_cfg)
     return env, math.ceil(episodes / w)
 
@@ -166,7 +171,7 @@ def load_learned(checkpoint: str, env: BatchedEnvBase):
     return ugv.eval(), uav.eval(), tc
 
 
-def evaluate_checkpoint(checkpoint: str, episodes: int = 50, worlds: int | None = None,
+def evaluate_checkpoint(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
                         device: str = "cpu", seed: int = EVAL_SEED, deterministic: bool = False,
                         baselines: bool = True, swaps: bool = True) -> dict:
     """The protocol for one checkpoint (module docstring). Returns :func:`compare`'s dict
@@ -190,8 +195,7 @@ def evaluate_checkpoint(checkpoint: str, episodes: int = 50, worlds: int | None 
 
 def format_table(result: dict) -> str:
     """One line per policy: λ ψ ξ ζ β as mean ± 95 % half-width, and the normalised score."""
-    names = (("efficiency", "λ"), ("collection_ratio", "ψ"), ("fairness", "ξ"),
-             ("cooperation", "ζ"), ("energy_ratio", "β"))
+    names = [(m.key, m.symbol) for m in PAPER_METRICS]
     width = max(len(n) for n in result["policies"]) + 2
     head = f"{'policy':<{width}}" + "".join(f"{s:>17}" for _, s in names) + "     score"
     lines = [head]

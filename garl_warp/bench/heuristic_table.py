@@ -10,16 +10,16 @@ import argparse
 from pathlib import Path
 
 from ..env import make_env
-from ..experiments.paper import TABLE3
 from ..io import write_json
+from ..metrics import PAPER_METRICS, TABLE_METRICS
+from ..paper import TABLE3
 from ..policies.heuristics import POLICIES
 from ..rollout import metric_summary, rollout
 from .env_bench import machine_info
 from .suite import SHARED
 
-COLUMNS = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio",
-           "efficiency_eq6", "energy_ratio_eq6")
-HEADER = ("λ", "ψ", "ξ", "ζ", "β", "λ₆", "β₆")
+COLUMNS = tuple(m.key for m in TABLE_METRICS)
+HEADER = tuple(m.symbol for m in TABLE_METRICS)
 PAPER_TABLE_III = {
     campus.upper(): {"GARL": TABLE3[campus]["garl"], "GARL w/o MC, E": TABLE3[campus]["garl-no-mc-e"]}
     for campus in ("kaist", "ucla")
@@ -27,9 +27,14 @@ PAPER_TABLE_III = {
 """Paper Table III (U = 4, V' = 2): lambda, psi, xi, zeta, beta; made with the authors'
 code, so its beta is the authors' (``energy_ratio``), not eq. 6."""
 DEFAULT_REAL_KAIST = SHARED / "kaist"
+TABLE_WORLDS = 64
+"""Worlds per map and policy when none are asked for."""
+TABLE_EPISODES = 4
+"""Episodes per world when none are asked for."""
 
 
-def run_table(maps: list[tuple[str, str, dict]], worlds: int = 64, episodes: int = 4,
+def run_table(maps: list[tuple[str, str, dict]], worlds: int = TABLE_WORLDS,
+              episodes: int = TABLE_EPISODES,
               seed: int = 0, device: str = "cpu") -> list[dict]:
     """Random and greedy on each ``(label, source, map options)``; one row per pair."""
     rows = []
@@ -53,8 +58,9 @@ def markdown(rows: list[dict]) -> str:
                      + " |")
     for campus, methods in PAPER_TABLE_III.items():
         for method, vals in methods.items():
+            blank = " |" * (len(TABLE_METRICS) - len(PAPER_METRICS))
             lines.append(f"| {campus} (paper) | {method} | "
-                         + " | ".join(f"{v:.3f}" for v in vals) + " | | |")
+                         + " | ".join(f"{v:.3f}" for v in vals) + " |" + blank)
     return "\n".join(lines)
 
 
@@ -62,8 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m garl_warp.bench.heuristic_table",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", help="write rows, table and machine info to this JSON file")
-    ap.add_argument("--worlds", type=int, default=64)
-    ap.add_argument("--episodes", type=int, default=4)
+    ap.add_argument("--worlds", type=int, default=TABLE_WORLDS)
+    ap.add_argument("--episodes", type=int, default=TABLE_EPISODES)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--real-kaist", default=str(DEFAULT_REAL_KAIST),

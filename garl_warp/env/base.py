@@ -27,15 +27,14 @@ import torch
 
 from ..maps import Map, load_map
 from ..maps.model import MapOptions
+
+# The episode keys are defined by the metric table; re-exported where they always were.
+from ..metrics import EPISODE_KEYS, METRIC_KEYS, RETURN_KEYS  # noqa: F401
 from .config import EnvConfig
 from .static import StaticWorld, build_static
 
-METRIC_KEYS = ("collection_ratio", "fairness", "cooperation", "energy_ratio", "efficiency",
-               "energy_ratio_eq6", "efficiency_eq6")
-"""The episode metrics of SPEC §2. ``energy_ratio`` / ``efficiency``: beta and lambda as the
-authors' code computes them (beta = energy used / (N delta_max T eta)), or eq. 6 under
-``semantics="paper-text"``; ``energy_ratio_eq6`` / ``efficiency_eq6``: always eq. 6."""
-RETURN_KEYS = ("return_ugv", "return_uav")
+DEFAULT_NUM_WORLDS = 1
+"""W of an env built without ``num_worlds`` (every backend's constructor and ``make_env``)."""
 
 
 def split_options(options: dict) -> tuple[dict, dict]:
@@ -68,8 +67,8 @@ class BatchedEnvBase:
 
     backend = "base"
 
-    def __init__(self, map: Map | str, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
-                 validate: bool | None = None, world_offset: int = 0, **options):
+    def __init__(self, map: Map | str, num_worlds: int = DEFAULT_NUM_WORLDS, device: str = "cpu",
+                 seed: int = 0, validate: bool | None = None, world_offset: int = 0, **options):
         if not isinstance(num_worlds, int) or isinstance(num_worlds, bool) or num_worlds < 1:
             raise ValueError(f"num_worlds must be an integer >= 1, got {num_worlds!r}")
         map_opts, env_opts = split_options(options)

@@ -4,6 +4,7 @@ seen by torch zero-copy. On CUDA the step is one captured graph by default."""
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 
 import torch
 import warp as wp
@@ -11,7 +12,8 @@ import warp as wp
 from garl_warp.kernels import pipeline
 from garl_warp.kernels.types import Data, Model
 
-from .base import BatchedEnvBase
+from ..metrics import EPISODE_METRICS
+from .base import DEFAULT_NUM_WORLDS, BatchedEnvBase
 
 wp.config.quiet = True
 
@@ -31,7 +33,7 @@ class WarpEnv(BatchedEnvBase):
 
     backend = "warp"
 
-    def __init__(self, map, num_worlds: int = 1, device: str = "cpu", seed: int = 0,
+    def __init__(self, map, num_worlds: int = DEFAULT_NUM_WORLDS, device: str = "cpu", seed: int = 0,
                  validate: bool | None = None, use_graph: bool | None = None,
                  world_offset: int = 0, **options):
         super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)
@@ -59,7 +61,7 @@ class WarpEnv(BatchedEnvBase):
             wp.synchronize_device(self.wp_device)
         if self.use_graph:
             wp.force_load(device=self.wp_device)
-            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            with self.launch_scope():
                 # One plain step first, so every module and overload is built before capture.
                 pipeline.reset(self.model, self.data)
                 pipeline.step(self.model, self.data)
@@ -91,11 +93,7 @@ class WarpEnv(BatchedEnvBase):
                          "ugv_target_mask": t(d.ugv_target_mask)}
         self._flags = {k: torch.zeros(v.shape, dtype=torch.bool, device=dev)
                        for k, v in self._flags_i.items()}
-        episode = {"collection_ratio": t(d.ep_psi), "fairness": t(d.ep_xi),
-                   "cooperation": t(d.ep_zeta), "energy_ratio": t(d.ep_beta),
-                   "efficiency": t(d.ep_lambda), "energy_ratio_eq6": t(d.ep_beta6),
-                   "efficiency_eq6": t(d.ep_lambda6), "return_ugv": t(d.ep_ret_ugv),
-                   "return_uav": t(d.ep_ret_uav)}
+        episode = {m.key: t(getattr(d, m.field)) for m in EPISODE_METRICS}
         final = {"ugv_memory": t(d.final_memory), "ugv_stop": t(d.final_ugv_stop),
                  "ugv_pos": t(d.final_ugv_pos),
                  "uav_crop": t(d.final_uav_crop).view(W, N, 3, S, S),
@@ -125,7 +123,7 @@ class WarpEnv(BatchedEnvBase):
             t = wp.to_torch(self.data.episode)
             t.fill_(int(episode))
         with self._ordered():
-            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            with self.launch_scope():
                 pipeline.reset(self.model, self.data)
             self._done_i.zero_()
             self._refresh_flags()
@@ -137,16 +135,28 @@ class WarpEnv(BatchedEnvBase):
         if self.validate:
             self.check_action(action)
         with self._ordered():
-            self._act_release.copy_(action["ugv_release"])
-            self._act_target.copy_(action["ugv_target"])
-            self._act_move.copy_(action["uav_move"])
-            with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            self.load_action(action)
+            with self.launch_scope():
                 if self._graph is not None:
                     wp.capture_launch(self._graph)
                 else:
                     pipeline.step(self.model, self.data)
             self._refresh_flags()
         return self.obs, self.reward, self.terminated, self.truncated, self.info
+
+    def load_action(self, action: dict) -> None:
+        """Copy ``action`` (the dict :meth:`step` takes) into the device arrays the kernels
+        read. :meth:`step` does this itself; the per-stage profile calls it, then runs
+        ``kernels.pipeline.STAGES`` one at a time inside :meth:`launch_scope`."""
+        self._act_release.copy_(action["ugv_release"])
+        self._act_target.copy_(action["ugv_target"])
+        self._act_move.copy_(action["uav_move"])
+
+    @contextlib.contextmanager
+    def launch_scope(self) -> Iterator[None]:
+        """Warp's device and the env's stream, where every launch of this env runs."""
+        with wp.ScopedDevice(self.wp_device), wp.ScopedStream(self._stream):
+            yield
 
     @contextlib.contextmanager
     def _ordered(self):
