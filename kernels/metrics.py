@@ -50,11 +50,11 @@ def _episode_step(
     su = float(0.0)
     for u in range(params.num_ugvs):
         if last and ugv_waiting_in[worldid, u] != 0:
-            # The task ends with a release under way: it earns what it collected so far.
-            ugv_reward[worldid, u] = ugv_release_reward(params, xi_in[worldid],
-                                                        ugv_acc_in[worldid, u],
-                                                        ugv_spent_in[worldid, u],
-                                                        ugv_hits_in[worldid, u])
+            # The task ends with a release under way: it earns what it collected so far,
+            # added to the release cost when the release began in this very slot.
+            ugv_reward[worldid, u] = ugv_reward[worldid, u] + ugv_release_reward(
+                params, xi_in[worldid], ugv_acc_in[worldid, u], ugv_spent_in[worldid, u],
+                ugv_hits_in[worldid, u])
         su = su + ugv_reward[worldid, u]
     sv = float(0.0)
     for v in range(params.num_uavs):

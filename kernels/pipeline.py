@@ -4,6 +4,7 @@ from .collection import collect
 from .metrics import episode_step
 from .observations import keep_final, observe
 from .reset import reset_worlds
+from .reward_costs import reward_costs
 from .rewards import uav_rewards
 from .types import Data, Model
 from .uav_motion import uav_move
@@ -22,6 +23,7 @@ def step(m: Model, d: Data) -> None:
     collect(m, d)
     uav_rewards(m, d)
     uav_return(m, d)
+    reward_costs(m, d)
     episode_step(m, d)
     observe(m, d)
     keep_final(m, d)

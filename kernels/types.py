@@ -53,6 +53,8 @@ class Params:
     ugv_reward_factor: float
     ugv_reward_clip: float
     ugv_crash_penalty: float
+    release_cost: float
+    uav_energy_cost: float
     reward_eps: float
     energy_cap: float
     metric_eps: float
@@ -94,6 +96,8 @@ def make_params(st: StaticWorld, cfg: EnvConfig, seed: int, world_offset: int = 
     p.crash_penalty, p.uav_reward_clip = cfg.crash_penalty, cfg.uav_reward_clip
     p.ugv_reward_factor, p.ugv_reward_clip = cfg.ugv_reward_factor, cfg.ugv_reward_clip
     p.ugv_crash_penalty = cfg.ugv_crash_penalty
+    # The release cost per release, in the UGV reward's units (f x release_cost).
+    p.release_cost, p.uav_energy_cost = cfg.ugv_release_cost, cfg.uav_energy_cost
     p.reward_eps, p.metric_eps = cfg.reward_eps, cfg.metric_eps
     p.energy_cap = cfg.energy_cap
     p.ugv_reward_scale, p.uav_reward_scale = cfg.ugv_reward_scale, cfg.uav_reward_scale
@@ -153,7 +157,8 @@ class Data:
     running mean returns.
     Scratch: share (W, P) f32, uav_moved, uav_got (W, N) f32, uav_crash, uav_collects
     (W, N) i32 (blocked; moved or hovered, so it collects), xi (W,) f32 (fairness after
-    this slot's collection).
+    this slot's collection), ugv_released_now (W, U) i32 (released its UAVs this slot),
+    uav_energy_start (W, N) f32 (battery at the start of this slot).
     Actions: act_release, act_target (W, U) i32, act_move (W, N) vec2.
     Outputs: ugv_reward (W, U), uav_reward (W, N) f32; ugv_acted (W, U), uav_acted (W, N),
     done (W,) i32; action masks for the next step ugv_can_act, ugv_can_release (W, U) i32,
@@ -185,6 +190,7 @@ class Data:
         self.uav_used, self.uav_recharged = z((W, N)), z((W, N))
         self.uav_moved, self.uav_got, self.uav_crash = z((W, N)), z((W, N)), z((W, N), wp.int32)
         self.uav_collects, self.xi = z((W, N), wp.int32), z(W)
+        self.ugv_released_now, self.uav_energy_start = z((W, U), wp.int32), z((W, N))
         self.ret_ugv, self.ret_uav = z(W), z(W)
         self.act_release, self.act_target = z((W, U), wp.int32), z((W, U), wp.int32)
         self.act_move = z((W, N), wp.vec2)

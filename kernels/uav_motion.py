@@ -60,11 +60,14 @@ def _uav_move(
     uav_energy: wp.array2d(dtype=wp.float32),
     uav_used: wp.array2d(dtype=wp.float32),
     # Data out:
+    uav_energy_start_out: wp.array2d(dtype=wp.float32),
     uav_moved_out: wp.array2d(dtype=wp.float32),
     uav_crash_out: wp.array2d(dtype=wp.int32),
     uav_collects_out: wp.array2d(dtype=wp.int32),
 ):
     worldid, uavid = wp.tid()
+    # Before anything of the slot changes it: the energy cost counts the fall from here.
+    uav_energy_start_out[worldid, uavid] = uav_energy[worldid, uavid]
     if uav_acted_in[worldid, uavid] == 0:
         return
     a = act_move_in[worldid, uavid]
@@ -114,6 +117,6 @@ def uav_move(m: Model, d: Data) -> None:
         inputs=[m.params, m.edge_a, m.edge_b, m.poly_start, m.poly_lo, m.poly_hi,
                 m.cell_start, m.cell_edges, m.stop_pos, d.act_move, d.uav_acted, d.ugv_stop,
                 d.uav_pos, d.uav_energy, d.uav_used],
-        outputs=[d.uav_moved, d.uav_crash, d.uav_collects],
+        outputs=[d.uav_energy_start, d.uav_moved, d.uav_crash, d.uav_collects],
         device=d.uav_pos.device,
     )

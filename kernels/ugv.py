@@ -49,6 +49,7 @@ def _ugv_act(
     # Data out:
     memory_dirty_out: wp.array2d(dtype=wp.int32),
     ugv_acted_out: wp.array2d(dtype=wp.int32),
+    ugv_released_now_out: wp.array2d(dtype=wp.int32),
     uav_acted_out: wp.array2d(dtype=wp.int32),
     ugv_reward_out: wp.array2d(dtype=wp.float32),
     uav_reward_out: wp.array2d(dtype=wp.float32),
@@ -61,6 +62,7 @@ def _ugv_act(
     v0 = ugvid * params.uavs_per_ugv
     ugv_reward_out[worldid, ugvid] = 0.0
     memory_dirty_out[worldid, ugvid] = 0
+    ugv_released_now_out[worldid, ugvid] = 0
     for k in range(params.uavs_per_ugv):
         uav_reward_out[worldid, v0 + k] = 0.0
         uav_moved_out[worldid, v0 + k] = 0.0
@@ -92,6 +94,7 @@ def _ugv_act(
                 uav_released[worldid, v0 + k] = 1
                 uav_window[worldid, v0 + k] = params.release_slots + params.recall_slots
                 uav_hit[worldid, v0 + k] = 0
+        ugv_released_now_out[worldid, ugvid] = released
         for k in range(params.uavs_per_ugv):
             uav_acted_out[worldid, v0 + k] = released
         return
@@ -125,7 +128,7 @@ def ugv_act(m: Model, d: Data) -> None:
                 m.reach_sensor, d.act_release, d.act_target, d.d, d.ugv_stop, d.ugv_pos,
                 d.ugv_waiting, d.ugv_acc, d.ugv_spent, d.ugv_hits, d.sensor_memory, d.uav_pos,
                 d.uav_released, d.uav_window, d.uav_hit],
-        outputs=[d.memory_dirty, d.ugv_acted, d.uav_acted, d.ugv_reward, d.uav_reward,
-                 d.uav_moved, d.uav_got, d.uav_crash, d.uav_collects],
+        outputs=[d.memory_dirty, d.ugv_acted, d.ugv_released_now, d.uav_acted, d.ugv_reward,
+                 d.uav_reward, d.uav_moved, d.uav_got, d.uav_crash, d.uav_collects],
         device=d.ugv_stop.device,
     )

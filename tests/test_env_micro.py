@@ -1,6 +1,7 @@
 """Hand-made micro worlds with outcomes computed by hand, on every backend."""
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -8,7 +9,9 @@ import torch
 import warp as wp
 
 from garl_warp.env import make_env
-from garl_warp.maps import load_map
+from garl_warp.env.config import DEFAULT_UGV_REWARD_FACTOR, EnvConfig
+from garl_warp.maps import MapError, load_map
+from garl_warp.maps.export import to_geojson, write_geojson
 
 BACKENDS = ["warp", "torch", "numpy"]
 
@@ -35,8 +38,11 @@ def micro(tmp_path_factory):
 
 
 def _env(m, backend, **cfg):
+    # The authors' reward (our costs off): the outcomes below are worked out on theirs;
+    # test_reward_costs_by_hand adds the costs.
     base = dict(num_ugvs=1, uavs_per_ugv=2, data_min=1.2, data_max=1.2, collect_per_slot=0.5,
-                sensing_range=30.0, release_slots=3, episode_slots=6)
+                sensing_range=30.0, release_slots=3, episode_slots=6, release_cost=0.0,
+                uav_energy_cost=0.0)
     base.update(cfg)
     return make_env(m, num_worlds=1, backend=backend, **base)
 
@@ -99,6 +105,35 @@ def test_battery_runs_out_mid_move(micro, backend):
     assert env.state["uav_released"][0].tolist() == [0, 1]
     assert np.allclose(env.state["uav_pos"][0, 0].numpy(), [200, 50])
     assert env.state["uav_energy"][0, 0].item() == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("slots", [2, 3])
+def test_reward_costs_by_hand(micro, backend, slots):
+    """Our costs on the authors' rewards: f x release_cost in the slot a release is made,
+    uav_energy_cost per kJ the battery falls over a slot; a slot that ends recharged costs
+    nothing, and so does the episode's last (the world resets with full batteries)."""
+    env = _env(micro, backend, episode_slots=slots, release_cost=1.0, uav_energy_cost=2.0)
+    assert env.cfg.ugv_reward_factor == 3.0 and env.cfg.ugv_release_cost == 3.0
+    env.reset()
+    _, rew, *_ = env.step(_act(env, target=_stop_at(micro, 100, 50)))
+    assert rew["ugv"][0, 0].item() == 0.0  # driving costs nothing
+    _, rew, *_ = env.step(_act(env, release=1, moves=((0.0, 0.2), (0.0, 0.0))))
+    # Both cover p0 and take 0.5 GB (xi = 0.5); UAV 0 flew 20 m for 0.2 kJ: both at the
+    # clip 10 of the authors' reward, UAV 0 less 2 x 0.2 unless this is the last slot.
+    last = slots == 2
+    assert rew["uav"][0].tolist() == pytest.approx([10.0 if last else 9.6, 10.0], abs=1e-5)
+    # At T the release under way earns clip(3 x 0.5 x 8 Gbit / 0.2 kJ, 0, 10) = 10, less
+    # its cost of 3; before T only the cost.
+    assert rew["ugv"][0, 0].item() == pytest.approx(7.0 if last else -3.0, abs=1e-5)
+    if last:
+        return
+    # A battery that empties mid-move comes back recharged in the slot: nothing spent.
+    env = _env(micro, backend, uav_battery=0.5, release_cost=0.0, uav_energy_cost=2.0)
+    env.reset()
+    _, rew, *_ = env.step(_act(env, release=1, moves=((1.0, 0.0), (0.0, 0.0))))
+    assert env.state["uav_released"][0].tolist() == [0, 1]
+    assert rew["ugv"][0, 0].item() == 0.0 and rew["uav"][0].tolist() == [0.0, 0.0]
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -373,9 +408,46 @@ def test_d0_once_per_map_and_seed_unless_redrawn(backend):
     assert not torch.equal(re.state["sensor_data0"], d0)
 
 
-def test_ugv_reward_factor_follows_the_campus(micro):
-    assert make_env(micro, backend="numpy").cfg.ugv_reward_factor == 3.0
+def test_ugv_reward_factor_is_map_data(micro, tmp_path):
+    """f comes from the map (a built-in's definition, a native file's member), else the
+    documented default; a name says nothing; the EnvConfig override wins, silently."""
+    assert micro.ugv_reward_factor is None
+    assert make_env(micro, backend="numpy").cfg.ugv_reward_factor == DEFAULT_UGV_REWARD_FACTOR == 3.0
+    assert load_map("ucla-like").ugv_reward_factor == 0.75
     assert make_env("ucla-like", backend="numpy").cfg.ugv_reward_factor == 0.75
-    assert make_env(micro, backend="numpy", ugv_reward_factor=1.5).cfg.ugv_reward_factor == 1.5
+    assert make_env("kaist-like", backend="numpy").cfg.ugv_reward_factor == 3.0
+    data = json.loads(json.dumps(to_geojson(micro)))
+    assert "ugv_reward_factor" not in data
+    named = tmp_path / "ucla_2.geojson"
+    named.write_text(json.dumps({**data, "name": "ucla_2"}))
+    m = load_map(named)
+    assert m.name == "ucla_2" and m.ugv_reward_factor is None
+    assert make_env(m, backend="numpy").cfg.ugv_reward_factor == 3.0
+    member = tmp_path / "campus.geojson"
+    member.write_text(json.dumps({**data, "name": "ucla_2", "ugv_reward_factor": 0.75}))
+    m = load_map(member)
+    assert m.ugv_reward_factor == 0.75 and make_env(m, backend="numpy").cfg.ugv_reward_factor == 0.75
+    back = write_geojson(m, tmp_path / "again.geojson")
+    assert json.loads(back.read_text())["ugv_reward_factor"] == 0.75
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = make_env(m, backend="numpy", ugv_reward_factor=1.5, release_cost=2.0)
+    assert env.cfg.ugv_reward_factor == 1.5 and env.cfg.ugv_release_cost == 3.0
+    member.write_text(json.dumps({**data, "ugv_reward_factor": "high"}))
+    with pytest.raises(MapError, match="campus.geojson: 'ugv_reward_factor' must be"):
+        load_map(member)
     with pytest.raises(ValueError, match="semantics"):
         make_env(micro, backend="numpy", semantics="paper")
+
+
+def test_reward_cost_presets_and_checks(micro):
+    """Our costs are on by default under the authors' semantics, off under the printed
+    text, and refused when negative or not finite (one line naming the field)."""
+    assert (EnvConfig().resolved().release_cost, EnvConfig().resolved().uav_energy_cost) == (1.0, 2.0)
+    paper = EnvConfig(semantics="paper-text").resolved()
+    assert (paper.release_cost, paper.uav_energy_cost) == (0.0, 0.0)
+    assert EnvConfig(semantics="paper-text", uav_energy_cost=0.5).resolved().uav_energy_cost == 0.5
+    for name, bad in (("release_cost", -1.0), ("uav_energy_cost", float("nan")),
+                      ("release_cost", float("inf")), ("uav_energy_cost", "2")):
+        with pytest.raises(ValueError, match=f"^EnvConfig.{name} must be a finite number >= 0"):
+            make_env(micro, backend="numpy", **{name: bad})

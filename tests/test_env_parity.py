@@ -136,3 +136,61 @@ def test_torch_backend_matches_reference(semantics):
                 np.testing.assert_allclose(v, r2[4]["episode"][k], rtol=1e-3, atol=1e-4,
                                            err_msg=f"metric {k}")
     assert done_seen
+
+
+@pytest.mark.parametrize("costs", [(0.0, 0.0), (0.7, 3.5)])
+def test_reward_costs_bit_exact(costs):
+    """Our reward costs (both 0: the authors' reward) on Warp-cpu against the reference bit
+    for bit, the torch backend to rounding; a 3 kJ battery brings UAVs back early, so slots
+    that end recharged are among them, and two episodes end."""
+    kw = dict(num_worlds=3, seed=7, episode_slots=25, release_slots=15, uav_battery=3.0,
+              release_cost=costs[0], uav_energy_cost=costs[1])
+    we = make_env("kaist-like", backend="warp", **kw)
+    te = make_env(we.map, backend="torch", **kw)
+    ne = make_env(we.map, backend="numpy", **kw)
+    for e in (we, te, ne):
+        e.reset()
+    g = torch.Generator().manual_seed(3)
+    charged = ends = 0  # releases that cost their UGV f x release_cost in that slot
+    for step in range(60):
+        a = _biased_actions(we, g)
+        (_, r1, t1, *_), (_, r2, *_), (_, r3, *_) = (e.step(a) for e in (we, te, ne))
+        for k in ("ugv", "uav"):
+            np.testing.assert_array_equal(r1[k].numpy(), r3[k].numpy(), err_msg=f"{k} {step}")
+            np.testing.assert_allclose(r2[k], r3[k], atol=TORCH_TOL, err_msg=f"{k} {step}")
+        charged += int((r3["ugv"] == -np.float32(costs[0] * we.cfg.ugv_reward_factor)).sum())
+        ends += int(t1.any())
+    assert ends == 2 and (charged > 0 or costs[0] == 0)
+
+
+@pytest.mark.parametrize("backend", ["warp", "torch", "numpy"])
+def test_reward_costs_are_the_old_trainer_shaping(backend):
+    """The costs the trainer used to take from the env's rewards are the world's now, to
+    the bit: stepped with the same actions, the default world's rewards are the authors'
+    (both costs 0) less f x release_cost for each release decided and made (``release &
+    can_release & ugv_acted``) and less uav_energy_cost x the battery's fall over the slot
+    (before minus after the step, at least 0) for every UAV."""
+    kw = dict(num_worlds=3, seed=7, backend=backend, episode_slots=25, release_slots=15,
+              uav_battery=3.0)
+    shaped = make_env("kaist-like", **kw)
+    plain = make_env(shaped.map, release_cost=0.0, uav_energy_cost=0.0, **kw)
+    assert (shaped.cfg.release_cost, shaped.cfg.uav_energy_cost) == (1.0, 2.0)
+    cost = shaped.cfg.release_cost * shaped.cfg.ugv_reward_factor
+    shaped.reset()
+    plain.reset()
+    g = torch.Generator().manual_seed(3)
+    seen = {"release": 0, "spent": 0, "end": 0}
+    for step in range(60):
+        a = _biased_actions(shaped, g)
+        can = plain.info["ugv_can_release"].clone()
+        before = plain.state["uav_energy"].clone()
+        r1 = {k: v.clone() for k, v in shaped.step(a)[1].items()}
+        _, r0, term, _, info = plain.step(a)
+        released = a["ugv_release"].bool() & can & info["ugv_acted"]
+        spent = (before - plain.state["uav_energy"]).clamp(min=0.0)
+        assert torch.equal(r1["ugv"], r0["ugv"] - cost * released.float()), step
+        assert torch.equal(r1["uav"], r0["uav"] - 2.0 * spent), step
+        seen["release"] += int(released.sum())
+        seen["spent"] += int((spent > 0).sum())
+        seen["end"] += int(term.any())
+    assert seen["release"] > 0 and seen["spent"] > 0 and seen["end"] == 2

@@ -17,6 +17,8 @@ import torch
 
 from garl_warp.io import atomic_write
 
+from .config import upgrade_config
+
 CHECKPOINT = "checkpoint.pt"
 FORMAT, VERSION = "garl_warp.checkpoint", 1
 # What every training state holds; IPPO states (``Trainer.state``) also hold the two
@@ -49,6 +51,9 @@ def find_checkpoint(path: str | Path) -> Path:
 def load_checkpoint(path: str | Path, device: str = "cpu") -> dict:
     """The training state saved at ``path`` (a run folder or its checkpoint.pt).
 
+    A configuration saved before the reward costs moved into the world is upgraded
+    (:func:`~garl_warp.training.config.upgrade_config`).
+
     Raises:
         FileNotFoundError: no checkpoint there.
         ValueError: the file is not a garl_warp checkpoint, is damaged (checksum) or lacks
@@ -80,6 +85,7 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> dict:
         missing = [k for k in IPPO_KEYS if k not in state]
     if missing:
         raise ValueError(f"{p}: checkpoint lacks {missing}")
+    state["config"] = upgrade_config(state["config"])
     return state
 
 

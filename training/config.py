@@ -107,21 +107,9 @@ class TrainConfig:
     gamma: float = 0.8
     """Discount per decision: per UGV decision and per UAV flying slot (the authors' KAIST
     value; theirs for UCLA is 0.7)."""
-    uav_energy_cost: float = 2.0
-    """Subtracted from a UAV's reward per kJ it spends in a slot (ours; 0 = the authors'
-    reward, whose clip makes a collecting slot worth the same moving or hovering, and an
-    empty one worth nothing however far the UAV flies; docs/learning.md)."""
     ugv_gamma: float | None = None
     """Discount per UGV decision where it should differ from ``gamma`` (None = ``gamma``,
     the authors' one value for both agent types)."""
-    release_threshold: float = 1.0
-    """Data per energy (the UGV reward's data unit per kJ, xi-weighted) a release must
-    reach to be worth making: the trainer subtracts ``f * release_threshold`` from the UGV's
-    reward for every release it decides, f the campus's UGV reward factor (ours; 0 = the
-    authors' reward). Their per-release reward clip(f xi D / E, 0, 10) is positive wherever
-    the UAVs find any data, so more releases always earn more, while lambda (data per
-    energy over the episode) falls with every release less efficient than the fleet's
-    average; with the threshold such releases lose (docs/learning.md)."""
     gae_lambda: float = 0.95
     """GAE lambda (the authors')."""
     bootstrap_end: bool = True
@@ -178,7 +166,8 @@ class TrainConfig:
     amp: bool = True
     """bfloat16 autocast for the forward passes on CUDA (ignored on the CPU)."""
     env: EnvConfig = field(default_factory=EnvConfig)
-    """World parameters (SPEC §1 defaults)."""
+    """World parameters (SPEC §1 defaults), the rewards' costs of ours included
+    (``env.release_cost``, ``env.uav_energy_cost``; both 0 = the authors' reward)."""
     maddpg: MADDPGConfig = field(default_factory=MADDPGConfig)
     """Parameters of the MADDPG baseline (used only by ``method="maddpg"``)."""
 
@@ -227,14 +216,32 @@ class TrainConfig:
         return out
 
 
+MOVED_TO_ENV = {"release_threshold": "release_cost", "uav_energy_cost": "uav_energy_cost"}
+"""Fields that left ``TrainConfig`` for ``EnvConfig`` (old name -> new name, same meaning
+and value): the trainer used to take these costs from the env's rewards; the world does."""
+
+
+def upgrade_config(saved: dict) -> dict:
+    """A saved ``TrainConfig`` dict (a checkpoint's) in today's layout: the fields of
+    :data:`MOVED_TO_ENV` move into its ``env`` (where that does not set them already), so a
+    run saved before the move resumes and evaluates on the reward it trained on."""
+    old = {k: v for k, v in saved.items() if k in MOVED_TO_ENV}
+    if not old:
+        return saved
+    env = dict(saved.get("env") or {})
+    for k, v in old.items():
+        if env.get(MOVED_TO_ENV[k]) is None:
+            env[MOVED_TO_ENV[k]] = v
+    return {**{k: v for k, v in saved.items() if k not in MOVED_TO_ENV}, "env": env}
+
+
 # Allowed ranges of the numeric fields: name -> (low, high, low_open, high_open); a field
 # that a config does not have is skipped.
 RANGES = {
     "hidden": (1, None, False, False), "mc_layers": (1, None, False, False),
     "e_layers": (1, None, False, False), "lr_ugv": (0.0, None, True, False),
     "lr_uav": (0.0, None, True, False), "gamma": (0.0, 1.0, True, False),
-    "ugv_gamma": (0.0, 1.0, True, False), "release_threshold": (0.0, None, False, False),
-    "uav_energy_cost": (0.0, None, False, False),
+    "ugv_gamma": (0.0, 1.0, True, False),
     "gae_lambda": (0.0, 1.0, False, False), "clip": (0.0, None, True, False),
     "value_clip": (0.0, None, True, False), "vf_coef": (0.0, None, False, False),
     "ent_coef": (0.0, None, False, False), "max_grad_norm": (0.0, None, True, False),

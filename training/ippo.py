@@ -172,8 +172,6 @@ class Trainer:
                                 seed=cfg.seed, validate=False,
                                 world_offset=self.rank * cfg.num_worlds, **env_kw)
             env = self.env
-            # The release cost in the UGV reward's units (TrainConfig.release_threshold).
-            self.release_cost = cfg.release_threshold * float(env.cfg.ugv_reward_factor)
             self.ugv, self.uav = make_policies(env, cfg)
             self._alloc()
         except (torch.OutOfMemoryError, MemoryError) as e:
@@ -278,21 +276,11 @@ class Trainer:
             b["uav_move"][t] = move
             b["uav_logp"][t] = lp_uav.float().view(W, N)
             b["uav_value"][t] = self.uav_norm.denormalise(v_uav.float().view(W, N))
-            if self.cfg.uav_energy_cost:
-                energy = env.state["uav_energy"].float().clone()  # a view the step rewrites
             obs, rew, term, _, info = env.step({"ugv_release": a_ugv["release"],
                                                 "ugv_target": a_ugv["target"],
                                                 "uav_move": move})
             b["ugv_reward"][t].copy_(rew["ugv"])
-            if self.release_cost:
-                # can_release is a view of the env's masks, already this step's outcome.
-                released = a_ugv["release"].bool() & b["ugv_can_release"][t] & info["ugv_acted"]
-                b["ugv_reward"][t].sub_(self.release_cost * released.float())
             b["uav_reward"][t].copy_(rew["uav"])
-            if self.cfg.uav_energy_cost:
-                # Energy spent this slot (a recall recharges: no cost for that).
-                spent = (energy - env.state["uav_energy"].float()).clamp(min=0.0)
-                b["uav_reward"][t].sub_(self.cfg.uav_energy_cost * spent)
             b["ugv_acted"][t].copy_(info["ugv_acted"])
             b["uav_acted"][t].copy_(info["uav_acted"])
             state = self.ugv.reset_state(carried, info["done"])  # worlds that reset start afresh

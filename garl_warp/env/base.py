@@ -76,9 +76,9 @@ class BatchedEnvBase:
         if "seed_map" in map_opts:
             map_opts["seed"] = map_opts.pop("seed_map")
         self.map: Map = load_map(map, **map_opts) if not isinstance(map, Map) else map
-        # Fields left at None follow cfg.semantics; the UGV reward factor also the campus.
+        # Fields left at None follow cfg.semantics; the UGV reward factor the map's data.
         self.cfg: EnvConfig = EnvConfig.from_kwargs(**env_opts).resolved(
-            f"{self.map.name} {self.map.meta.get('source', '')}")
+            self.map.ugv_reward_factor)
         self.static: StaticWorld = build_static(self.map, self.cfg)
         self.num_worlds = num_worlds
         self.device = torch.device(device)

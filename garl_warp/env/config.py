@@ -6,6 +6,10 @@ such field names its source in its docstring ("authors' code", "paper", "ours"),
 ``semantics="paper-text"`` restores the printed equations in one switch. Fields left at
 ``None`` take their value from ``semantics`` (and, for the UGV reward factor, from the map)
 when the env is built: :meth:`EnvConfig.resolved`.
+
+Two costs of ours sit on top of the authors' rewards, on by default (``release_cost`` 1,
+``uav_energy_cost`` 2): ``semantics="authors"`` with ``release_cost=0`` and
+``uav_energy_cost=0`` is exactly the authors' reward; under ``"paper-text"`` both are 0.
 """
 
 from __future__ import annotations
@@ -18,22 +22,21 @@ import numpy as np
 SEMANTICS = ("authors", "paper-text")
 
 # Values of the fields left at None, per preset (SPEC §1, OFFICIAL.md for the authors' code).
+# release_cost and uav_energy_cost are ours, added to the authors' reward (their code has
+# neither: 0 and 0 are their reward); the printed equations have neither either.
 _PRESETS = {
     "authors": {"recall_slots": 1, "uav_tether": 250.0, "reward_data_unit": 8.0,
                 "uav_reward_factor": 3.0, "uav_reward_clip": 10.0, "reward_eps": 1e-5,
-                "crash_penalty": 0.1, "ugv_reward_clip": 10.0, "ugv_crash_penalty": 0.1},
+                "crash_penalty": 0.1, "ugv_reward_clip": 10.0, "ugv_crash_penalty": 0.1,
+                "release_cost": 1.0, "uav_energy_cost": 2.0},
     "paper-text": {"recall_slots": 0, "uav_tether": 0.0, "reward_data_unit": 1.0,
                    "uav_reward_factor": 1.0, "uav_reward_clip": 5.0, "reward_eps": 0.01,
-                   "crash_penalty": 1.0, "ugv_reward_clip": 10.0, "ugv_crash_penalty": 0.1},
+                   "crash_penalty": 1.0, "ugv_reward_clip": 10.0, "ugv_crash_penalty": 0.1,
+                   "release_cost": 0.0, "uav_energy_cost": 0.0},
 }
-UGV_REWARD_FACTOR = {"kaist": 3.0, "ucla": 0.75}
-"""The authors' per-campus UGV reward factor f; a map is UCLA-like when its name or source
-contains "ucla", else KAIST-like."""
-
-
-def ugv_reward_factor_for(map_name: str) -> float:
-    """f of the UGV reward for a map (authors' code: 3 on KAIST, 0.75 on UCLA)."""
-    return UGV_REWARD_FACTOR["ucla" if "ucla" in map_name.lower() else "kaist"]
+DEFAULT_UGV_REWARD_FACTOR = 3.0
+"""f of the UGV reward on a map that gives none (``Map.ugv_reward_factor`` is None) unless
+``EnvConfig.ugv_reward_factor`` sets it: the authors' KAIST value (theirs for UCLA: 0.75)."""
 
 
 @dataclass(frozen=True)
@@ -106,12 +109,32 @@ class EnvConfig:
     paper-text: 1, ours)."""
     ugv_reward_factor: float | None = None
     """f of the shaped UGV reward clip(f xi D / (E + eps), 0, clip) (authors' code: 3 on
-    KAIST, 0.75 on UCLA; None picks by the map name, see ``ugv_reward_factor_for``)."""
+    KAIST, 0.75 on UCLA). None: the map's own (``Map.ugv_reward_factor``, e.g. the GeoJSON
+    member ``"ugv_reward_factor"``; 3 on kaist-like, 0.75 on ucla-like), else
+    ``DEFAULT_UGV_REWARD_FACTOR`` (3). A map read from OSM data carries none: set it here
+    for UCLA."""
     ugv_reward_clip: float | None = None
     """Upper clip of the shaped UGV reward (authors' code: 10)."""
     ugv_crash_penalty: float | None = None
     """Penalty per blocked move of its UAVs over a release, divided by V' (authors' code:
     0.1)."""
+    release_cost: float | None = None
+    """What each release costs its UGV, in units of f (``ugv_reward_factor``): the UGV's
+    reward drops by f x release_cost in the slot it decides a release that is made (it was
+    idle at a free stop), after ``ugv_reward_scale`` (ours: 1; 0 = the authors' reward;
+    paper-text: 0). It is the data per energy (reward data unit per kJ, xi-weighted) a
+    release must reach to be worth making: the authors' clip(f xi D / (E + eps), 0, clip)
+    is positive wherever the UAVs find any data, so more releases always earn more, while
+    lambda falls with every release less efficient than the fleet's average
+    (docs/learning.md)."""
+    uav_energy_cost: float | None = None
+    """Cost per kJ of battery a UAV spends in a slot, taken from its reward of that slot
+    after ``uav_reward_scale`` (ours: 2; 0 = the authors' reward; paper-text: 0). Spent is
+    the battery's fall over the slot, before minus after the step, at least 0: a slot that
+    ends with the UAV recharged (its recall, a return on an empty battery, the episode's
+    last slot, after which the world resets) costs nothing. The authors' clip makes a
+    collecting slot worth the same moving or hovering, and an empty one worth nothing
+    however far the UAV flies (docs/learning.md)."""
     metric_eps: float = 1e-6
     """epsilon in Jain's index (eq. 4, 13b) and in lambda's denominator (eq. 7, ours)."""
     ugv_reward_scale: float = 1.0
@@ -140,13 +163,21 @@ class EnvConfig:
         return float(f(self.num_uavs) * f(self.uav_max_travel) * f(self.episode_slots)
                      * f(self.uav_energy_per_m))
 
-    def resolved(self, map_name: str = "") -> EnvConfig:
-        """A copy with every None field set from ``semantics`` (and ``map_name`` for
-        ``ugv_reward_factor``), validated."""
+    @property
+    def ugv_release_cost(self) -> float:
+        """f x ``release_cost``: what one release takes from its UGV's reward (resolved
+        configs only)."""
+        return float(self.ugv_reward_factor * self.release_cost)
+
+    def resolved(self, map_factor: float | None = None) -> EnvConfig:
+        """A copy with every None field set from ``semantics``, and ``ugv_reward_factor``
+        from ``map_factor`` (the map's ``ugv_reward_factor``) or else
+        ``DEFAULT_UGV_REWARD_FACTOR``; validated."""
         self.validate()
         fill = {k: v for k, v in _PRESETS[self.semantics].items() if getattr(self, k) is None}
         if self.ugv_reward_factor is None:
-            fill["ugv_reward_factor"] = ugv_reward_factor_for(map_name)
+            fill["ugv_reward_factor"] = (DEFAULT_UGV_REWARD_FACTOR if map_factor is None
+                                         else float(map_factor))
         return replace(self, **fill).validate(complete=True)
 
     def validate(self, complete: bool = False) -> EnvConfig:
@@ -173,7 +204,7 @@ class EnvConfig:
         non_negative = ("sensing_range", "reach_radius", "crash_penalty", "uav_reward_clip",
                         "ugv_reward_scale", "uav_reward_scale", "uav_tether",
                         "uav_reward_factor", "ugv_reward_factor", "ugv_reward_clip",
-                        "ugv_crash_penalty")
+                        "ugv_crash_penalty", "release_cost", "uav_energy_cost")
         for names, least, word in ((positive, None, "> 0"), (non_negative, 0.0, ">= 0")):
             for name in names:
                 v = getattr(self, name)

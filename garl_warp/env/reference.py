@@ -186,6 +186,8 @@ class ReferenceWorld:
         ugv_reward = np.zeros(self.U, dtype=F)
         uav_reward = np.zeros(self.N, dtype=F)
         ugv_acted = ~self.ugv_waiting.copy()
+        released_now = np.zeros(self.U, dtype=bool)
+        energy_start = self.uav_energy.copy()
 
         # 1. UGVs: an idle UGV releases its UAVs (at a stop outside obstacles) or drives,
         # learning the data near every stop it passes.
@@ -195,6 +197,7 @@ class ReferenceWorld:
             b = self.ugv_stop[u]
             if release[u]:
                 if st.stop_free[b]:
+                    released_now[u] = True
                     self.ugv_waiting[u] = True
                     self.ugv_acc[u], self.ugv_spent[u], self.ugv_hits[u] = 0.0, 0.0, 0
                     for v in range(u * self.Vp, (u + 1) * self.Vp):
@@ -320,13 +323,24 @@ class ReferenceWorld:
                 ugv_reward[u] = self.ugv_release_reward(u, xi)
                 self.ugv_acc[u], self.ugv_spent[u], self.ugv_hits[u] = 0.0, 0.0, 0
 
+        # 5b. Our costs: f x release_cost for a release decided now; uav_energy_cost per kJ
+        # of the battery's fall over the slot (none where it ends recharged, nor in the last
+        # slot, after which the world resets with full batteries).
+        for u in range(self.U):
+            if released_now[u]:
+                ugv_reward[u] = ugv_reward[u] - F(cfg.ugv_release_cost)
+        if self.t + 1 < cfg.episode_slots:
+            for v in range(self.N):
+                spent = max(energy_start[v] - self.uav_energy[v], F(0.0))
+                uav_reward[v] = uav_reward[v] - F(cfg.uav_energy_cost) * spent
+
         # 6. Episode end at T: a release still under way is credited with what it got.
         self.t += 1
         out = {"ugv_acted": ugv_acted, "uav_acted": uav_acted, "done": False}
         if self.t >= cfg.episode_slots:
             for u in range(self.U):
                 if self.ugv_waiting[u]:
-                    ugv_reward[u] = self.ugv_release_reward(u, xi)
+                    ugv_reward[u] = ugv_reward[u] + self.ugv_release_reward(u, xi)
         self.ret_ugv = F(self.ret_ugv + ugv_reward.sum(dtype=F) / F(self.U))
         self.ret_uav = F(self.ret_uav + uav_reward.sum(dtype=F) / F(self.N))
         out["ugv"], out["uav"] = ugv_reward, uav_reward

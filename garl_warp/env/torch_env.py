@@ -194,6 +194,7 @@ class TorchEnv(BatchedEnvBase):
         move = action["uav_move"].to(dev).float()
         idle = ~self.ugv_waiting
         ugv_acted = idle.clone()
+        energy_start = self.uav_energy  # every update below makes a new tensor
         # 1. UGVs: release, or drive along the shortest path noting every stop passed.
         rel = idle & release & self.stop_free[self.ugv_stop]
         self.ugv_waiting |= rel
@@ -287,11 +288,17 @@ class TorchEnv(BatchedEnvBase):
         self.ugv_spent = torch.where(finished, 0.0, self.ugv_spent)
         self.ugv_hits = torch.where(finished, 0, self.ugv_hits)
         self.ugv_waiting = waiting & still_out
+        # 5b. Our costs: a release decided now; the battery's fall over the slot (none where
+        # it ends recharged, nor in the last slot, after which the world resets).
+        ugv_reward = ugv_reward - cfg.ugv_release_cost * rel.float()
+        last = (self.t + 1 >= cfg.episode_slots)[:, None]
+        fall = torch.where(last, 0.0, (energy_start - self.uav_energy).clamp(min=0.0))
+        uav_reward = uav_reward - cfg.uav_energy_cost * fall
         # 6. Episode end.
         self.t = self.t + 1
         done = self.t >= cfg.episode_slots
         partial = done[:, None] & self.ugv_waiting
-        ugv_reward = torch.where(partial, self._release_reward(xi), ugv_reward)
+        ugv_reward = torch.where(partial, ugv_reward + self._release_reward(xi), ugv_reward)
         self.ret_ugv = self.ret_ugv + ugv_reward.sum(-1) / self.num_ugvs
         self.ret_uav = self.ret_uav + uav_reward.sum(-1) / self.num_uavs
         psi = 1.0 - self.d.sum(-1) / self.d0.sum(-1)

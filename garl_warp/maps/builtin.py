@@ -9,7 +9,8 @@ Road nets are simplified like the authors' ones (about 9 and 12.7 km of road, 79
 stops): each district starts as a jittered street grid whose segments are dropped in
 seeded random order, keeping the net connected with a few loops, until the road length
 reaches the campus budget. Buildings stand in bands along the remaining streets.
-Both are seeded: the same name and seed give the same map on every machine.
+Both are seeded: the same name and seed give the same map on every machine. Each carries
+the authors' UGV reward factor of the campus it imitates (3 KAIST, 0.75 UCLA).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ class CampusSpec:
     num_sensors: int
     hills: tuple[tuple[float, float, float], ...]  # (cx, cy, radius)
     lakes: tuple[tuple[float, float, float], ...]
+    ugv_reward_factor: float  # f of the authors' UGV reward on the campus this one imitates
     extra_buildings: tuple[tuple[float, float, float, float], ...] = ()  # x0, y0, x1, y1 areas
 
 
@@ -62,6 +64,7 @@ BUILTIN: dict[str, CampusSpec] = {
         num_sensors=138,
         hills=((1300.0, 1400.0, 110.0), (1320.0, 140.0, 90.0), (130.0, 1420.0, 80.0)),
         lakes=((455.0, 490.0, 55.0),),
+        ugv_reward_factor=3.0,
     ),
     "ucla-like": CampusSpec(
         name="ucla-like",
@@ -77,6 +80,7 @@ BUILTIN: dict[str, CampusSpec] = {
         num_sensors=236,
         hills=((880.0, 870.0, 120.0),),
         lakes=(),
+        ugv_reward_factor=0.75,
         extra_buildings=((760.0, 1220.0, 1000.0, 1500.0),),
     ),
 }
@@ -303,5 +307,6 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     if opts.num_sensors is None:
         opts = MapOptions(**{**options.__dict__, "num_sensors": spec.num_sensors})
     return assemble_map(
-        name, obstacles, roads, None, opts, bounds=(0.0, 0.0, spec.width, spec.height)
+        name, obstacles, roads, None, opts, bounds=(0.0, 0.0, spec.width, spec.height),
+        ugv_reward_factor=spec.ugv_reward_factor,
     )

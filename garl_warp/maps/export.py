@@ -21,8 +21,11 @@ def to_geojson(m: Map) -> dict:
     for p in m.sensors:
         feats.append({"type": "Feature", "properties": {"kind": "sensor"},
                       "geometry": {"type": "Point", "coordinates": p.tolist()}})
-    return {"type": "FeatureCollection", "name": m.name, "units": "metres",
-            "bounds": [0.0, 0.0, m.width, m.height], "features": feats}
+    out = {"type": "FeatureCollection", "name": m.name, "units": "metres",
+           "bounds": [0.0, 0.0, m.width, m.height]}
+    if m.ugv_reward_factor is not None:
+        out["ugv_reward_factor"] = m.ugv_reward_factor
+    return {**out, "features": feats}
 
 
 def write_geojson(m: Map, path: str | Path) -> Path:

@@ -9,12 +9,16 @@ Native map file (one GeoJSON FeatureCollection)::
      "units": "lonlat" | "metres",            # coordinate units of every feature
      "name": "my-campus",                     # optional
      "bounds": [xmin, ymin, xmax, ymax],      # optional workzone, in "units"
+     "ugv_reward_factor": 3.0,                # optional: f of the UGV reward on this campus
      "features": [
         {"geometry": {"type": "Polygon", ...},    "properties": {"kind": "building", "name": "N1"}},
         {"geometry": {"type": "LineString", ...}, "properties": {"kind": "road", "highway": "service"}},
         {"geometry": {"type": "Point", ...},      "properties": {"kind": "sensor"}}]}
 
 Polygon kinds: building, mountain, lake, boundary (MultiPolygon too; holes are ignored).
+``ugv_reward_factor`` is the authors' per-campus f (3 KAIST, 0.75 UCLA); a file without it
+leaves it to ``EnvConfig.ugv_reward_factor`` or its default, 3. OSM XML and map folders
+carry none.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ class RawMap:
     lonlat: bool
     bounds: tuple[float, float, float, float] | None = None
     name: str = ""
+    ugv_reward_factor: float | None = None
 
     def project(self) -> tuple[list[Obstacle], list[tuple[np.ndarray, str]], np.ndarray,
                                tuple | None, tuple | None]:
@@ -200,6 +205,12 @@ def read_native(path: Path) -> RawMap:
         if not (numbers and b[0] < b[2] and b[1] < b[3]):
             raise MapError(f"{path}: 'bounds' must be [xmin, ymin, xmax, ymax], got {b!r}")
         raw.bounds = tuple(float(v) for v in b)
+    if "ugv_reward_factor" in data:
+        f = data["ugv_reward_factor"]
+        if not (isinstance(f, int | float) and not isinstance(f, bool) and np.isfinite(f)
+                and f >= 0):
+            raise MapError(f"{path}: 'ugv_reward_factor' must be a finite number >= 0, got {f!r}")
+        raw.ugv_reward_factor = float(f)
     return raw
 
 

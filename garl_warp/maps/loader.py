@@ -104,7 +104,8 @@ def _from_raw(raw: RawMap, source: Path, opts: MapOptions) -> Map:
             raise MapError(f"{source}: {out} of {len(sensors)} sensors lie outside 'bounds'")
     try:
         m = assemble_map(raw.name or source.stem, obstacles, [r for r, _ in kept], sensors, opts,
-                         bounds=bounds, lonlat_origin=origin)
+                         bounds=bounds, lonlat_origin=origin,
+                         ugv_reward_factor=raw.ugv_reward_factor)
     except MapError as e:
         raise MapError(f"{source}: {e}") from None
     except (ValueError, IndexError) as e:

@@ -72,6 +72,10 @@ class Map:
             obstacle (all UGVs start there, paper §V-A).
         stop_free: (B,) bool, stops not inside any obstacle (UAVs can take off there).
         lonlat_origin: (lon, lat) of the projection centre, when the source was lon/lat.
+        ugv_reward_factor: f of the authors' UGV reward on this campus (3 KAIST, 0.75 UCLA),
+            from the map's data (a native file's top-level ``"ugv_reward_factor"``, a
+            built-in's definition); None when the source gives none (OSM data, folders): the
+            env then takes ``EnvConfig.ugv_reward_factor`` or its documented default, 3.
     """
 
     name: str
@@ -84,6 +88,7 @@ class Map:
     start_stop: int
     stop_free: np.ndarray
     lonlat_origin: tuple[float, float] | None = None
+    ugv_reward_factor: float | None = None
     meta: dict = field(default_factory=dict)
 
     @property
@@ -188,12 +193,14 @@ def assemble_map(
     options: MapOptions,
     bounds: tuple[float, float, float, float] | None = None,
     lonlat_origin: tuple[float, float] | None = None,
+    ugv_reward_factor: float | None = None,
 ) -> Map:
     """Shift everything into the workzone frame, build the stop graph, place sensors.
 
     Args:
         bounds: (xmin, ymin, xmax, ymax) of the workzone in the source frame; defaults to
             the bounding box of the obstacles (and sensors) grown by ``options.margin``.
+        ugv_reward_factor: the campus's UGV reward factor, kept in the map as given.
 
     Raises:
         MapError: no obstacles, no roads, a disconnected road net, or no free start stop.
@@ -246,5 +253,5 @@ def assemble_map(
     return Map(
         name=name, width=width, height=height, obstacles=obstacles, roads=clipped,
         sensors=sensors, stops=stops, start_stop=start, stop_free=free,
-        lonlat_origin=lonlat_origin,
+        lonlat_origin=lonlat_origin, ugv_reward_factor=ugv_reward_factor,
     )
