@@ -101,23 +101,25 @@ def test_minibatches_follow_the_batch_and_kl_stops(tmp_path):
 
 
 def test_reward_costs_and_ugv_gamma(tmp_path, monkeypatch):
-    def trainer(**kw):
+    def trainer(costs=(1.0, 2.0), **kw):
         torch.manual_seed(0)
+        env = EnvConfig(episode_slots=30, release_cost=costs[0], uav_energy_cost=costs[1])
         return Trainer(TrainConfig(num_worlds=2, hidden=8, iterations=1, run_dir=str(tmp_path),
-                                   env=EnvConfig(episode_slots=30), **kw))
+                                   env=env, **kw))
 
-    plain = trainer(release_threshold=0.0, uav_energy_cost=0.0)
+    # The world's costs reach the trainer's batch as the env gives them.
+    plain = trainer((0.0, 0.0))
     plain.rollout()
-    costly = trainer(release_threshold=2.5, uav_energy_cost=0.0)  # x KAIST's UGV factor 3
+    costly = trainer((2.5, 0.0))  # x KAIST's UGV factor 3
     costly.rollout()
     b0, b1 = plain.buf, costly.buf
     assert torch.equal(b0["ugv_release"], b1["ugv_release"])  # same seeds, same actions
     released = (b0["ugv_release"].bool() & b0["ugv_can_release"] & b0["ugv_acted"]).float()
     assert released.sum() > 0
-    assert costly.release_cost == 7.5
+    assert costly.env.cfg.ugv_release_cost == 7.5
     assert torch.allclose(b1["ugv_reward"], b0["ugv_reward"] - 7.5 * released)
     # A UAV's energy cost: kappa per kJ spent in the slot, at most one full move's 1 kJ.
-    energetic = trainer(release_threshold=0.0, uav_energy_cost=2.0)
+    energetic = trainer((0.0, 2.0))
     energetic.rollout()
     assert torch.equal(energetic.buf["uav_move"], b0["uav_move"])
     diff = energetic.buf["uav_reward"] - b0["uav_reward"]

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from dataclasses import asdict
 
 import pytest
 import torch
@@ -156,3 +157,47 @@ def test_smoke_train_resume_eval(tmp_path):
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "maddpg on kaist-like" in r.stdout and "held-out episodes" in r.stdout
+
+
+def test_ippo_and_maddpg_train_on_the_world_reward(tmp_path):
+    """The reward costs are the world's: the IPPO batch and the MADDPG replay hold what
+    env.step returned, unmodified, and the same actions on the same seed give the same
+    rewards whichever learner chose them (the default costs included)."""
+    from garl_warp.training.ippo import Trainer
+
+    cfg = dict(TINY, run_dir=str(tmp_path))
+    ippo, maddpg = Trainer(TrainConfig(**cfg)), MADDPGTrainer(TrainConfig(method="maddpg", **cfg))
+    logs = {}
+    for name, tr in (("ippo", ippo), ("maddpg", maddpg)):
+        step, log = tr.env.step, []
+
+        def spy(action, step=step, log=log):
+            out = step(action)
+            log.append(({k: v.clone() for k, v in action.items()},
+                        {k: v.clone() for k, v in out[1].items()}))
+            return out
+
+        tr.env.step = spy
+        torch.manual_seed(0)
+        tr.rollout()
+        tr.env.step = step
+        logs[name] = log
+    rows = torch.arange(maddpg.cfg.num_worlds)  # the first episodes claim the first rows
+    for t, ((_, r_ippo), (_, r_maddpg)) in enumerate(zip(logs["ippo"], logs["maddpg"], strict=True)):
+        for k in ("ugv", "uav"):
+            assert torch.equal(ippo.buf[f"{k}_reward"][t], r_ippo[k]), (k, t)
+            assert torch.equal(maddpg.replay.frames[f"{k}_reward"][rows, t], r_maddpg[k]), (k, t)
+    # MADDPG's actions through IPPO's env: MADDPG's rewards; the authors' reward differs.
+    env = ippo.env
+    plain = make_env(env.map, num_worlds=env.num_worlds, seed=ippo.cfg.seed, validate=False,
+                     **{**asdict(ippo.cfg.env), "release_cost": 0.0, "uav_energy_cost": 0.0})
+    env.reset(episode=0)
+    plain.reset(episode=0)
+    differ = 0
+    for a, rew in logs["maddpg"]:
+        r = {k: v.clone() for k, v in env.step(a)[1].items()}
+        r0 = plain.step(a)[1]
+        for k in ("ugv", "uav"):
+            assert torch.equal(r[k], rew[k])
+            differ += int((r[k] != r0[k]).sum())
+    assert differ > 0

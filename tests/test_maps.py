@@ -200,6 +200,11 @@ def test_native_round_trip(tmp_path, kaist_like):
     assert m2.num_stops == kaist_like.num_stops
     assert m2.num_sensors == kaist_like.num_sensors
     np.testing.assert_allclose(m2.stops.pos, kaist_like.stops.pos, atol=1e-6)
+    # The campus's UGV reward factor travels with the map file.
+    assert kaist_like.ugv_reward_factor == m2.ugv_reward_factor == 3.0
+    ucla = write_geojson(load_map("ucla-like"), tmp_path / "u.geojson")
+    assert json.loads(ucla.read_text())["ugv_reward_factor"] == 0.75
+    assert load_map(ucla).ugv_reward_factor == 0.75
 
 
 def _native(tmp_path, features, units="metres", **extra):
@@ -290,6 +295,7 @@ def test_real_ucla_osm():
     with pytest.raises(MapError, match="disconnected"):
         load_map(src)
     m = load_map(src, num_sensors=236, connect_gaps=250.0)
+    assert m.ugv_reward_factor is None  # OSM data has none: UCLA's 0.75 is set by the caller
     s = m.summary()
     assert s["buildings"] >= 130 and s["sensors"] == 236
     assert 900 < m.width < 950 and 950 < m.height < 1020

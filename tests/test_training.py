@@ -84,3 +84,26 @@ def test_one_update_changes_both_policies(tmp_path):
     assert any(not torch.equal(a, b) for a, b in zip(after[:n_ugv], before[:n_ugv], strict=True))
     assert any(not torch.equal(a, b) for a, b in zip(after[n_ugv:], before[n_ugv:], strict=True))
     assert float(logs["ugv_samples"]) > 0 and float(logs["uav_samples"]) > 0
+
+
+def test_old_configs_bring_their_reward_costs_into_the_env(tmp_path):
+    """A checkpoint saved when the trainer held release_threshold / uav_energy_cost loads
+    with them in its env (release_cost, uav_energy_cost): it resumes and evaluates on the
+    reward it trained on."""
+    from garl_warp.training import run
+    from garl_warp.training.checkpoint import load_checkpoint, save_checkpoint
+    from garl_warp.training.config import TrainConfig, upgrade_config
+
+    old = {"method": "maddpg", "release_threshold": 0.0, "uav_energy_cost": 0.5,
+           "env": {"episode_slots": 8}}
+    save_checkpoint(tmp_path, {"iteration": 1, "config": old, "history": []})
+    c = load_checkpoint(tmp_path)["config"]
+    assert "release_threshold" not in c and "uav_energy_cost" not in c
+    assert c["env"] == {"episode_slots": 8, "release_cost": 0.0, "uav_energy_cost": 0.5}
+    cfg = run.resume_config(c, TrainConfig(resume=str(tmp_path)), explicit=set())
+    assert (cfg.env.release_cost, cfg.env.uav_energy_cost) == (0.0, 0.5)
+    # A value the env already holds stays; a config of today passes unchanged.
+    both = upgrade_config({**old, "env": {"release_cost": 2.0}})
+    assert both["env"] == {"release_cost": 2.0, "uav_energy_cost": 0.5}
+    new = {"method": "garl", "env": {"release_cost": 1.0}}
+    assert upgrade_config(new) is new

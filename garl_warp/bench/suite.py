@@ -39,8 +39,9 @@ def _maps(quick: bool) -> list[tuple[str, str, dict]]:
     if (SHARED / "kaist").is_dir():
         out.append(("kaist (real)", str(SHARED / "kaist"), {"num_sensors": 138}))
     if (SHARED / "ucla" / "core.osm").is_file():
+        # OSM data carries no UGV reward factor: the authors' UCLA one is given here.
         out.append(("ucla core (real)", str(SHARED / "ucla" / "core.osm"),
-                    {"num_sensors": 236, "connect_gaps": 250.0}))
+                    {"num_sensors": 236, "connect_gaps": 250.0, "ugv_reward_factor": 0.75}))
     return out
 
 
