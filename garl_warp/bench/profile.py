@@ -17,6 +17,7 @@ from garl_warp.kernels.collection import collect
 from garl_warp.kernels.metrics import episode_step
 from garl_warp.kernels.observations import keep_final, observe
 from garl_warp.kernels.reset import reset_worlds
+from garl_warp.kernels.reward_costs import reward_costs
 from garl_warp.kernels.rewards import uav_rewards
 from garl_warp.kernels.uav_motion import uav_move
 from garl_warp.kernels.uav_return import uav_return
@@ -29,7 +30,8 @@ from .env_bench import device_name, machine_info
 # The stages in pipeline order (the final two only touch worlds whose episode ended).
 STAGES = (
     ("ugv_act", ugv_act), ("uav_move", uav_move), ("collect", collect),
-    ("uav_rewards", uav_rewards), ("uav_return", uav_return), ("episode_step", episode_step),
+    ("uav_rewards", uav_rewards), ("uav_return", uav_return), ("reward_costs", reward_costs),
+    ("episode_step", episode_step),
     ("observe", observe), ("keep_final", keep_final), ("reset_worlds", reset_worlds),
     ("observe_done", lambda m, d: observe(m, d, only_done=True)),
 )
