@@ -22,8 +22,8 @@ import numpy as np
 SEMANTICS = ("authors", "paper-text")
 
 # Values of the fields left at None, per preset (SPEC §1, OFFICIAL.md for the authors' code).
-# release_cost and uav_energy_cost are ours, added to the authors' reward (their code has
-# neither: 0 and 0 are their reward); the printed equations have neither either.
+# release_cost and uav_energy_cost are ours, added to the authors' reward under their
+# preset (0 and 0 are their reward exactly); the printed equations have neither.
 _PRESETS = {
     "authors": {"recall_slots": 1, "uav_tether": 250.0, "reward_data_unit": 8.0,
                 "uav_reward_factor": 3.0, "uav_reward_clip": 10.0, "reward_eps": 1e-5,
@@ -47,7 +47,7 @@ class EnvConfig:
     """"authors" (default): the authors' published code, whose numbers the paper's tables
     report; "paper-text": the printed equations (eq. 6 beta in ``energy_ratio`` /
     ``efficiency``, eq. 12 raw UGV reward, eq. 13 with our constants, no tether, no recall
-    slot). It sets every field below that is left at None."""
+    slot, none of our reward costs). It sets every field below that is left at None."""
     num_ugvs: int = 4
     """U, the number of UGVs (paper §V-C: 4)."""
     uavs_per_ugv: int = 2
