@@ -13,6 +13,7 @@ from .collection import collect
 from .metrics import episode_step
 from .observations import keep_final, observe
 from .reset import reset_worlds
+from .reward_costs import reward_costs
 from .rewards import uav_rewards
 from .types import Data, Model
 from .uav_motion import uav_move
@@ -38,6 +39,7 @@ STAGES: tuple[Stage, ...] = (
     Stage("collect", collect),
     Stage("uav_rewards", uav_rewards),
     Stage("uav_return", uav_return),
+    Stage("reward_costs", reward_costs),
     Stage("episode_step", episode_step),
     Stage("observe", observe),
     Stage("keep_final", keep_final),
