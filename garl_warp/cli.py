@@ -189,8 +189,8 @@ def _bench(a: argparse.Namespace) -> None:
     elif a.what == "train":
         from .bench.train_bench import run_train_bench
 
-        run_train_bench(map_name=a.map, num_worlds=a.train_worlds, iterations=a.train_iterations,
-                        out=a.out)
+        run_train_bench(tuple(a.methods.split(",")), map_name=a.map, num_worlds=a.train_worlds,
+                        iterations=a.train_iterations, device=a.device, out=a.out)
     else:
         from .bench.suite import run_suite
 
@@ -281,14 +281,17 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--backend", choices=("warp", "torch", "numpy"), default="warp",
                     help="soak: env implementation")
     bp.add_argument("--seed", type=int, default=0, help="soak: env and action seed")
+    bp.add_argument("--methods", default="garl,garl-no-mc,garl-no-e,garl-no-mc-e",
+                    help="learn, train: comma-separated methods to train (any of garl-warp "
+                         "methods)")
+    bp.add_argument("--device", default="auto",
+                    help="learn, train: training (and learn's evaluation) device")
     lg = bp.add_argument_group("learn")
-    lg.add_argument("--methods", default="garl,garl-no-mc,garl-no-e,garl-no-mc-e")
     lg.add_argument("--seeds", type=int, default=5, help="runs per method (seeds "
                     "seed-start ... seed-start + N - 1)")
     lg.add_argument("--seed-start", type=int, default=0)
     lg.add_argument("--learn-worlds", type=int, default=16, help="worlds per training run")
     lg.add_argument("--eval-episodes", type=int, default=50)
-    lg.add_argument("--device", default="auto", help="training and evaluation device")
     lg.add_argument("--set", action="append", metavar="FIELD=VALUE",
                     help="a TrainConfig field for every run (repeatable), e.g. hidden=32")
     lg.add_argument("--env", action="append", metavar="FIELD=VALUE",

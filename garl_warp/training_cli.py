@@ -12,17 +12,13 @@ def train_main(argv: list[str]) -> int:
     import tyro
 
     from garl_warp.cli import announce_map
-    from garl_warp.models.registry import get_method
-    from garl_warp.training import run
+    from garl_warp.training import make_trainer, run
     from garl_warp.training.config import TrainConfig
-    from garl_warp.training.ippo import Trainer
 
     cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
     if not cfg.resume:
         announce_map(cfg.map)
-    method = get_method(cfg.method)
-    cls = method.trainer_class() if method.kind == "trainer" else Trainer
-    trainer = cls(cfg, explicit=run.explicit_fields(argv))
+    trainer = make_trainer(cfg, explicit=run.explicit_fields(argv))
     print(f"run folder: {trainer.run_dir}")
     if trainer.iteration:
         print(f"resuming after iteration {trainer.iteration} of {trainer.cfg.iterations}")
@@ -51,8 +47,8 @@ def _final_eval(trainer) -> None:
     """The evaluation protocol on the kept model (``best.pt``, else the last checkpoint);
     the table is printed and written to the run folder as ``eval.json``."""
     from garl_warp.io import write_json
+    from garl_warp.training.checkpoint import BEST_CHECKPOINT
     from garl_warp.training.evaluation import evaluate_checkpoint, format_table
-    from garl_warp.training.ippo import BEST_CHECKPOINT
 
     best = trainer.run_dir / BEST_CHECKPOINT
     path = best if best.is_file() else trainer.run_dir / "checkpoint.pt"

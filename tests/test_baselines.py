@@ -13,7 +13,7 @@ from garl_warp.models.baselines.dgn import nearest_ugvs
 from garl_warp.models.baselines.ic3net import gated_mean
 from garl_warp.models.registry import Method, build_ugv_policy, get_method, method_names, register
 from garl_warp.training.config import TrainConfig
-from garl_warp.training.ippo import ppo_loss
+from garl_warp.training.ppo import ppo_loss
 
 IPPO = method_names("ippo")
 RECURRENT = ("cubicmap", "ic3net")
@@ -61,11 +61,11 @@ def test_registry_lists_every_method():
         assert m.description and m.replaces and m.source
     with pytest.raises(ValueError, match="unknown method 'nope'"):
         get_method("nope")
-    with pytest.raises(ValueError, match="needs trainer"):
-        register(Method("x", "trainer", "d", "r", "s"))
+    with pytest.raises(ValueError, match="needs learner"):
+        register(Method("x", "learner", "d", "r", "s"))
     m = get_method("maddpg")
-    assert m.kind == "trainer" and "maddpg" not in IPPO
-    with pytest.raises(ValueError, match="has its own trainer"):
+    assert m.kind == "learner" and "maddpg" not in IPPO
+    with pytest.raises(ValueError, match="has its own learner"):
         build_ugv_policy("maddpg", None, U, TrainConfig())
 
 
@@ -222,11 +222,11 @@ def test_dgn_neighbours_are_self_then_nearest():
 
 def _trainer(tmp_path, method):
     from garl_warp.env.config import EnvConfig
-    from garl_warp.training.ippo import Trainer
+    from garl_warp.training import make_trainer
 
-    return Trainer(TrainConfig(method=method, num_worlds=2, hidden=16, epochs=1, iterations=2,
-                               run_dir=str(tmp_path), device="cpu",
-                               env=EnvConfig(episode_slots=8)))
+    return make_trainer(TrainConfig(method=method, num_worlds=2, hidden=16, epochs=1,
+                                    iterations=2, run_dir=str(tmp_path), device="cpu",
+                                    env=EnvConfig(episode_slots=8)))
 
 
 @pytest.mark.parametrize("method", IPPO)
@@ -234,8 +234,9 @@ def test_trainer_replays_the_rollout_exactly(tmp_path, method):
     """The stored state and actions give back the rollout's log-probs and values in the
     update; the state enters every episode at zero; a short training run works."""
     tr = _trainer(tmp_path, method)
-    tr.rollout()
-    b, ugv = tr.buf, tr.ugv
+    learner = tr.learner
+    learner.rollout(0)
+    b, ugv = learner.buf, learner.ugv
     T, Wb, Ub = b["ugv_logp"].shape
     keys = [k for k in b if k.startswith("ugv_state_")]
     assert len(keys) == len(ugv.state_shapes())
@@ -254,7 +255,7 @@ def test_trainer_replays_the_rollout_exactly(tmp_path, method):
     drove = acted & (flat(b["ugv_release"]) == 0)
     assert mask.gather(2, actions["target"].unsqueeze(-1)).squeeze(-1)[drove].all()
     torch.testing.assert_close(logp[acted], flat(b["ugv_logp"])[acted], atol=1e-4, rtol=1e-4)
-    torch.testing.assert_close(tr.ugv_norm.denormalise(value), flat(b["ugv_value"]),
+    torch.testing.assert_close(learner.ugv_norm.denormalise(value), flat(b["ugv_value"]),
                                atol=1e-4, rtol=1e-4)
     assert (float(aux) > 0) == (method == "ae-comm")
     hist = tr.train(progress=False)

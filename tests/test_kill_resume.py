@@ -53,7 +53,7 @@ DRIVER = textwrap.dedent("""
     if point == "rollout":
         wrap(WarpEnv, "step")
     elif point == "update":
-        wrap(ippo.Trainer, "_step")
+        wrap(ippo.IPPO, "_step")
     elif point == "checkpoint":
         # Inside the write: the temp file holds the new checkpoint, not yet renamed.
         orig_atomic = checkpoint.atomic_write

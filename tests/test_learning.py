@@ -11,9 +11,11 @@ import torch
 from garl_warp.env import make_env
 from garl_warp.env.config import EnvConfig
 from garl_warp.models import UAVPolicy, UGVGraph, UGVPolicy
+from garl_warp.training import make_trainer
 from garl_warp.training.config import TrainConfig
 from garl_warp.training.evaluation import interval, normalised_score
-from garl_warp.training.ippo import Trainer, flight_ends, masked_gae
+from garl_warp.training.ippo import IPPO
+from garl_warp.training.ppo import flight_ends, masked_gae
 from garl_warp.training.value_norm import ReturnNormaliser
 
 
@@ -84,32 +86,33 @@ def test_ugv_policy_reads_time_left():
 def test_minibatches_follow_the_batch_and_kl_stops(tmp_path):
     def trainer(**kw):
         torch.manual_seed(0)
-        return Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=2, iterations=1,
-                                   run_dir=str(tmp_path), env=EnvConfig(episode_slots=12), **kw))
+        return make_trainer(TrainConfig(num_worlds=2, hidden=8, epochs=2, iterations=1,
+                                        run_dir=str(tmp_path), env=EnvConfig(episode_slots=12),
+                                        **kw)).learner
 
     tr = trainer(uav_minibatch_size=50, target_kl=0.0)
-    tr.rollout()
-    logs = tr.update(torch.Generator().manual_seed(0))
+    tr.rollout(0)
+    logs = tr.update(0, torch.Generator().manual_seed(0))
     want = min(32, math.ceil(float(logs["uav_samples"]) / 50))
     assert logs["uav_minibatches"].item() == want
     assert logs["uav_steps"].item() == 2 * want and logs["uav_early_stop"].item() == 0
     # A tiny KL target ends the epochs early (once the policy has moved at all).
     tr = trainer(uav_minibatch_size=50, target_kl=1e-9, lr_uav=1e-2)
-    tr.rollout()
-    logs = tr.update(torch.Generator().manual_seed(0))
+    tr.rollout(0)
+    logs = tr.update(0, torch.Generator().manual_seed(0))
     assert logs["uav_early_stop"].item() == 1 and logs["uav_steps"].item() < 2 * want
 
 
 def test_reward_costs_and_ugv_gamma(tmp_path, monkeypatch):
     def trainer(**kw):
         torch.manual_seed(0)
-        return Trainer(TrainConfig(num_worlds=2, hidden=8, iterations=1, run_dir=str(tmp_path),
-                                   env=EnvConfig(episode_slots=30), **kw))
+        return make_trainer(TrainConfig(num_worlds=2, hidden=8, iterations=1, run_dir=str(tmp_path),
+                                        env=EnvConfig(episode_slots=30), **kw)).learner
 
     plain = trainer(release_threshold=0.0, uav_energy_cost=0.0)
-    plain.rollout()
+    plain.rollout(0)
     costly = trainer(release_threshold=2.5, uav_energy_cost=0.0)  # x KAIST's UGV factor 3
-    costly.rollout()
+    costly.rollout(0)
     b0, b1 = plain.buf, costly.buf
     assert torch.equal(b0["ugv_release"], b1["ugv_release"])  # same seeds, same actions
     released = (b0["ugv_release"].bool() & b0["ugv_can_release"] & b0["ugv_acted"]).float()
@@ -118,7 +121,7 @@ def test_reward_costs_and_ugv_gamma(tmp_path, monkeypatch):
     assert torch.allclose(b1["ugv_reward"], b0["ugv_reward"] - 7.5 * released)
     # A UAV's energy cost: kappa per kJ spent in the slot, at most one full move's 1 kJ.
     energetic = trainer(release_threshold=0.0, uav_energy_cost=2.0)
-    energetic.rollout()
+    energetic.rollout(0)
     assert torch.equal(energetic.buf["uav_move"], b0["uav_move"])
     diff = energetic.buf["uav_reward"] - b0["uav_reward"]
     cfg = energetic.env.cfg
@@ -126,16 +129,16 @@ def test_reward_costs_and_ugv_gamma(tmp_path, monkeypatch):
     assert diff.min() >= -2.0 * cfg.uav_max_travel * cfg.uav_energy_per_m - 1e-5
     # The UGV's GAE runs with ugv_gamma, the UAVs' with gamma.
     seen = []
-    real = Trainer.__init__.__globals__["masked_gae"]
+    real = IPPO.__init__.__globals__["masked_gae"]
 
     def spy(rewards, values, acted, last, gamma, lam, *rest):
         seen.append(gamma)
         return real(rewards, values, acted, last, gamma, lam, *rest)
 
-    monkeypatch.setitem(Trainer.__init__.__globals__, "masked_gae", spy)
+    monkeypatch.setitem(IPPO.__init__.__globals__, "masked_gae", spy)
     tr = trainer(gamma=0.8, ugv_gamma=0.95)
-    tr.rollout()
-    tr.update(torch.Generator().manual_seed(0))
+    tr.rollout(0)
+    tr.update(0, torch.Generator().manual_seed(0))
     assert seen == [0.95, 0.8]
     with pytest.raises(ValueError, match="ugv_gamma"):
         trainer(ugv_gamma=1.5)

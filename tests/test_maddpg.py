@@ -10,8 +10,9 @@ import torch
 from garl_warp.env import make_env
 from garl_warp.env.config import EnvConfig
 from garl_warp.models.maddpg import ugv_choice
+from garl_warp.training import make_trainer
 from garl_warp.training.config import MADDPGConfig, TrainConfig
-from garl_warp.training.maddpg import MADDPGTrainer, make_actors, polyak
+from garl_warp.training.maddpg import make_actors, polyak
 from garl_warp.training.replay import PrioritizedSampler, SumTree, semi_mdp_targets
 
 TINY = dict(num_worlds=2, hidden=8, mc_layers=1, iterations=2, env=EnvConfig(episode_slots=8),
@@ -20,9 +21,10 @@ TINY = dict(num_worlds=2, hidden=8, mc_layers=1, iterations=2, env=EnvConfig(epi
 
 @pytest.fixture(scope="module")
 def trainer(tmp_path_factory):
-    tr = MADDPGTrainer(TrainConfig(method="maddpg", run_dir=str(tmp_path_factory.mktemp("r")), **TINY))
+    tr = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path_factory.mktemp("r")),
+                                  **TINY)).learner
     torch.manual_seed(0)
-    tr.rollout()
+    tr.rollout(0)
     return tr
 
 

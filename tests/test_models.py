@@ -9,7 +9,7 @@ from garl_warp.env import make_env
 from garl_warp.models import METHODS, EComm, UAVPolicy, UGVGraph, UGVPolicy, structure_features
 from garl_warp.models.ugv_base import Encoding
 from garl_warp.training.config import TrainConfig
-from garl_warp.training.ippo import masked_gae, ppo_loss
+from garl_warp.training.ppo import masked_gae, ppo_loss
 
 
 @pytest.fixture(scope="module")

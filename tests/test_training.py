@@ -71,14 +71,15 @@ def test_one_update_changes_both_policies(tmp_path):
     import torch
 
     from garl_warp.env.config import EnvConfig
+    from garl_warp.training import make_trainer
     from garl_warp.training.config import TrainConfig
-    from garl_warp.training.ippo import Trainer
 
-    tr = Trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, uav_minibatch_size=100, iterations=1,
-                             run_dir=str(tmp_path), env=EnvConfig(episode_slots=8)))
+    tr = make_trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, uav_minibatch_size=100,
+                                  iterations=1, run_dir=str(tmp_path),
+                                  env=EnvConfig(episode_slots=8))).learner
     before = [p.detach().clone() for p in list(tr.ugv.parameters()) + list(tr.uav.parameters())]
-    tr.rollout()
-    logs = tr.update(torch.Generator().manual_seed(0))
+    tr.rollout(0)
+    logs = tr.update(0, torch.Generator().manual_seed(0))
     after = list(tr.ugv.parameters()) + list(tr.uav.parameters())
     n_ugv = len(list(tr.ugv.parameters()))
     assert any(not torch.equal(a, b) for a, b in zip(after[:n_ugv], before[:n_ugv], strict=True))

@@ -18,9 +18,12 @@ import torch
 from garl_warp.io import atomic_write
 
 CHECKPOINT = "checkpoint.pt"
+BEST_CHECKPOINT = "best.pt"
+"""The state with the best running mean of the training lambda (the model a run keeps)."""
 FORMAT, VERSION = "garl_warp.checkpoint", 1
-# What every training state holds; IPPO states (``Trainer.state``) also hold the two
-# policies and their optimisers, while a method with its own trainer keeps its own nets.
+# What every training state holds (written by the loop); IPPO states (``IPPO.state_dict``) also
+# hold the two policies and their optimisers, while a method with its own learner keeps its
+# own nets.
 STATE_KEYS = ("iteration", "config", "history")
 IPPO_KEYS = ("ugv", "uav", "opt_ugv", "opt_uav")
 
@@ -84,11 +87,11 @@ def load_checkpoint(path: str | Path, device: str = "cpu") -> dict:
 
 
 def _is_ippo(method) -> bool:
-    """Whether ``method`` trains with the IPPO trainer (unknown names count as IPPO, so
+    """Whether ``method`` trains with the IPPO learner (unknown names count as IPPO, so
     their states are checked the strictest way)."""
     from garl_warp.models.registry import get_method
 
     try:
-        return get_method(str(method)).kind != "trainer"
+        return get_method(str(method)).kind == "ippo"
     except ValueError:
         return True

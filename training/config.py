@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+from dataclasses import asdict, dataclass, field
 
 from garl_warp.env.config import EnvConfig
 
@@ -274,3 +275,10 @@ def check_device(device: str, what: str = "device") -> str:
     if not isinstance(device, str) or not re.fullmatch(r"cpu|auto|cuda(:\d+)?", device):
         raise ValueError(f"{what} {device!r} is not one of cpu, cuda, cuda:N, auto")
     return device
+
+
+def jsonable(cfg) -> dict:
+    """A configuration dataclass (:class:`TrainConfig`, nested ones included) as plain JSON
+    values: what ``config.json`` and a checkpoint's ``config`` hold (tuples become lists,
+    anything else not JSON its ``str``)."""
+    return json.loads(json.dumps(asdict(cfg), default=str))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import fields
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -166,6 +167,21 @@ def load_learned(checkpoint: str, env: BatchedEnvBase):
     return ugv.eval(), uav.eval(), tc
 
 
+def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic: bool = False
+                      ) -> tuple[Callable[[BatchedEnvBase], Policy], TrainConfig]:
+    """``make(env) -> policy`` of a checkpoint of any method, and its TrainConfig: the
+    learned UGV and UAV policies of an IPPO method (:func:`learned_policy`), the registered
+    loader's policy of a method with its own learner."""
+    state = load_checkpoint(checkpoint, str(env.device))
+    tc = train_config_of(state)
+    method = get_method(tc.method)
+    if method.kind == "learner":
+        loader = method.policy_loader()
+        return (lambda e: loader(e, state, deterministic)), tc
+    ugv, uav, _ = load_learned(str(checkpoint), env)
+    return (lambda e: learned_policy(ugv, uav, e, deterministic)), tc
+
+
 def evaluate_checkpoint(checkpoint: str, episodes: int = 50, worlds: int | None = None,
                         device: str = "cpu", seed: int = EVAL_SEED, deterministic: bool = False,
                         baselines: bool = True, swaps: bool = True) -> dict:
@@ -174,14 +190,7 @@ def evaluate_checkpoint(checkpoint: str, episodes: int = 50, worlds: int | None 
     state = load_checkpoint(checkpoint, device)
     c = state["config"]
     env, per_world = eval_env(c["map"], c["env"], episodes, worlds, device, seed)
-    method = get_method(c["method"])
-    if method.kind == "trainer":  # a method with its own learner builds its own policy
-        tc = train_config_of(state)
-        loader = method.policy_loader()
-        make = lambda e: loader(e, state, deterministic)  # noqa: E731
-    else:
-        ugv, uav, tc = load_learned(checkpoint, env)
-        make = lambda e: learned_policy(ugv, uav, e, deterministic)  # noqa: E731
+    make, tc = checkpoint_policy(checkpoint, env, deterministic)
     out = compare(env, per_world, {tc.method: make}, baselines=baselines, swaps=swaps)
     out.update({"map": env.map.name, "method": tc.method, "seed": seed,
                 "deterministic": deterministic, "checkpoint": str(checkpoint)})

@@ -7,26 +7,19 @@ contributes a transition only where it decided (it was idle); the data its UAVs 
 back (eq. 12) arrives when they return and is credited to that release decision by the
 masked GAE below. Likewise a UAV contributes only the slots it flew, and each of its
 flights is its own segment. The critics predict returns in running standard units
-(:mod:`.value_norm`); advantages are normalised over the whole batch.
+(:mod:`.value_norm`); advantages are normalised over the whole batch. The PPO maths is in
+:mod:`.ppo`; the loop around this learner (checkpoints, resume, logging) in :mod:`.loop`.
 """
 
 from __future__ import annotations
 
-import contextlib
-import json
 import math
-import os
-import sys
-import time
 from dataclasses import asdict
-from pathlib import Path
 
 import torch
 from torch import nn
 
 from garl_warp.env import make_env
-from garl_warp.env.base import METRIC_KEYS
-from garl_warp.io import remove_stale_temps, write_json
 from garl_warp.maps import load_map
 from garl_warp.models import UAVPolicy, UGVGraph
 from garl_warp.models.registry import build_ugv_policy
@@ -34,93 +27,10 @@ from garl_warp.models.ugv_base import UGVActorCritic
 
 from . import distributed as ddp
 from . import run
-from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
+from .learner import Learner
+from .ppo import flight_ends, masked_gae, normalise_advantages, ppo_loss
 from .value_norm import ReturnNormaliser
-
-BEST_CHECKPOINT = "best.pt"
-
-
-def masked_gae(rewards: torch.Tensor, values: torch.Tensor, acted: torch.Tensor,
-               last_value: torch.Tensor, gamma: float, lam: float,
-               segment_end: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """GAE over each agent's own decisions, for one whole episode.
-
-    The reward an agent receives at slot t belongs to its latest decision at or before t,
-    so rewards are accumulated backwards until a decision is met. The last decision
-    bootstraps from ``last_value`` (the value of the observation after slot T; zeros make
-    the end terminal). A decision with ``segment_end`` set ends its segment: it bootstraps
-    from the value of the next slot's observation (``values[t + 1]``, or ``last_value``
-    after the last slot) instead of the agent's next decision, and no advantage flows back
-    across it.
-
-    Shapes: rewards, values, acted, segment_end (T, ...); last_value (...) -> advantages,
-    returns (T, ...), zero where the agent did not act.
-    """
-    adv = torch.zeros_like(values)
-    acc = torch.zeros_like(values[0])
-    next_v = last_value.to(values.dtype)
-    next_adv = torch.zeros_like(values[0])
-    zero = torch.zeros_like(values[0])
-    T = rewards.shape[0]
-    for t in range(T - 1, -1, -1):
-        acc = acc + rewards[t]
-        m = acted[t]
-        nv, na = next_v, next_adv
-        if segment_end is not None:
-            after = values[t + 1] if t + 1 < T else last_value.to(values.dtype)
-            nv = torch.where(segment_end[t], after, nv)
-            na = torch.where(segment_end[t], zero, na)
-        delta = acc + gamma * nv - values[t]
-        a = delta + gamma * lam * na
-        adv[t] = torch.where(m, a, zero)
-        next_v = torch.where(m, values[t], next_v)
-        next_adv = torch.where(m, a, next_adv)
-        acc = torch.where(m, zero, acc)
-    return adv, torch.where(acted, adv + values, torch.zeros_like(values))
-
-
-def flight_ends(acted: torch.Tensor) -> torch.Tensor:
-    """Slots where a UAV flew and does not fly in the next one (the last slot counts when
-    it flew). Shapes: acted (T, W, N) bool -> (T, W, N) bool."""
-    nxt = torch.cat([acted[1:], torch.zeros_like(acted[:1])])
-    return acted & ~nxt
-
-
-def ppo_loss(logp: torch.Tensor, old_logp: torch.Tensor, adv: torch.Tensor,
-             value: torch.Tensor, old_value: torch.Tensor, ret: torch.Tensor,
-             entropy: torch.Tensor, weight: torch.Tensor, cfg: TrainConfig) -> dict:
-    """Eq. 2 with the clipped ratio (eq. 15) and clipped value loss (eq. 16), averaged over
-    the entries where ``weight`` is 1. ``value``, ``old_value`` and ``ret`` are in the
-    same (normalised) units; ``adv`` is already normalised."""
-    n = weight.sum().clamp(min=1.0)
-    ratio = (logp - old_logp).exp()
-    pg = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv)
-    vf = (value - ret) ** 2
-    if cfg.value_clip > 0:
-        v_clip = old_value + (value - old_value).clamp(-cfg.value_clip, cfg.value_clip)
-        vf = torch.max(vf, (v_clip - ret) ** 2)
-    pol = (pg * weight).sum() / n
-    val = (vf * weight).sum() / n
-    ent = (entropy * weight).sum() / n
-    with torch.no_grad():
-        kl = (((ratio - 1) - (logp - old_logp)) * weight).sum() / n
-        clipfrac = (((ratio - 1).abs() > cfg.clip).float() * weight).sum() / n
-        var = (((ret - (ret * weight).sum() / n) ** 2) * weight).sum() / n
-        explained = 1 - (((ret - value) ** 2) * weight).sum() / n / var.clamp(min=1e-8)
-    return {"loss": pol + cfg.vf_coef * val - cfg.ent_coef * ent, "policy": pol, "value": val,
-            "entropy": ent, "kl": kl, "clipfrac": clipfrac, "explained_var": explained}
-
-
-def _normalise(adv: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """Advantages in standard units over the entries where ``weight`` is 1 (pooled over
-    ranks when distributed); the others are left as zeros."""
-    s = ddp.sum_tensor(torch.stack([(adv * weight).sum(), (adv ** 2 * weight).sum(),
-                                    weight.sum()]))
-    n = s[2].clamp(min=1.0)
-    mean = s[0] / n
-    std = (s[1] / n - mean ** 2).clamp(min=0.0).sqrt()
-    return torch.where(weight > 0, (adv - mean) / (std + 1e-8), torch.zeros_like(adv))
 
 
 def make_policies(env, cfg: TrainConfig) -> tuple[UGVActorCritic, UAVPolicy]:
@@ -132,37 +42,12 @@ def make_policies(env, cfg: TrainConfig) -> tuple[UGVActorCritic, UAVPolicy]:
     return ugv, uav
 
 
-class Trainer:
-    """Builds env, policies, optimisers and buffers once; ``train()`` runs the loop."""
+class IPPO(Learner):
+    """The IPPO learner of ``cfg.method``'s UGV policy and the UAV policy (module docstring):
+    env, policies, optimisers, return normalisers and the rollout buffer, built once."""
 
-    def __init__(self, cfg: TrainConfig, explicit: set[str] | None = None):
-        """Args:
-            explicit: with ``cfg.resume``, the fields the command line set (see
-                :func:`run.resume_config`); others come from the run being resumed.
-        """
-        resume_state = None
-        if cfg.resume:
-            run_dir = run.resume_dir(cfg.resume)
-            # Only the first process of a run (torchrun's rank 0) writes in its folder.
-            lead = int(os.environ.get("RANK", "0")) == 0
-            resume_state = load_checkpoint(cfg.resume, "cpu")
-            cfg = run.resume_config(resume_state["config"], cfg, explicit)
-            done = int(resume_state["iteration"])
-            if cfg.iterations is not None and cfg.iterations < done:
-                raise ValueError(f"{cfg.resume}: --iterations {cfg.iterations} is below the "
-                                 f"{done} iterations the run has done")
-        cfg = cfg.resolved()
-        cfg.map = run.map_source(cfg.map)
-        self.rank, self.world_size, device = ddp.setup(cfg.device)
-        cfg.device = device
-        self.cfg = cfg
-        self.device = torch.device(cfg.device)
-        if resume_state is not None:
-            saved_ws = int(resume_state.get("world_size", 1))
-            if saved_ws != self.world_size:
-                raise ValueError(f"{cfg.resume}: the run has {saved_ws} process(es), this one "
-                                 f"{self.world_size}")
-        torch.manual_seed(cfg.seed)
+    def __init__(self, cfg: TrainConfig, rank: int = 0, world_size: int = 1):
+        super().__init__(cfg, rank, world_size)
         env_kw = {k: v for k, v in asdict(cfg.env).items()}
         the_map = load_map(cfg.map)
         run.check_memory(cfg, the_map.num_stops, the_map.num_sensors)
@@ -170,7 +55,7 @@ class Trainer:
             # Each rank owns worlds [rank * W, (rank + 1) * W) of the whole run.
             self.env = make_env(the_map, num_worlds=cfg.num_worlds, device=cfg.device,
                                 seed=cfg.seed, validate=False,
-                                world_offset=self.rank * cfg.num_worlds, **env_kw)
+                                world_offset=rank * cfg.num_worlds, **env_kw)
             env = self.env
             # The release cost in the UGV reward's units (TrainConfig.release_threshold).
             self.release_cost = cfg.release_threshold * float(env.cfg.ugv_reward_factor)
@@ -188,33 +73,6 @@ class Trainer:
                                         weight_decay=cfg.weight_decay)
         self.ugv_norm = ReturnNormaliser(cfg.value_norm_decay).to(self.device)
         self.uav_norm = ReturnNormaliser(cfg.value_norm_decay).to(self.device)
-        self.iteration = 0
-        self.history: list[dict] = []
-        self.best_lambda = -math.inf
-        self.interrupted: int | None = None
-        if resume_state is not None:
-            self.ugv.load_state_dict(resume_state["ugv"])
-            self.uav.load_state_dict(resume_state["uav"])
-            self.ugv_norm.load_state_dict(resume_state["ugv_norm"])
-            self.uav_norm.load_state_dict(resume_state["uav_norm"])
-            self.best_lambda = float(resume_state["best_lambda"])
-            self.opt_ugv.load_state_dict(resume_state["opt_ugv"])
-            self.opt_uav.load_state_dict(resume_state["opt_uav"])
-            self.iteration = int(resume_state["iteration"])
-            self.history = list(resume_state.get("history", []))
-            # Locked only now that every check has passed (a refused resume touches nothing).
-            self.run_dir = run_dir
-            self._lock = run.RunLock(run_dir) if lead else None
-            if lead:
-                remove_stale_temps(run_dir)
-        else:
-            # Rank 0 names and creates the run folder for every rank.
-            stamp = time.strftime("%Y%m%d-%H%M%S")
-            name = f"{Path(str(cfg.map)).name}__{cfg.method}__{cfg.seed}__{stamp}"
-            made = run.create_run_dir(cfg.run_dir, name) if self.rank == 0 else None
-            self.run_dir = Path(ddp.broadcast_object(str(made) if made else None))
-            self._lock = run.RunLock(self.run_dir) if self.rank == 0 else None
-        self._saved_at = self.iteration if resume_state is not None else None
 
     def _alloc(self) -> None:
         env, T = self.env, self.env.cfg.episode_slots
@@ -252,10 +110,12 @@ class Trainer:
 
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
-    def rollout(self) -> dict:
+    def rollout(self, iteration: int) -> dict[str, torch.Tensor]:
+        """One episode into the buffer, with each decision's log-prob and value
+        (:meth:`.learner.Learner.rollout`)."""
         env, b, T = self.env, self.buf, self.env.cfg.episode_slots
         W, N = env.num_worlds, env.num_uavs
-        obs = env.reset(episode=self.iteration)
+        obs = env.reset(episode=iteration)
         state = self.ugv.initial_state(W, env.num_ugvs)
         for t in range(T):
             can_release, target_mask = env.info["ugv_can_release"], env.info["ugv_target_mask"]
@@ -372,7 +232,9 @@ class Trainer:
         logs[f"{prefix}_minibatches"] = [torch.tensor(float(count))]
         logs[f"{prefix}_early_stop"] = [torch.tensor(float(stopped))]
 
-    def update(self, gen: torch.Generator) -> dict:
+    def update(self, iteration: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
+        """GAE over the buffer, then up to ``cfg.epochs`` passes of minibatch PPO steps per
+        agent type, minibatches drawn from ``gen`` (:meth:`.learner.Learner.update`)."""
         cfg, b = self.cfg, self.buf
         ugv_acted, uav_acted = b["ugv_acted"], b["uav_acted"]
         adv_u, ret_u = masked_gae(b["ugv_reward"], b["ugv_value"], ugv_acted,
@@ -385,8 +247,8 @@ class Trainer:
         # advantages normalised over the whole batch, as the authors do.
         self.ugv_norm.update(ret_u[ugv_acted])
         self.uav_norm.update(ret_v[uav_acted])
-        adv_u = _normalise(adv_u, ugv_acted.float())
-        adv_v = _normalise(adv_v, uav_acted.float())
+        adv_u = normalise_advantages(adv_u, ugv_acted.float())
+        adv_v = normalise_advantages(adv_v, uav_acted.float())
         # UGV samples are whole (slot, world) pairs, since E-Comm needs every UGV of the
         # world; the loss is weighted by which UGVs decided.
         flat = lambda x: x.flatten(0, 1)  # noqa: E731
@@ -439,200 +301,21 @@ class Trainer:
         out["ugv_return_std"], out["uav_return_std"] = self.ugv_norm.std, self.uav_norm.std
         return out
 
-    # --------------------------------------------------------------------- loop
-    def state(self) -> dict:
+    # -------------------------------------------------------------------- state
+    def state_dict(self) -> dict:
+        """Both policies, their Adam states and both return normalisers (the rollout
+        buffer is refilled every iteration)."""
         return {"ugv": self.ugv.state_dict(), "uav": self.uav.state_dict(),
                 "opt_ugv": self.opt_ugv.state_dict(), "opt_uav": self.opt_uav.state_dict(),
-                "ugv_norm": self.ugv_norm.state_dict(), "uav_norm": self.uav_norm.state_dict(),
-                "best_lambda": self.best_lambda, "iteration": self.iteration,
-                "config": _jsonable(self.cfg), "history": self.history,
-                "world_size": self.world_size}
+                "ugv_norm": self.ugv_norm.state_dict(), "uav_norm": self.uav_norm.state_dict()}
 
-    def keep_best(self) -> Path | None:
-        """Write ``best.pt`` beside the checkpoint when the running mean of lambda over the
-        last ``cfg.best_window`` iterations is the best so far (rank 0 writes)."""
-        k = self.cfg.best_window
-        if len(self.history) < k:
-            return None
-        running = sum(r["efficiency"] for r in self.history[-k:]) / k
-        self.history[-1]["efficiency_running"] = running
-        if running <= self.best_lambda:
-            return None
-        self.best_lambda = running
-        if self.rank != 0:
-            return None
-        return save_checkpoint(self.run_dir, self.state(), BEST_CHECKPOINT)
+    def load_state_dict(self, state: dict) -> None:
+        self.ugv.load_state_dict(state["ugv"])
+        self.uav.load_state_dict(state["uav"])
+        self.opt_ugv.load_state_dict(state["opt_ugv"])
+        self.opt_uav.load_state_dict(state["opt_uav"])
+        self.ugv_norm.load_state_dict(state["ugv_norm"])
+        self.uav_norm.load_state_dict(state["uav_norm"])
 
-    def save(self, state: dict | None = None) -> Path | None:
-        """Write the checkpoint of ``state`` (default: now) and ``history.json`` beside it
-        (rank 0 only)."""
-        if self.rank != 0:
-            return None
-        state = self.state() if state is None else state
-        path = save_checkpoint(self.run_dir, state)
-        write_json(self.run_dir / "history.json", state["history"])
-        self._saved_at = state["iteration"]
-        return path
-
-    def train(self, progress: bool = True) -> list[dict]:
-        """Run iterations until ``cfg.iterations`` or ``cfg.max_minutes``; SIGINT / SIGTERM
-        end the run after the current iteration (a second one abandons it and keeps the
-        last complete one), with the checkpoint saved and :attr:`interrupted` set to the
-        signal. Returns the history (one row per iteration)."""
-        from torch.utils.tensorboard import SummaryWriter
-        from tqdm import tqdm
-
-        cfg, env = self.cfg, self.env
-        lead = self.rank == 0
-        if lead:
-            write_json(self.run_dir / "config.json",
-                       {**_jsonable(cfg), "world_size": self.world_size})
-        # Events of iterations after the checkpoint (a run killed before it could save)
-        # are dropped by tensorboard from this step on, so every step stays unique.
-        writer = None
-        if lead:
-            if self.iteration:
-                run.wait_for_new_event_file(self.run_dir)
-            writer = SummaryWriter(str(self.run_dir),
-                                   purge_step=self.iteration + 1 if self.iteration else None)
-        agents = env.num_ugvs + env.num_uavs
-        steps_per_iter = env.num_worlds * env.cfg.episode_slots * self.world_size
-        t_start = time.perf_counter()
-        first_it = self.iteration
-        show = progress and lead
-        if show:
-            print(f"{cfg.method} on {env.map.name}: λ = efficiency, ψ = collection ratio, "
-                  f"sps = world-steps per second ({env.num_worlds * self.world_size} worlds x "
-                  f"{env.cfg.episode_slots} slots per iteration)")
-        bar = tqdm(total=cfg.iterations, initial=self.iteration, disable=not show,
-                   desc=cfg.method, unit="it",
-                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} "
-                              "[{elapsed}{postfix}]")
-        stdout = sys.stdout
-        boundary, rolled_back = self._snapshot(), None
-        try:
-            with run.Interrupts() as stop, contextlib.redirect_stdout(
-                    run.AboveBar(stdout) if show else stdout):
-                try:
-                    while self.iteration < cfg.iterations and not self._agree(stop.signum):
-                        row = self._iterate(steps_per_iter)
-                        if lead:
-                            self._log(writer, row, agents)
-                        boundary = self._snapshot()
-                        elapsed = time.perf_counter() - t_start
-                        per_it = elapsed / (self.iteration - first_it)
-                        eta = run.eta_seconds(self.iteration, cfg.iterations, elapsed, per_it,
-                                              cfg.max_minutes)
-                        bar.update(1)
-                        bar.set_postfix_str(
-                            f"eta {run.fmt_duration(eta)}, λ={row['efficiency']:.3f}, "
-                            f"ψ={row['collection_ratio']:.3f}, sps={row['world_steps_per_s']:.3g}")
-                        if self.iteration % cfg.checkpoint_every == 0:
-                            self.save(boundary)
-                        late = bool(cfg.max_minutes) and elapsed > 60 * cfg.max_minutes
-                        if ddp.broadcast_object(late):
-                            print(f"stopping after {self.iteration} iterations: max_minutes "
-                                  "reached")
-                            break
-                    if self._saved_at != self.iteration:
-                        self.save(boundary)
-                except run.Rollback as e:
-                    # The iteration in progress is abandoned: back to the last complete one
-                    # (further signals are ignored while it is saved).
-                    rolled_back = e.args[0]
-                    self._restore(boundary)
-                    if self._saved_at != self.iteration:
-                        self.save(boundary)
-                self.interrupted = stop.signum
-        finally:
-            bar.close()
-            if writer is not None:
-                writer.close()
-            if self._lock is not None:
-                self._lock.release()
-        if rolled_back is None:
-            ddp.finish()
-        return self.history
-
-    def _agree(self, signum: int | None) -> bool:
-        """Whether any rank was interrupted (every rank stops at the same iteration)."""
-        return ddp.sum_over_ranks(int(signum is not None), self.device) > 0
-
-    def _iterate(self, steps_per_iter: int) -> dict:
-        """One training iteration; appends and returns its history row."""
-        cfg, it = self.cfg, self.iteration
-        # Seeds per iteration: a resumed run repeats exactly what it would have done.
-        # Sampling seeds are offset by rank; the env seed is not (world_offset
-        # already gives each rank its own worlds).
-        torch.manual_seed(cfg.seed * 1_000_003 + it + 104_729 * self.rank)
-        gen = torch.Generator().manual_seed(cfg.seed * 7_919 + it + 15_485_863 * self.rank)
-        t0 = time.perf_counter()
-        metrics = self.rollout()
-        t1 = time.perf_counter()
-        losses = self.update(gen)
-        if self.device.type == "cuda":
-            torch.cuda.synchronize(self.device)
-        t2 = time.perf_counter()
-        row = {"iteration": it + 1}
-        row.update({k: float(v.float().mean()) for k, v in metrics.items()})
-        row.update({f"loss_{k}": float(v) for k, v in losses.items()})
-        row["rollout_s"], row["update_s"] = t1 - t0, t2 - t1
-        row = {**ddp.mean_over_ranks({k: v for k, v in row.items() if k != "iteration"},
-                                     self.device), "iteration": it + 1}
-        row["world_steps_per_s"] = steps_per_iter / (t2 - t0)
-        if self.world_size > 1:
-            row["world_size"] = self.world_size
-            row["param_spread"] = ddp.parameter_spread([self.ugv, self.uav], self.device)
-        self.history.append(row)
-        self.iteration = it + 1
-        self.keep_best()
-        return row
-
-    def _snapshot(self) -> dict:
-        """A copy of :meth:`state` that later updates do not change."""
-        return _clone(self.state())
-
-    def _restore(self, snap: dict) -> None:
-        """Put the weights, optimiser states, iteration and history of ``snap`` back."""
-        self.ugv.load_state_dict(snap["ugv"])
-        self.uav.load_state_dict(snap["uav"])
-        self.opt_ugv.load_state_dict(snap["opt_ugv"])
-        self.opt_uav.load_state_dict(snap["opt_uav"])
-        self.ugv_norm.load_state_dict(snap["ugv_norm"])
-        self.uav_norm.load_state_dict(snap["uav_norm"])
-        self.best_lambda = snap["best_lambda"]
-        self.iteration = snap["iteration"]
-        self.history = list(snap["history"])
-
-    def _log(self, writer, row: dict, agents: int) -> None:
-        it = row["iteration"]
-        names = {"efficiency": "lambda_efficiency", "collection_ratio": "psi_collection",
-                 "fairness": "xi_fairness", "cooperation": "zeta_cooperation",
-                 "energy_ratio": "beta_energy", "efficiency_eq6": "lambda_efficiency_eq6",
-                 "energy_ratio_eq6": "beta_energy_eq6"}
-        for k in METRIC_KEYS:
-            writer.add_scalar(f"charts/{names[k]}", row[k], it)
-        writer.add_scalar("charts/episode_return_ugv", row["return_ugv"], it)
-        writer.add_scalar("charts/episode_return_uav", row["return_uav"], it)
-        for k, v in row.items():
-            if k.startswith("loss_"):
-                writer.add_scalar(f"losses/{k[5:]}", v, it)
-        writer.add_scalar("perf/world_steps_per_s", row["world_steps_per_s"], it)
-        writer.add_scalar("perf/agent_steps_per_s", row["world_steps_per_s"] * agents, it)
-        writer.add_scalar("perf/rollout_s", row["rollout_s"], it)
-        writer.add_scalar("perf/update_s", row["update_s"], it)
-
-
-def _clone(x):
-    """Deep copy of a state: tensors cloned, containers rebuilt."""
-    if isinstance(x, torch.Tensor):
-        return x.detach().clone()
-    if isinstance(x, dict):
-        return {k: _clone(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return type(x)(_clone(v) for v in x)
-    return x
-
-
-def _jsonable(cfg: TrainConfig) -> dict:
-    return json.loads(json.dumps(asdict(cfg), default=str))
+    def networks(self) -> list[nn.Module]:
+        return [self.ugv, self.uav]

@@ -12,23 +12,21 @@ eq. 5) and the Polyak targets of all four networks.
 
 Parameters are shared within each agent type; the critic of a type is told whose value it
 computes by a one-hot of the agent's index and by features of that agent's own
-observation. The loop, logging and checkpoints are the IPPO trainer's.
+observation. The loop, logging, checkpoints and resume are the shared training loop's
+(:mod:`.loop`).
 """
 
 from __future__ import annotations
 
 import copy
 import math
-import time
 from dataclasses import asdict
-from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from garl_warp.env import make_env
-from garl_warp.io import remove_stale_temps
 from garl_warp.models import UGVGraph
 from garl_warp.models.maddpg import (
     MADDPGCritic,
@@ -39,11 +37,8 @@ from garl_warp.models.maddpg import (
 )
 from garl_warp.models.uav_encoder import UAVEncoder
 
-from . import distributed as ddp
-from . import run
-from .checkpoint import load_checkpoint
 from .config import TrainConfig
-from .ippo import Trainer, _jsonable
+from .learner import Learner
 from .replay import EpisodeReplay, PrioritizedSampler, semi_mdp_targets
 
 
@@ -95,40 +90,20 @@ def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
     torch._foreach_add_(tps, torch._foreach_mul(torch._foreach_sub(ps, tps), tau))
 
 
-class MADDPGTrainer(Trainer):
-    """Builds env, actors, critics, targets, optimisers and the replay once; ``train()``
-    (the IPPO trainer's loop) runs rollout and update per iteration."""
+class MADDPG(Learner):
+    """The MADDPG learner (module docstring): env, actors, critics, targets, optimisers and
+    the replay, built once."""
 
-    def __init__(self, cfg: TrainConfig, explicit: set[str] | None = None):
-        """Args:
-            explicit: the trainer interface's (see :class:`Trainer`); unused here, as a
-                MADDPG resume takes the configuration it is given.
-        """
-        cfg = cfg.resolved()
+    def __init__(self, cfg: TrainConfig, rank: int = 0, world_size: int = 1):
+        super().__init__(cfg, rank, world_size)
         if cfg.method != "maddpg":
-            raise ValueError(f"MADDPGTrainer: TrainConfig.method must be 'maddpg', got {cfg.method!r}")
-        self.rank, self.world_size, device = ddp.setup(cfg.device)
-        if self.world_size > 1:
-            raise ValueError("MADDPGTrainer trains in one process; run it without torchrun")
-        cfg.device = device
-        self.cfg, m = cfg, cfg.maddpg
-        self.device = torch.device(cfg.device)
+            raise ValueError(f"MADDPG: TrainConfig.method must be 'maddpg', got {cfg.method!r}")
+        if world_size > 1:
+            raise ValueError("MADDPG trains in one process; run it without torchrun")
+        m = cfg.maddpg
         if m.buffer_episodes < cfg.num_worlds:
             raise ValueError(f"MADDPGConfig.buffer_episodes ({m.buffer_episodes}) must be >= "
                              f"num_worlds ({cfg.num_worlds})")
-        resume_state = None
-        if cfg.resume:
-            resume_state = load_checkpoint(cfg.resume, cfg.device)
-            self.run_dir = run.resume_dir(cfg.resume)
-            remove_stale_temps(self.run_dir)
-        else:
-            name = Path(str(cfg.map)).name
-            self.run_dir = run.create_run_dir(
-                cfg.run_dir, f"{name}__{cfg.method}__{cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}")
-        self._lock = run.RunLock(self.run_dir)
-        self.interrupted: int | None = None
-        self.best_lambda = -math.inf
-        torch.manual_seed(cfg.seed)
         env_kw = {k: v for k, v in asdict(cfg.env).items()}
         self.env = env = make_env(cfg.map, num_worlds=cfg.num_worlds, device=cfg.device,
                                   seed=cfg.seed, validate=False, **env_kw)
@@ -149,11 +124,6 @@ class MADDPGTrainer(Trainer):
               "uav_critic": m.lr_critic}
         self.opts = {k: torch.optim.Adam(v.parameters(), lr=lr[k]) for k, v in self.nets.items()}
         self._alloc(state_dim)
-        self.iteration = 0
-        self.history: list[dict] = []
-        if resume_state is not None:
-            self._load(resume_state)
-        self._saved_at = self.iteration if resume_state is not None else None
 
     def _alloc(self, state_dim: int) -> None:
         env, m = self.env, self.cfg.maddpg
@@ -179,12 +149,15 @@ class MADDPGTrainer(Trainer):
 
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
-    def rollout(self) -> dict:
+    def rollout(self, iteration: int) -> dict[str, torch.Tensor]:
+        """One episode of the exploring actors into the replay ring, then its semi-MDP
+        targets and its transitions at the largest priority
+        (:meth:`.learner.Learner.rollout`)."""
         env, m, T = self.env, self.cfg.maddpg, self.env.cfg.episode_slots
         W, U, N, B = env.num_worlds, env.num_ugvs, env.num_uavs, env.num_stops
         f = self.replay.frames
         rows = self.replay.claim(W)
-        obs = env.reset(episode=self.iteration)
+        obs = env.reset(episode=iteration)
         for t in range(T):
             can_release = env.info["ugv_can_release"]
             f["state"][rows, t] = joint_state(env)
@@ -313,21 +286,21 @@ class MADDPGTrainer(Trainer):
             polyak(self.targets[name], net, self.cfg.maddpg.tau)
         return out
 
-    def beta(self) -> float:
-        """Importance exponent of this iteration, linear from beta0 (first iteration) to 1
+    def beta(self, iteration: int) -> float:
+        """Importance exponent of ``iteration`` (from 0), linear from beta0 (the first) to 1
         (iteration ``beta_iterations``, default the last) and 1 after."""
         m = self.cfg.maddpg
         span = (m.beta_iterations or self.cfg.iterations) - 1
-        return min(1.0, m.beta0 + (1.0 - m.beta0) * self.iteration / max(1, span))
+        return min(1.0, m.beta0 + (1.0 - m.beta0) * iteration / max(1, span))
 
-    def update(self, gen: torch.Generator | None = None) -> dict:
+    def update(self, iteration: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
         """ceil(W T / update_every) gradient steps. The draws use the device RNG, which the
         loop seeds per iteration; ``gen`` is not needed. One host sync: whether each agent
         type has any transition yet."""
         env, m = self.env, self.cfg.maddpg
         kinds = tuple(k for k in ("ugv", "uav") if float(self.samplers[k].count) > 0)
         steps = math.ceil(env.num_worlds * env.cfg.episode_slots / m.update_every)
-        beta = self.beta()
+        beta = self.beta(iteration)
         logs: dict[str, list[torch.Tensor]] = {}
         if kinds:
             for _ in range(steps):
@@ -340,10 +313,11 @@ class MADDPGTrainer(Trainer):
         return out
 
     # --------------------------------------------------------------------- state
-    def state(self) -> dict:
-        out = {"iteration": self.iteration, "config": _jsonable(self.cfg), "history": self.history,
-               "best_lambda": self.best_lambda, "world_size": self.world_size,
-               **{k: v.state_dict() for k, v in self.nets.items()},
+    def state_dict(self) -> dict:
+        """The four networks, their targets and Adam states; with
+        ``MADDPGConfig.checkpoint_replay`` also the replay ring and both samplers' sum
+        trees (exact resume; without them a resumed run starts with an empty buffer)."""
+        out = {**{k: v.state_dict() for k, v in self.nets.items()},
                "targets": {k: v.state_dict() for k, v in self.targets.items()},
                "opts": {k: v.state_dict() for k, v in self.opts.items()}}
         if self.cfg.maddpg.checkpoint_replay:
@@ -351,22 +325,18 @@ class MADDPGTrainer(Trainer):
             out["samplers"] = {k: v.state_dict() for k, v in self.samplers.items()}
         return out
 
-    def _restore(self, snap: dict) -> None:
-        """Back to a snapshot taken by :meth:`Trainer._snapshot` (after a second signal)."""
-        self._load(snap)
-
-    def _load(self, state: dict) -> None:
+    def load_state_dict(self, state: dict) -> None:
         for k, net in self.nets.items():
             net.load_state_dict(state[k])
             self.targets[k].load_state_dict(state["targets"][k])
             self.opts[k].load_state_dict(state["opts"][k])
-        self.iteration = int(state["iteration"])
-        self.history = list(state.get("history", []))
-        self.best_lambda = float(state.get("best_lambda", -math.inf))
         if "replay" in state:
             self.replay.load_state_dict(state["replay"])
             for k, v in self.samplers.items():
                 v.load_state_dict(state["samplers"][k])
+
+    def networks(self) -> list[nn.Module]:
+        return list(self.nets.values())
 
 
 class MADDPGPolicy:

@@ -15,10 +15,8 @@ import os
 import signal
 import sys
 import threading
-from dataclasses import asdict, fields
+from dataclasses import asdict, fields, is_dataclass
 from pathlib import Path
-
-from garl_warp.env.config import EnvConfig
 
 from .config import TrainConfig
 
@@ -125,6 +123,20 @@ def _same(key: str, given, saved) -> bool:
     return given == saved
 
 
+def _rebuild(cls: type, saved: dict):
+    """``cls`` (a config dataclass) from its saved JSON form, nested configs (``env``,
+    ``maddpg``) rebuilt as theirs; saved names ``cls`` no longer has are left out."""
+    kw = {}
+    for f in fields(cls):
+        if f.name not in saved:
+            continue
+        v = saved[f.name]
+        if isinstance(v, dict) and is_dataclass(f.default_factory):
+            v = _rebuild(f.default_factory, v)
+        kw[f.name] = v
+    return cls(**kw)
+
+
 def resume_config(saved: dict, given: TrainConfig, explicit: set[str] | None = None) -> TrainConfig:
     """The configuration of a resumed run: the run's own (``saved``, from its checkpoint),
     with ``iterations`` / ``max_minutes`` taken from ``given`` where it sets them.
@@ -149,10 +161,7 @@ def resume_config(saved: dict, given: TrainConfig, explicit: set[str] | None = N
     if bad:
         raise ValueError(f"{given.resume}: a resumed run keeps its own settings, only --iterations "
                          f"and --max-minutes may change; the command line sets {', '.join(bad)}")
-    names = {f.name for f in fields(TrainConfig)} - {"env"}
-    env_names = {f.name for f in fields(EnvConfig)}
-    env = EnvConfig(**{k: v for k, v in saved.get("env", {}).items() if k in env_names})
-    cfg = TrainConfig(**{k: v for k, v in saved.items() if k in names}, env=env)
+    cfg = _rebuild(TrainConfig, saved)
     cfg.resume = given.resume
     for k in RESUMABLE:
         if k in explicit:
@@ -205,8 +214,8 @@ def exit_code(signum: int) -> int:
 
 # --------------------------------------------------------------------------- memory
 def bytes_per_world(cfg: TrainConfig, num_stops: int, num_sensors: int, cuda: bool) -> int:
-    """About how many bytes one world of a run takes: the rollout buffer of
-    ``Trainer._alloc`` twice (the update gathers a copy of the samples) plus the env's
+    """About how many bytes one world of an IPPO run takes: the rollout buffer of
+    ``IPPO._alloc`` twice (the update gathers a copy of the samples) plus the env's
     state and observations."""
     e = cfg.env
     T, U, N, S, B = e.episode_slots, e.num_ugvs, e.num_uavs, e.crop_cells, num_stops

@@ -88,14 +88,10 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
             tmp_root: str | None = None) -> dict:
     """Train one (method, seed) and evaluate it; see the module docstring."""
     from garl_warp.env.config import EnvConfig
-    from garl_warp.training.config import TrainConfig
-    from garl_warp.training.evaluation import (
-        compare,
-        learned_policy,
-        load_learned,
-        normalised_score,
-    )
-    from garl_warp.training.ippo import BEST_CHECKPOINT, Trainer, _jsonable
+    from garl_warp.training import make_trainer
+    from garl_warp.training.checkpoint import BEST_CHECKPOINT
+    from garl_warp.training.config import TrainConfig, jsonable
+    from garl_warp.training.evaluation import checkpoint_policy, compare, normalised_score
 
     # max_minutes (a --set field) caps a run's wall time; the run then reports the
     # world-steps it reached.
@@ -105,7 +101,7 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
                       checkpoint_every=iterations,
                       env=EnvConfig.from_kwargs(**env_overrides), **overrides)
     t0 = time.perf_counter()
-    tr = Trainer(cfg)
+    tr = make_trainer(cfg)
     hist = tr.train(progress=False)
     wall = time.perf_counter() - t0
     T = tr.env.cfg.episode_slots
@@ -113,7 +109,7 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     lam = [r["efficiency"] for r in hist]
     k = tr.cfg.best_window
     running = [float(np.mean(lam[max(0, i - k + 1):i + 1])) for i in range(len(lam))]
-    config = _jsonable(tr.cfg)
+    config = jsonable(tr.cfg)
     if run_dir == tmp_root:
         config["run_dir"] = "(a temporary folder)"
     rec = {"method": method, "seed": seed, "iterations": len(hist), "world_steps": steps[-1],
@@ -130,9 +126,9 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     for which, path in ckpts.items():
         if not path.is_file():  # fewer iterations than the best window
             path = ckpts["final"]
-        ugv, uav, _ = load_learned(str(path), env)
-        res = compare(env, per_world, {"learned": lambda e, a=ugv, b=uav: learned_policy(a, b, e)},
-                      baselines=False, swaps=which == "final")
+        make, _ = checkpoint_policy(path, env)
+        res = compare(env, per_world, {"learned": make}, baselines=False,
+                      swaps=which == "final")
         pol = res["policies"]
         rec[which] = {m: pol["learned"][m]["mean"] for m in METRICS}
         rec[which]["normalised_score"] = normalised_score(pol["learned"]["efficiency"]["mean"],

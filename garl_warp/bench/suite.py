@@ -127,7 +127,7 @@ def _ugv_step(name: str, env, cfg):
     """(module, step(obs, can_release)) of method ``name``'s UGV policy on ``env``: the
     computation from a UGV observation to its action, recurrent state carried along."""
     m = get_method(name)
-    if m.kind == "trainer":
+    if m.kind == "learner":
         return m.ugv_actor_builder()(env, cfg)
     ugv = build_ugv_policy(name, UGVGraph.from_env(env), env.num_ugvs, cfg).to(env.device).eval()
     state = ugv.initial_state(env.num_worlds, env.num_ugvs)

@@ -1,5 +1,5 @@
 """End-to-end training throughput (rollout + inference + update) and λ after a fixed budget,
-for GARL and its ablations. Prints a table and writes JSON."""
+for GARL and its ablations (or any registered method). Prints a table and writes JSON."""
 
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ def run_train_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
                                                 "garl-no-mc-e"),
                     map_name: str = "kaist-like", num_worlds: int = 2048, iterations: int = 10,
                     device: str = "auto", seed: int = 0, out: str | None = None) -> list[dict]:
+    from garl_warp.training import make_trainer
     from garl_warp.training.config import TrainConfig
-    from garl_warp.training.ippo import Trainer
 
     records = []
     for method in methods:
@@ -26,7 +26,7 @@ def run_train_bench(methods: tuple[str, ...] = ("garl", "garl-no-mc", "garl-no-e
             cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                               iterations=iterations, device=device, seed=seed, run_dir=tmp,
                               checkpoint_every=iterations, max_minutes=None)
-            tr = Trainer(cfg)
+            tr = make_trainer(cfg)
             hist = tr.train(progress=False)
         steady = hist[1:] if len(hist) > 1 else hist
         sps = statistics.median(r["world_steps_per_s"] for r in steady)

@@ -44,22 +44,6 @@ def _summarise(metrics: dict[str, np.ndarray]) -> dict[str, float]:
     return {k: float(np.mean(v)) for k, v in metrics.items() if k in REPORTED and len(v)}
 
 
-def _policy_maker(checkpoint: Path, env, deterministic: bool = False):
-    """``make(env) -> policy`` of a checkpoint of any method (its own loader for methods
-    with their own learner)."""
-    from garl_warp.models.registry import get_method
-    from garl_warp.training.checkpoint import load_checkpoint
-    from garl_warp.training.evaluation import learned_policy, load_learned
-
-    state = load_checkpoint(checkpoint, str(env.device))
-    method = get_method(state["config"]["method"])
-    if method.kind == "trainer":
-        loader = method.policy_loader()
-        return lambda e: loader(e, state, deterministic)
-    ugv, uav, _ = load_learned(str(checkpoint), env)
-    return lambda e: learned_policy(ugv, uav, e, deterministic)
-
-
 def _env_cfg(spec: RunSpec) -> dict:
     return {"num_ugvs": spec.num_ugvs, "uavs_per_ugv": spec.uavs_per_ugv}
 
@@ -80,25 +64,24 @@ def evaluate_checkpoint(path: Path, spec: RunSpec, episodes: int, device: str,
     """A checkpoint's stochastic policy on the held-out episodes of ``spec.seed``; with
     ``trajectory``, one more episode's world-0 trajectory (arrays, for Fig. 7)."""
     from ..rollout import rollout
-    from ..training.evaluation import eval_env, run_policy
+    from ..training.evaluation import checkpoint_policy, eval_env, run_policy
 
     seed = spec.seed + EVAL_SEED_OFFSET
     env, per_world = eval_env(spec.map, _env_cfg(spec), episodes, None, device, seed)
-    make = _policy_maker(path, env)
+    make, _ = checkpoint_policy(path, env)
     metrics = _summarise(run_policy(env, make, per_world, 0))
     traj = None
     if trajectory:
         one, _ = eval_env(spec.map, _env_cfg(spec), 1, 1, device, seed)
-        traj = rollout(one, _policy_maker(path, one)(one), record_world=0)["trajectory"]
+        traj = rollout(one, checkpoint_policy(path, one)[0](one), record_world=0)["trajectory"]
     return metrics, traj
 
 
 def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> Path:
     """Train ``spec`` inside ``folder`` (continuing a checkpointed run there when
     ``resume``); returns the run folder."""
-    from garl_warp.models.registry import get_method
+    from garl_warp.training import make_trainer
     from garl_warp.training.config import TrainConfig
-    from garl_warp.training.ippo import Trainer
 
     existing = sorted(p.parent for p in folder.glob("*/checkpoint.pt"))
     kw = {"hidden": spec.hidden} if spec.hidden else {}
@@ -114,8 +97,7 @@ def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> Path:
                           checkpoint_every=max(1, spec.iterations // 10),
                           env=EnvConfig(num_ugvs=spec.num_ugvs, uavs_per_ugv=spec.uavs_per_ugv),
                           **kw)
-    method = get_method(spec.method)
-    trainer = (method.trainer_class() if method.kind == "trainer" else Trainer)(cfg)
+    trainer = make_trainer(cfg)
     trainer.train(progress=False)
     return Path(trainer.run_dir)
 

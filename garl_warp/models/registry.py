@@ -3,15 +3,15 @@ replaces in GARL and where it comes from. Train, eval, the tests and the benchma
 all read this table.
 
 An entry is either ``kind="ippo"``: a UGV-policy factory ``build(graph, num_ugvs, cfg)``
-(the UAV keeps its CNN policy and both learn by the shared IPPO), or
-``kind="trainer"``: a method with a learner of its own (MADDPG), named by
-``trainer = "module:Class"``; that class is built as ``Class(cfg)`` and has ``train()``
-and ``run_dir`` like :class:`garl_warp.training.ippo.Trainer`; its ``loader =
-"module:function"``, called as ``function(env, checkpoint_state, deterministic)``, gives
-the ``policy(obs, info)`` that ``eval`` runs; its optional ``ugv_actor =
-"module:function"``, called as ``function(env, cfg)``, returns ``(module, step)`` with
-``step(obs, can_release)`` computing the UGV actions, which ``bench table4`` times. All are
-imported only when used.
+(the UAV keeps its CNN policy and both learn by the shared IPPO learner,
+:class:`garl_warp.training.ippo.IPPO`), or ``kind="learner"``: a method with a learner
+of its own (MADDPG), named by ``learner = "module:Class"``, a
+:class:`garl_warp.training.learner.Learner` that the training loop drives as it drives
+IPPO; its ``loader = "module:function"``, called as ``function(env, checkpoint_state,
+deterministic)``, gives the ``policy(obs, info)`` that ``eval`` runs; its optional
+``ugv_actor = "module:function"``, called as ``function(env, cfg)``, returns ``(module,
+step)`` with ``step(obs, can_release)`` computing the UGV actions, which ``bench table4``
+times. All are imported only when used.
 """
 
 from __future__ import annotations
@@ -31,20 +31,23 @@ from .baselines import (
 from .ugv_base import UGVActorCritic
 from .ugv_policy import UGVGraph, UGVPolicy
 
+IPPO_LEARNER = "garl_warp.training.ippo:IPPO"
+"""The learner of every ``kind="ippo"`` method."""
+
 
 @dataclass(frozen=True)
 class Method:
     """One registered method.
 
     Attributes:
-        name: the ``--method`` value. kind: ``"ippo"`` or ``"trainer"``.
+        name: the ``--method`` value. kind: ``"ippo"`` or ``"learner"``.
         description: what it computes. replaces: the part of GARL it stands in for.
         source: the original paper (and reference code).
         build: (graph, num_ugvs, cfg) -> UGV policy, for ``kind="ippo"``.
-        trainer: ``"module:Class"`` of its own trainer, for ``kind="trainer"``.
-        loader: ``"module:function"`` building its evaluation policy, for ``kind="trainer"``.
+        learner: ``"module:Class"`` of its own learner, for ``kind="learner"``.
+        loader: ``"module:function"`` building its evaluation policy, for ``kind="learner"``.
         ugv_actor: ``"module:function"`` building its UGV actor for timing, for
-        ``kind="trainer"`` (optional).
+        ``kind="learner"`` (optional).
     """
 
     name: str
@@ -53,25 +56,27 @@ class Method:
     replaces: str
     source: str
     build: Callable[[UGVGraph, int, object], UGVActorCritic] | None = None
-    trainer: str | None = None
+    learner: str | None = None
     loader: str | None = None
     ugv_actor: str | None = None
 
-    def trainer_class(self) -> type:
-        """The trainer class of a ``kind="trainer"`` entry (imported on demand)."""
-        return self._load(self.trainer, "trainer")
+    def learner_class(self) -> type:
+        """The learner class that trains this method (imported on demand): the shared
+        IPPO learner for a ``kind="ippo"`` entry, its own for ``kind="learner"``."""
+        return self._load(IPPO_LEARNER if self.kind == "ippo" else self.learner, "learner")
 
     def policy_loader(self) -> Callable:
-        """The evaluation-policy builder of a ``kind="trainer"`` entry."""
+        """The evaluation-policy builder of a ``kind="learner"`` entry."""
         return self._load(self.loader, "loader")
 
     def ugv_actor_builder(self) -> Callable:
-        """The UGV-actor builder of a ``kind="trainer"`` entry (for ``bench table4``)."""
+        """The UGV-actor builder of a ``kind="learner"`` entry (for ``bench table4``)."""
         return self._load(self.ugv_actor, "ugv_actor")
 
     def _load(self, where: str | None, what: str):
         if where is None:
-            raise ValueError(f"method {self.name!r} has no {what} (it trains with the shared IPPO)")
+            raise ValueError(f"method {self.name!r} has no {what} (it trains with the shared "
+                             "IPPO learner)")
         module, _, attr = where.partition(":")
         try:
             return getattr(importlib.import_module(module), attr)
@@ -91,12 +96,12 @@ _REGISTRY: dict[str, Method] = {}
 
 def register(method: Method) -> None:
     """Add (or replace) a method; ``kind`` must be ``"ippo"`` with ``build`` or
-    ``"trainer"`` with ``trainer``."""
+    ``"learner"`` with ``learner`` and ``loader``."""
     if method.kind == "ippo" and method.build is None:
         raise ValueError(f"register: ippo method {method.name!r} needs build")
-    if method.kind == "trainer" and not (method.trainer and method.loader):
-        raise ValueError(f"register: trainer method {method.name!r} needs trainer and loader")
-    if method.kind not in ("ippo", "trainer"):
+    if method.kind == "learner" and not (method.learner and method.loader):
+        raise ValueError(f"register: learner method {method.name!r} needs learner and loader")
+    if method.kind not in ("ippo", "learner"):
         raise ValueError(f"register: method {method.name!r} has unknown kind {method.kind!r}")
     _REGISTRY[method.name] = method
 
@@ -118,7 +123,7 @@ def build_ugv_policy(name: str, graph: UGVGraph, num_ugvs: int, cfg) -> UGVActor
     """The UGV policy of IPPO method ``name`` (``cfg``: a TrainConfig, for the sizes)."""
     m = get_method(name)
     if m.kind != "ippo":
-        raise ValueError(f"method {name!r} has its own trainer ({m.trainer}); no IPPO UGV policy")
+        raise ValueError(f"method {name!r} has its own learner ({m.learner}); no IPPO UGV policy")
     return m.build(graph, num_ugvs, cfg)
 
 
@@ -170,11 +175,11 @@ register(Method(
     "Singh et al., ICLR 2019; IC3Net/IC3Net",
     build=lambda g, u, c: IC3NetPolicy(g, c.hidden, c.mc_layers)))
 register(Method(
-    "maddpg", "trainer",
+    "maddpg", "learner",
     "off-policy: decentralised actors, centralised critics on the joint state and actions, "
     "target networks, prioritised replay",
     "the learner (UGV and UAV policies and IPPO)",
     "Lowe et al., NeurIPS 2017; openai/maddpg",
-    trainer="garl_warp.training.maddpg:MADDPGTrainer",
+    learner="garl_warp.training.maddpg:MADDPG",
     loader="garl_warp.training.maddpg:load_policy",
     ugv_actor="garl_warp.training.maddpg:ugv_actor"))
