@@ -80,3 +80,22 @@ def test_behaviour_counts_agree_with_the_episode():
     assert flying_per_ugv <= got["releases_per_ugv"] * (per_release + c.recall_slots) + 1e-9
     assert flying_per_ugv >= (got["releases_per_ugv"] - 1) * per_release - 1e-9
     assert 0.0 <= got["hover_fraction"] <= 1.0 and 0.0 < got["move_m"] <= c.uav_max_travel * 1.5
+
+
+def test_bench_learn_runs_maddpg(tmp_path):
+    out = tmp_path / "learn.json"
+    _run("learn", "--methods", "maddpg", "--seeds", "1", "--world-steps", "32", "--learn-worlds",
+         "2", "--eval-episodes", "2", "--device", "cpu", "--set", "hidden=8", "--set",
+         "mc_layers=1", "--env", "episode_slots=8", "--out", str(out))
+    (run,) = json.loads(out.read_text())["runs"]
+    assert run["method"] == "maddpg" and run["iterations"] == 2
+    assert run["config"]["maddpg"]["buffer_episodes"] == 64  # the CPU default, resolved
+    assert set(run["swap"]) == {"learned_ugv+greedy_uav", "greedy_ugv+learned_uav"}
+
+
+def test_bench_train_runs_maddpg(tmp_path):
+    out = tmp_path / "train.json"
+    _run("train", "--methods", "maddpg", "--train-worlds", "2", "--train-iterations", "2",
+         "--device", "cpu", "--out", str(out))
+    (rec,) = json.loads(out.read_text())["records"]
+    assert rec["method"] == "maddpg" and rec["iterations"] == 2 and rec["world_steps_per_s"] > 0

@@ -1,6 +1,7 @@
 """Kill tests: a training process is interrupted (SIGINT, SIGTERM, twice, SIGKILL) at a
 point in the rollout, the update or the checkpoint write, then resumed; the λ history,
-the weights and the optimiser state must equal those of an uninterrupted run.
+the weights and the optimiser state must equal those of an uninterrupted run (for IPPO,
+and for MADDPG with its replay in the checkpoint).
 
 The interrupted process is a real ``garl-warp train`` in a subprocess whose driver sends
 the signal to itself at the n-th call of the chosen function. ``GARL_FUZZ=nightly`` adds
@@ -25,13 +26,20 @@ SMALL = ["--num-worlds", "2", "--hidden", "16", "--epochs", "2", "--uav-minibatc
          "--env.episode-slots", "8", "--checkpoint-every", "2", "--seed", "5", "--device", "cpu"]
 ITERATIONS = 4
 SLOTS, STEPS_PER_ITER = 8, 2 * 2 * 2  # env steps and optimiser steps per iteration
+# MADDPG: ceil(2 worlds x 8 slots / 4) = 4 gradient steps per iteration, each 4 optimiser
+# steps (both critics and actors).
+MADDPG_SMALL = ["--method", "maddpg", "--num-worlds", "2", "--hidden", "8", "--mc-layers", "1",
+                "--env.episode-slots", "8", "--checkpoint-every", "2", "--seed", "5",
+                "--device", "cpu", "--maddpg.buffer-episodes", "4", "--maddpg.batch-size", "16",
+                "--maddpg.update-every", "4", "--maddpg.checkpoint-replay"]
+MADDPG_STEPS_PER_ITER = 4 * 4
 
 # Signals itself at the n-th call of one function, then runs the ordinary CLI.
 DRIVER = textwrap.dedent("""
     import os, sys
     from garl_warp import cli
     from garl_warp.env.warp_env import WarpEnv
-    from garl_warp.training import checkpoint, ippo
+    from garl_warp.training import checkpoint, ippo, maddpg
 
     point, sig, nth, times = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
     calls = [0]
@@ -54,6 +62,8 @@ DRIVER = textwrap.dedent("""
         wrap(WarpEnv, "step")
     elif point == "update":
         wrap(ippo.IPPO, "_step")
+    elif point == "maddpg-update":
+        wrap(maddpg.MADDPG, "_opt_step")
     elif point == "checkpoint":
         # Inside the write: the temp file holds the new checkpoint, not yet renamed.
         orig_atomic = checkpoint.atomic_write
@@ -70,9 +80,9 @@ DRIVER = textwrap.dedent("""
 NIGHTLY = os.environ.get("GARL_FUZZ") == "nightly"
 
 
-def _kill(run_dir: Path, driver: tuple) -> subprocess.CompletedProcess:
+def _kill(run_dir: Path, driver: tuple, small: list[str] = SMALL) -> subprocess.CompletedProcess:
     """The interrupted run, in a subprocess."""
-    cmd = [sys.executable, "-c", DRIVER, *map(str, driver), "--run-dir", str(run_dir), *SMALL,
+    cmd = [sys.executable, "-c", DRIVER, *map(str, driver), "--run-dir", str(run_dir), *small,
            "--iterations", str(ITERATIONS)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
 
@@ -87,8 +97,8 @@ def _cli(*args: str) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
-def _train(run_dir: Path, *extra: str) -> tuple[int, str, str]:
-    return _cli("--run-dir", str(run_dir), *SMALL, *extra)
+def _train(run_dir: Path, *extra: str, small: list[str] = SMALL) -> tuple[int, str, str]:
+    return _cli("--run-dir", str(run_dir), *small, *extra)
 
 
 def _state(run: Path) -> dict:
@@ -146,10 +156,9 @@ if NIGHTLY:
         CASES.append((point, sig, nth, rng.choice((1, 2))))
 
 
-@pytest.mark.parametrize("point,sig,nth,times", CASES,
-                         ids=[f"{p}-{s.name}-{n}x{t}" for p, s, n, t in CASES])
-def test_interrupt_then_resume_equals_uninterrupted(tmp_path, reference, point, sig, nth, times):
-    r = _kill(tmp_path, (point, int(sig), nth, times))
+def _interrupted(tmp_path: Path, r: subprocess.CompletedProcess, sig: int) -> Path:
+    """The run folder of an interrupted run, checked: its exit status, the command it
+    printed and a history.json that matches its checkpoint."""
     (run,) = tmp_path.iterdir()
     if sig == signal.SIGKILL:
         assert r.returncode == -signal.SIGKILL
@@ -161,10 +170,66 @@ def test_interrupt_then_resume_equals_uninterrupted(tmp_path, reference, point, 
         assert json.loads((run / "history.json").read_text()) == saved["history"]
         assert [row["iteration"] for row in saved["history"]] == list(
             range(1, saved["iteration"] + 1))
+    return run
+
+
+@pytest.mark.parametrize("point,sig,nth,times", CASES,
+                         ids=[f"{p}-{s.name}-{n}x{t}" for p, s, n, t in CASES])
+def test_interrupt_then_resume_equals_uninterrupted(tmp_path, reference, point, sig, nth, times):
+    run = _interrupted(tmp_path, _kill(tmp_path, (point, int(sig), nth, times)), sig)
     rc, _, err = _cli("--resume", str(run))
     assert rc == 0, err[-2000:]
     assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
     _same_state(_state(run), reference)
+
+
+@pytest.fixture(scope="module")
+def maddpg_reference(tmp_path_factory):
+    parent = tmp_path_factory.mktemp("maddpg_ref")
+    rc, _, err = _train(parent, "--iterations", str(ITERATIONS), small=MADDPG_SMALL)
+    assert rc == 0, err[-2000:]
+    (run,) = parent.iterdir()
+    return _state(run)
+
+
+def _same_tensors(a, b, path: str = "") -> int:
+    """Assert that two states hold equal tensors wherever ``a`` has one; returns how many."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
+        return 1
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        return sum(_same_tensors(a[k], b[k], f"{path}.{k}") for k in a)
+    return 0
+
+
+MADDPG_CASES = [
+    # point, signal, n-th call, how many signals, resume flags
+    ("rollout", signal.SIGINT, SLOTS + 5, 1, ()),                      # iteration 2: finish it
+    ("maddpg-update", signal.SIGTERM, MADDPG_STEPS_PER_ITER + 6, 2,    # twice: roll back
+     ("--method", "maddpg")),
+    ("rollout", signal.SIGKILL, 3 * SLOTS + 2, 1, ()),                 # from iteration 2's save
+]
+
+
+@pytest.mark.parametrize("point,sig,nth,times,flags", MADDPG_CASES,
+                         ids=[f"{p}-{s.name}-{n}x{t}" for p, s, n, t, _ in MADDPG_CASES])
+def test_maddpg_interrupt_then_resume_equals_uninterrupted(tmp_path, maddpg_reference, point, sig,
+                                                          nth, times, flags):
+    run = _interrupted(tmp_path, _kill(tmp_path, (point, int(sig), nth, times), MADDPG_SMALL), sig)
+    assert "__maddpg__" in run.name
+    # The command the run printed: its method and settings come from the checkpoint.
+    rc, _, err = _cli("--resume", str(run), *flags)
+    assert rc == 0, err[-2000:]
+    got, want = _state(run), maddpg_reference
+    assert got["iteration"] == want["iteration"] == ITERATIONS
+    timing = ("rollout_s", "update_s", "world_steps_per_s")
+    assert ([{k: v for k, v in r.items() if k not in timing} for r in got["history"]]
+            == [{k: v for k, v in r.items() if k not in timing} for r in want["history"]])
+    assert got.keys() == want.keys() and {"replay", "samplers", "targets", "opts"} <= got.keys()
+    # Every weight, target, Adam moment, replay frame and priority.
+    assert _same_tensors({k: v for k, v in got.items() if k not in ("config", "history")},
+                         {k: v for k, v in want.items() if k not in ("config", "history")}) > 100
 
 
 def test_killed_run_resumes_with_unique_tensorboard_steps(tmp_path, reference):
