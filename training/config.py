@@ -187,10 +187,9 @@ class TrainConfig:
         """Fill the device-dependent defaults."""
         import torch
 
-        from garl_warp.models.registry import method_names
+        from garl_warp.models.registry import get_method
 
-        if self.method not in method_names():
-            raise ValueError(f"TrainConfig.method {self.method!r} is not one of {method_names()}")
+        get_method(self.method)  # an unknown name is a ValueError listing the methods
         dev = check_device(self.device, "TrainConfig.device")
         if dev == "auto":
             dev = "cuda" if torch.cuda.is_available() else "cpu"
