@@ -87,12 +87,12 @@ def evaluate(checkpoint: str, episodes: int = 50, worlds: int | None = None,
         from garl_warp.render import plot_rollout
         from garl_warp.rollout import rollout
         from garl_warp.training.checkpoint import load_checkpoint
-        from garl_warp.training.evaluation import eval_env, learned_policy, load_learned
+        from garl_warp.training.evaluation import checkpoint_policy, eval_env
 
         c = load_checkpoint(checkpoint, device)["config"]
         env, _ = eval_env(c["map"], c["env"], 1, 1, device, seed)
-        ugv, uav, tc = load_learned(checkpoint, env)
-        traj = rollout(env, learned_policy(ugv, uav, env, deterministic), record_world=0)
+        make, tc = checkpoint_policy(checkpoint, env, deterministic)
+        traj = rollout(env, make(env), record_world=0)
         plot_rollout(env.map, traj, render, tc.method)
     return out
 

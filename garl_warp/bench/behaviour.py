@@ -69,18 +69,11 @@ def behaviour_table(checkpoint: str, episodes: int = 50, device: str = "cpu") ->
     """:func:`behaviour` of a checkpoint's policy, random, greedy and both swaps."""
     from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
     from garl_warp.training.checkpoint import load_checkpoint
-    from garl_warp.training.evaluation import (
-        EVAL_SEED,
-        eval_env,
-        learned_policy,
-        load_learned,
-        mixed_policy,
-    )
+    from garl_warp.training.evaluation import EVAL_SEED, checkpoint_policy, eval_env, mixed_policy
 
     c = load_checkpoint(checkpoint, device)["config"]
     env, per_world = eval_env(c["map"], c["env"], episodes, None, device, EVAL_SEED)
-    ugv, uav, tc = load_learned(checkpoint, env)
-    learned = lambda e: learned_policy(ugv, uav, e)  # noqa: E731
+    learned, tc = checkpoint_policy(checkpoint, env)
     makers = {tc.method: learned, "random": RandomPolicy, "greedy": GreedyPolicy,
               f"{tc.method}_ugv+greedy_uav": lambda e: mixed_policy(learned(e), GreedyPolicy(e)),
               f"greedy_ugv+{tc.method}_uav": lambda e: mixed_policy(GreedyPolicy(e), learned(e))}
