@@ -43,9 +43,9 @@ class Trainer:
             explicit: with ``cfg.resume``, the fields the command line set (see
                 :func:`run.resume_config`); others come from the run being resumed.
         """
-        resume_state = None
+        resume_state, resumed = None, None
         if cfg.resume:
-            run_dir = run.resume_dir(cfg.resume)
+            resumed = run.resume_dir(cfg.resume)
             resume_state = load_checkpoint(cfg.resume, "cpu")
             # The run's own settings, its method included (whatever the command line's
             # default --method is).
@@ -76,18 +76,21 @@ class Trainer:
         if resume_state is not None:
             self._restore(resume_state)
         # Locked only now that every check has passed (a refused resume touches nothing).
-        self.run_dir, self._lock = self._open_run_dir(run_dir if resume_state else None)
+        self.run_dir, self._lock = self._open_run_dir(resumed)
         self._saved_at = self.iteration if resume_state is not None else None
 
     def _open_run_dir(self, resumed: Path | None) -> tuple[Path, run.RunLock | None]:
         """The run folder, locked by rank 0 (the only process that writes in it): the
-        resumed one (its killed writes' temp files removed), or a new
-        ``{run_dir}/{map}__{method}__{seed}__{time}`` that rank 0 creates for every rank."""
+        resumed one, or a new ``{run_dir}/{map}__{method}__{seed}__{time}`` that rank 0
+        creates for every rank."""
         lead = self.rank == 0
         if resumed is not None:
+            lock = run.RunLock(resumed) if lead else None
             if lead:
+                # A killed write's temp files, removed only once the lock says that no
+                # other process is writing here.
                 remove_stale_temps(resumed)
-            return resumed, run.RunLock(resumed) if lead else None
+            return resumed, lock
         cfg = self.cfg
         stamp = time.strftime("%Y%m%d-%H%M%S")
         name = f"{Path(str(cfg.map)).name}__{cfg.method}__{cfg.seed}__{stamp}"
