@@ -25,7 +25,8 @@ import torch
 SMALL = ["--num-worlds", "2", "--hidden", "16", "--epochs", "2", "--uav-minibatch-size", "100",
          "--env.episode-slots", "8", "--checkpoint-every", "2", "--seed", "5", "--device", "cpu"]
 ITERATIONS = 4
-SLOTS, STEPS_PER_ITER = 8, 2 * 2 * 2  # env steps and optimiser steps per iteration
+# Env steps and optimiser steps per iteration: 2 epochs of 1 UGV and 2 UAV minibatches.
+SLOTS, STEPS_PER_ITER = 8, 2 * (1 + 2)
 # MADDPG: ceil(2 worlds x 8 slots / 4) = 4 gradient steps per iteration, each 4 optimiser
 # steps (both critics and actors).
 MADDPG_SMALL = ["--method", "maddpg", "--num-worlds", "2", "--hidden", "8", "--mc-layers", "1",
