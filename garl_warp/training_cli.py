@@ -38,25 +38,8 @@ def train_main(argv: list[str]) -> int:
         print(f"{name}: stopped after iteration {trainer.iteration}, checkpoint saved; continue "
               f"with: garl-warp train --resume {shlex.quote(str(trainer.run_dir))}")
         return run.exit_code(trainer.interrupted)
-    if trainer.cfg.eval_episodes and trainer.rank == 0:
-        _final_eval(trainer)
+    trainer.evaluate_kept()
     return 0
-
-
-def _final_eval(trainer) -> None:
-    """The evaluation protocol on the kept model (``best.pt``, else the last checkpoint);
-    the table is printed and written to the run folder as ``eval.json``."""
-    from garl_warp.io import write_json
-    from garl_warp.training.checkpoint import BEST_CHECKPOINT
-    from garl_warp.training.evaluation import evaluate_checkpoint, format_table
-
-    best = trainer.run_dir / BEST_CHECKPOINT
-    path = best if best.is_file() else trainer.run_dir / "checkpoint.pt"
-    out = evaluate_checkpoint(str(path), trainer.cfg.eval_episodes, device=trainer.cfg.device)
-    print(f"{path.name} on {out['episodes']} held-out episodes (env seed {out['seed']}), "
-          f"stochastic policy; mean ± 95 % interval")
-    print(format_table(out))
-    print(f"wrote {write_json(trainer.run_dir / 'eval.json', out)}")
 
 
 def evaluate(checkpoint: str, episodes: int = 50, worlds: int | None = None,

@@ -276,8 +276,8 @@ def check_device(device: str, what: str = "device") -> str:
     return device
 
 
-def jsonable(cfg) -> dict:
-    """A configuration dataclass (:class:`TrainConfig`, nested ones included) as plain JSON
-    values: what ``config.json`` and a checkpoint's ``config`` hold (tuples become lists,
-    anything else not JSON its ``str``)."""
+def jsonable(cfg: TrainConfig) -> dict:
+    """A run configuration (nested ones included) as plain JSON values: what ``config.json``
+    and a checkpoint's ``config`` hold (tuples become lists, anything else not JSON its
+    ``str``)."""
     return json.loads(json.dumps(asdict(cfg), default=str))

@@ -1,7 +1,8 @@
 """The training loop, one for every learner (:mod:`.learner`).
 
 :class:`Trainer` owns a run: its folder and lock, resume, signals (:mod:`.run`),
-checkpoints (:mod:`.checkpoint`), tensorboard, the progress bar and ``best.pt``. Per
+checkpoints (:mod:`.checkpoint`), tensorboard, the progress bar, ``best.pt`` and the
+evaluation of the kept model (:mod:`.evaluation`). Per
 iteration it seeds the RNGs from (seed, iteration, rank), calls the learner's
 ``rollout`` and ``update``, appends the history row and logs it. The learner of
 ``cfg.method`` comes from the method registry (:mod:`garl_warp.models.registry`).
@@ -23,8 +24,9 @@ from garl_warp.models.registry import get_method
 
 from . import distributed as ddp
 from . import run
-from .checkpoint import BEST_CHECKPOINT, load_checkpoint, save_checkpoint
+from .checkpoint import BEST_CHECKPOINT, CHECKPOINT, load_checkpoint, save_checkpoint
 from .config import TrainConfig, jsonable
+from .evaluation import evaluate_checkpoint, format_table
 from .learner import LOOP_KEYS, Learner
 
 
@@ -214,6 +216,22 @@ class Trainer:
         if rolled_back is None:
             ddp.finish()
         return self.history
+
+    def evaluate_kept(self) -> dict | None:
+        """``cfg.eval_episodes`` held-out episodes of the kept model (``best.pt``, else the
+        last checkpoint) by the evaluation protocol (:mod:`.evaluation`); the table is
+        printed and written to the run folder as ``eval.json``. None (and nothing run)
+        where ``eval_episodes`` is 0 and on ranks other than 0."""
+        if not self.cfg.eval_episodes or self.rank != 0:
+            return None
+        best = self.run_dir / BEST_CHECKPOINT
+        path = best if best.is_file() else self.run_dir / CHECKPOINT
+        out = evaluate_checkpoint(str(path), self.cfg.eval_episodes, device=self.cfg.device)
+        print(f"{path.name} on {out['episodes']} held-out episodes (env seed {out['seed']}), "
+              f"stochastic policy; mean ± 95 % interval")
+        print(format_table(out))
+        print(f"wrote {write_json(self.run_dir / 'eval.json', out)}")
+        return out
 
     def _agree(self, signum: int | None) -> bool:
         """Whether any rank was interrupted (every rank stops at the same iteration)."""
