@@ -182,8 +182,8 @@ def _bench(a: argparse.Namespace) -> None:
     elif a.what == "train":
         from .bench.train_bench import run_train_bench
 
-        run_train_bench(map_name=a.map, num_worlds=a.train_worlds, iterations=a.train_iterations,
-                        out=a.out)
+        run_train_bench(tuple(a.methods.split(",")), map_name=a.map, num_worlds=a.train_worlds,
+                        iterations=a.train_iterations, device=a.device, out=a.out)
     else:
         from .bench.suite import run_suite
 
@@ -299,14 +299,17 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--backend", choices=BACKENDS, default="warp",
                     help="soak: env implementation")
     bp.add_argument("--seed", type=int, default=0, help="soak: env and action seed")
+    bp.add_argument("--methods", default=",".join(METHODS),
+                    help="learn, train: comma-separated methods to train (any of garl-warp "
+                         "methods)")
+    bp.add_argument("--device", default="auto",
+                    help="learn, train: training (and learn's evaluation) device")
     lg = bp.add_argument_group("learn")
-    lg.add_argument("--methods", default=",".join(METHODS))
     lg.add_argument("--seeds", type=int, default=LEARN_SEEDS, help="runs per method (seeds "
                     "seed-start ... seed-start + N - 1)")
     lg.add_argument("--seed-start", type=int, default=0)
     lg.add_argument("--learn-worlds", type=int, default=LEARN_WORLDS, help="worlds per training run")
     lg.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES)
-    lg.add_argument("--device", default="auto", help="training and evaluation device")
     lg.add_argument("--set", action="append", metavar="FIELD=VALUE",
                     help="a TrainConfig field for every run (repeatable), e.g. hidden=32")
     lg.add_argument("--env", action="append", metavar="FIELD=VALUE",

@@ -15,17 +15,13 @@ def train_main(argv: list[str]) -> int:
 
     from garl_warp.console import announce_map
     from garl_warp.metrics import PAPER_METRICS, TABLE_METRICS
-    from garl_warp.models.registry import get_method
-    from garl_warp.training import run
+    from garl_warp.training import make_trainer, run
     from garl_warp.training.config import TrainConfig
-    from garl_warp.training.ippo import Trainer
 
     cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
     if not cfg.resume:
         announce_map(cfg.map)
-    method = get_method(cfg.method)
-    cls = method.trainer_class() if method.kind == "trainer" else Trainer
-    trainer = cls(cfg, explicit=run.explicit_fields(argv))
+    trainer = make_trainer(cfg, explicit=run.explicit_fields(argv))
     print(f"run folder: {trainer.run_dir}")
     if trainer.iteration:
         print(f"resuming after iteration {trainer.iteration} of {trainer.cfg.iterations}")
@@ -44,25 +40,8 @@ def train_main(argv: list[str]) -> int:
         print(f"{name}: stopped after iteration {trainer.iteration}, checkpoint saved; continue "
               f"with: garl-warp train --resume {shlex.quote(str(trainer.run_dir))}")
         return run.exit_code(trainer.interrupted)
-    if trainer.cfg.eval_episodes and trainer.rank == 0:
-        _final_eval(trainer)
+    trainer.evaluate_kept()
     return 0
-
-
-def _final_eval(trainer) -> None:
-    """The evaluation protocol on the kept model (``best.pt``, else the last checkpoint);
-    the table is printed and written to the run folder as ``eval.json``."""
-    from garl_warp.io import write_json
-    from garl_warp.training.evaluation import evaluate_checkpoint, format_table
-    from garl_warp.training.ippo import BEST_CHECKPOINT
-
-    best = trainer.run_dir / BEST_CHECKPOINT
-    path = best if best.is_file() else trainer.run_dir / "checkpoint.pt"
-    out = evaluate_checkpoint(str(path), trainer.cfg.eval_episodes, device=trainer.cfg.device)
-    print(f"{path.name} on {out['episodes']} held-out episodes (env seed {out['seed']}), "
-          f"stochastic policy; mean ± 95 % interval")
-    print(format_table(out))
-    print(f"wrote {write_json(trainer.run_dir / 'eval.json', out)}")
 
 
 def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
@@ -93,12 +72,12 @@ def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None 
         from garl_warp.render import plot_rollout
         from garl_warp.rollout import rollout
         from garl_warp.training.checkpoint import load_checkpoint
-        from garl_warp.training.evaluation import eval_env, learned_policy, load_learned
+        from garl_warp.training.evaluation import checkpoint_policy, eval_env
 
         c = load_checkpoint(checkpoint, device)["config"]
         env, _ = eval_env(c["map"], c["env"], 1, 1, device, seed)
-        ugv, uav, tc = load_learned(checkpoint, env)
-        traj = rollout(env, learned_policy(ugv, uav, env, deterministic), record_world=0)
+        make, tc = checkpoint_policy(checkpoint, env, deterministic)
+        traj = rollout(env, make(env), record_world=0)
         plot_rollout(env.map, traj, render, tc.method)
     return out
 

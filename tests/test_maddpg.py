@@ -11,8 +11,9 @@ import torch
 from garl_warp.env import make_env
 from garl_warp.env.config import EnvConfig
 from garl_warp.models.maddpg import ugv_choice
+from garl_warp.training import make_trainer
 from garl_warp.training.config import MADDPGConfig, TrainConfig
-from garl_warp.training.maddpg import MADDPGTrainer, make_actors, polyak
+from garl_warp.training.maddpg import make_actors, polyak
 from garl_warp.training.replay import PrioritizedSampler, SumTree, semi_mdp_targets
 
 TINY = dict(num_worlds=2, hidden=8, mc_layers=1, iterations=2, env=EnvConfig(episode_slots=8),
@@ -21,9 +22,10 @@ TINY = dict(num_worlds=2, hidden=8, mc_layers=1, iterations=2, env=EnvConfig(epi
 
 @pytest.fixture(scope="module")
 def trainer(tmp_path_factory):
-    tr = MADDPGTrainer(TrainConfig(method="maddpg", run_dir=str(tmp_path_factory.mktemp("r")), **TINY))
+    tr = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path_factory.mktemp("r")),
+                                  **TINY)).learner
     torch.manual_seed(0)
-    tr.rollout()
+    tr.rollout(0)
     return tr
 
 
@@ -163,10 +165,9 @@ def test_ippo_and_maddpg_train_on_the_world_reward(tmp_path):
     """The reward costs are the world's: the IPPO batch and the MADDPG replay hold what
     env.step returned, unmodified, and the same actions on the same seed give the same
     rewards whichever learner chose them (the default costs included)."""
-    from garl_warp.training.ippo import Trainer
-
     cfg = dict(TINY, run_dir=str(tmp_path))
-    ippo, maddpg = Trainer(TrainConfig(**cfg)), MADDPGTrainer(TrainConfig(method="maddpg", **cfg))
+    ippo = make_trainer(TrainConfig(**cfg)).learner
+    maddpg = make_trainer(TrainConfig(method="maddpg", **cfg)).learner
     logs = {}
     for name, tr in (("ippo", ippo), ("maddpg", maddpg)):
         step, log = tr.env.step, []
@@ -179,7 +180,7 @@ def test_ippo_and_maddpg_train_on_the_world_reward(tmp_path):
 
         tr.env.step = spy
         torch.manual_seed(0)
-        tr.rollout()
+        tr.rollout(0)
         tr.env.step = step
         logs[name] = log
     rows = torch.arange(maddpg.cfg.num_worlds)  # the first episodes claim the first rows

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+from dataclasses import asdict, dataclass, field
 
 from garl_warp.env.config import EnvConfig
 
@@ -175,10 +176,9 @@ class TrainConfig:
         """Fill the device-dependent defaults."""
         import torch
 
-        from garl_warp.models.registry import method_names
+        from garl_warp.models.registry import get_method
 
-        if self.method not in method_names():
-            raise ValueError(f"TrainConfig.method {self.method!r} is not one of {method_names()}")
+        get_method(self.method)  # an unknown name is a ValueError listing the methods
         dev = check_device(self.device, "TrainConfig.device")
         if dev == "auto":
             dev = "cuda" if torch.cuda.is_available() else "cpu"
@@ -281,3 +281,10 @@ def check_device(device: str, what: str = "device") -> str:
     if not isinstance(device, str) or not re.fullmatch(r"cpu|auto|cuda(:\d+)?", device):
         raise ValueError(f"{what} {device!r} is not one of cpu, cuda, cuda:N, auto")
     return device
+
+
+def jsonable(cfg: TrainConfig) -> dict:
+    """A run configuration (nested ones included) as plain JSON values: what ``config.json``
+    and a checkpoint's ``config`` hold (tuples become lists, anything else not JSON its
+    ``str``)."""
+    return json.loads(json.dumps(asdict(cfg), default=str))

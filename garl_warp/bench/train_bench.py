@@ -1,5 +1,5 @@
 """End-to-end training throughput (rollout + inference + update) and λ after a fixed budget,
-for GARL and its ablations. Prints a table and writes JSON."""
+for GARL and its ablations (or any registered method). Prints a table and writes JSON."""
 
 from __future__ import annotations
 
@@ -24,8 +24,8 @@ TRAIN_ITERATIONS = 10
 def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-like",
                     num_worlds: int = TRAIN_WORLDS, iterations: int = TRAIN_ITERATIONS,
                     device: str = "auto", seed: int = 0, out: str | None = None) -> list[dict]:
+    from garl_warp.training import make_trainer
     from garl_warp.training.config import TrainConfig
-    from garl_warp.training.ippo import Trainer
 
     records = []
     for method in methods:
@@ -33,7 +33,7 @@ def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-l
             cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                               iterations=iterations, device=device, seed=seed, run_dir=tmp,
                               checkpoint_every=iterations, max_minutes=None)
-            tr = Trainer(cfg)
+            tr = make_trainer(cfg)
             hist = tr.train(progress=False)
         steady = hist[1:] if len(hist) > 1 else hist
         sps = statistics.median(r["world_steps_per_s"] for r in steady)
