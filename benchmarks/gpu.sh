@@ -4,7 +4,8 @@
 # short still leaves what it measured. Parts (PARTS, comma-separated, in this order):
 #   tests    the suite on CUDA (parity on both presets, graph step vs plain launches) -> pytest.json
 #   profile  per-stage time of a step                                                  -> profile.json
-#   bench    `bench all`: warp graph / plain, torch, NumPy reference; scaling; policy; Table IV -> bench.json
+#   bench    `bench all`, one part at a time (BENCH_PARTS): backends (warp graph / plain, torch,
+#            NumPy reference), table4, policy, scaling                              -> bench-PART.json
 #   train    training iterations of GARL and the ablations, one run                    -> train.json
 #   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
@@ -62,11 +63,14 @@ if has profile; then
     stamp profile "${PIPESTATUS[0]}" $((SECONDS - t0))
 fi
 if has bench; then
-    t0=$SECONDS
-    timeout "${BENCH_TIMEOUT:-330}" "$py" -m garl_warp bench all --worlds "${WORLDS:-1,1024,4096,16384,65536,131072}" \
-        ${DEVICES:+--devices $DEVICES} --parts "${BENCH_PARTS:-backends,scaling,policy,table4}" --out "$out/bench.json" \
-        2>&1 | grep -v "^Module " | tee "$out/bench.log"
-    stamp bench "${PIPESTATUS[0]}" $((SECONDS - t0))
+    # One `bench all` per part, so each part's JSON exists as soon as that part is done.
+    for bp in ${BENCH_PARTS:-backends table4 policy scaling}; do
+        t0=$SECONDS
+        timeout "${BENCH_TIMEOUT:-330}" "$py" -m garl_warp bench all --worlds "${WORLDS:-1,1024,4096,16384,65536,131072}" \
+            ${DEVICES:+--devices $DEVICES} --parts "$bp" --out "$out/bench-$bp.json" \
+            2>&1 | grep -v "^Module " | tee "$out/bench-$bp.log"
+        stamp "bench-$bp" "${PIPESTATUS[0]}" $((SECONDS - t0))
+    done
 fi
 if has train; then
     t0=$SECONDS
