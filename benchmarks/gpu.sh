@@ -11,7 +11,9 @@
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
 # Expects garl_warp and warp-lang importable (an installed .venv, or PYTHONPATH set to a
-# source checkout); GARL_WARP_COMMIT names the commit when the checkout has no .git.
+# source checkout); GARL_WARP_COMMIT names the commit that runs (`git rev-parse --short HEAD`
+# of the tree shipped; it wins over a .git found there, which may be stale). Afterwards:
+#   python -m garl_warp.bench.gpu_record OUT... --commit SHA --out benchmarks/results/NAME.json
 set -uo pipefail
 out="${1:-gpu-results}"
 mkdir -p "$out"

@@ -89,15 +89,17 @@ def machine_info() -> dict:
         pass
     if torch.cuda.is_available():
         info["gpu"] = torch.cuda.get_device_name(0)
-    try:
-        # The project's own commit, wherever the command was started from.
-        info["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True,
-                                            text=True, check=True,
-                                            cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        # A copy of the source without its .git (e.g. shipped to a GPU host) names its
-        # commit through the environment.
-        info["git_commit"] = os.environ.get("GARL_WARP_COMMIT", "unknown")
+    # A copy of the source shipped without its .git (or with a stale one, e.g. to a GPU
+    # host) names its commit through the environment, which then wins.
+    info["git_commit"] = os.environ.get("GARL_WARP_COMMIT", "")
+    if not info["git_commit"]:
+        try:
+            # The project's own commit, wherever the command was started from.
+            info["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True,
+                                                text=True, check=True,
+                                                cwd=Path(__file__).parent).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            info["git_commit"] = "unknown"
     return info
 
 

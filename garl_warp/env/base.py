@@ -150,14 +150,20 @@ class BatchedEnvBase:
         return torch.cat([pos, mem.unsqueeze(-1)], dim=-1)
 
     def random_action(self, generator: torch.Generator | None = None) -> dict:
-        """Uniform random actions (release with probability 1/2, any stop, any move)."""
+        """Uniform random actions (release with probability 1/2, any stop, any move).
+
+        A ``generator`` of another device (a CPU one for a CUDA env, the usual way to get
+        the same draws on every device) draws there; the actions are then moved to the env.
+        Shapes: ugv_release, ugv_target (W, U) long; uav_move (W, N, 2) float in [-1, 1).
+        """
         W, U, N, B = self.num_worlds, self.num_ugvs, self.num_uavs, self.num_stops
-        dev = self.device
-        return {
+        dev = self.device if generator is None else generator.device
+        a = {
             "ugv_release": torch.randint(0, 2, (W, U), device=dev, generator=generator),
             "ugv_target": torch.randint(0, B, (W, U), device=dev, generator=generator),
             "uav_move": torch.rand((W, N, 2), device=dev, generator=generator) * 2 - 1,
         }
+        return {k: v.to(self.device) for k, v in a.items()}
 
     def describe(self) -> dict:
         return {"backend": self.backend, "device": str(self.device), "worlds": self.num_worlds,

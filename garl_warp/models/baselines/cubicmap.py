@@ -78,8 +78,9 @@ class CubicMapPolicy(UGVActorCritic):
         G, C = grid, channels
         cell = (self.inputs.stop_pos * G).floor().long().clamp(0, G - 1)
         self.register_buffer("stop_cell", cell[:, 1] * G + cell[:, 0])  # (B,) flat y * G + x
-        self.register_buffer("stops_per_cell", torch.zeros(G * G).index_add_(
-            0, self.stop_cell, torch.ones(len(cell))))
+        # On the stop graph's device (a CUDA graph gives CUDA stop positions).
+        self.register_buffer("stops_per_cell", torch.zeros(G * G, device=cell.device).index_add_(
+            0, self.stop_cell, torch.ones(len(cell), device=cell.device)))
         self.ego_cnn = nn.Sequential(nn.Conv2d(4, 2 * C, 3, padding=1), nn.ReLU(),
                                      nn.Conv2d(2 * C, 2 * C, ego // 3, stride=ego // 3), nn.ReLU())
         self.read_cnn = self._reader(C)
