@@ -380,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         elif a.cmd == "experiment":
             from .experiments.cli import experiment_main
 
-            experiment_main(a)
+            return experiment_main(a)
         elif a.cmd == "report":
             from .experiments import write_report
 

@@ -112,3 +112,51 @@ def test_dry_run_prints_plan_and_estimate():
     r = _cli("experiment", "table3", "--preset", "smoke", "--device", "cpu", "--dry-run")
     assert r.returncode == 0, r.stderr
     assert "estimated training time" in r.stdout and "iterations=" in r.stdout
+
+
+# Signals itself at the first training iteration of a sweep, then runs the ordinary CLI.
+SWEEP_DRIVER = """
+import os, sys
+from garl_warp import cli
+from garl_warp.training.loop import Trainer
+
+sig, orig = int(sys.argv[1]), Trainer._iterate
+
+def iterate(self, *a, **k):
+    if self.iteration == 0:
+        os.kill(os.getpid(), sig)
+    return orig(self, *a, **k)
+
+Trainer._iterate = iterate
+sys.exit(cli.main(sys.argv[2:]))
+"""
+
+
+def _rows(out) -> list[dict]:
+    return [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+
+
+def test_interrupted_sweep_resumes_to_the_uninterrupted_one(tmp_path):
+    import signal
+
+    # GARL (2 iterations of 1 world), random and greedy; the signal comes during GARL's
+    # first iteration.
+    args = ["experiment", "table3", "--preset", "smoke", "--seeds", "0", "--methods", "garl",
+            "--num-worlds", "1", "--budget", "200", "--device", "cpu", "--out"]
+    ref = tmp_path / "ref"
+    r = _cli(*args, str(ref))
+    assert r.returncode == 0, r.stderr[-2000:]
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        out = tmp_path / sig.name
+        cut = subprocess.run([sys.executable, "-c", SWEEP_DRIVER, str(int(sig)), *args, str(out)],
+                             capture_output=True, text=True, timeout=900)
+        assert cut.returncode == 128 + sig, cut.stderr[-2000:]
+        assert "Traceback" not in cut.stderr and "--resume" in cut.stdout
+        run = next((out / "runs").glob("*__garl__*"))
+        assert not (run / "result.json").exists()
+        assert len(list(run.glob("*/checkpoint.pt"))) == 1
+        assert not (out / "results.jsonl").exists()  # the sweep did not go on
+        r2 = _cli(*args, str(out), "--resume")
+        assert r2.returncode == 0, r2.stderr[-2000:]
+        assert "done earlier" not in r2.stdout
+        assert _rows(out) == _rows(ref)

@@ -181,7 +181,11 @@ class Interrupts:
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self):
+    def __init__(self, doing: str = "finishing this iteration, then saving (again to abandon "
+                                    "it and keep the last complete one)"):
+        """Args:
+            doing: what the first signal's notice says happens next."""
+        self.doing = doing
         self.signum: int | None = None
         self._count = 0
         self._old: dict = {}
@@ -195,9 +199,7 @@ class Interrupts:
         self._count += 1
         if self._count == 1:
             self.signum = signum
-            print(f"\n{signal.Signals(signum).name}: finishing this iteration, then saving "
-                  "(again to abandon it and keep the last complete one)", file=sys.stderr,
-                  flush=True)
+            print(f"\n{signal.Signals(signum).name}: {self.doing}", file=sys.stderr, flush=True)
         elif self._count == 2:
             raise Rollback(signum)
 

@@ -28,8 +28,15 @@ def trainable_methods() -> tuple[str, ...]:
     return method_names()
 
 
-def experiment_main(a: argparse.Namespace) -> None:
-    from .runner import _device, run_plan
+def experiment_main(a: argparse.Namespace) -> int:
+    """``garl-warp experiment``; returns the exit status (130 / 143 after SIGINT / SIGTERM,
+    as ``train``)."""
+    import shlex
+    import signal
+
+    from garl_warp.training.run import exit_code
+
+    from .runner import SweepInterrupted, _device, run_plan
 
     device = _device(a.device)
     plan = build_plan([a.name], preset=a.preset, budget=a.budget, seeds=_ints(a.seeds, "--seeds"),
@@ -47,6 +54,13 @@ def experiment_main(a: argparse.Namespace) -> None:
     if a.dry_run:
         for s in plan.runs.values():
             print(f"  {s.key}  iterations={s.iterations}")
-        return
-    path = run_plan(plan, a.out, device=device, resume=a.resume)
+        return 0
+    try:
+        path = run_plan(plan, a.out, device=device, resume=a.resume)
+    except SweepInterrupted as e:
+        cut = f"run {e.key} checkpointed, not finished" if e.key else "finished runs kept"
+        print(f"{signal.Signals(e.signum).name}: sweep stopped ({cut}); continue with the same "
+              f"command and --resume (--out {shlex.quote(str(a.out))})")
+        return exit_code(e.signum)
     print(f"wrote {path}; `garl-warp report {a.out}` renders the tables and figures")
+    return 0

@@ -1,7 +1,11 @@
 """Run a :class:`~garl_warp.experiments.plan.Plan`: train each run (an ordinary ``train``
 run folder), evaluate its final and best checkpoints on held-out episodes, and keep one
 tidy results file. A killed sweep continues with ``resume=True``: finished runs are kept,
-a run with a checkpoint continues from it, the rest start afresh."""
+a run with a checkpoint continues from it, the rest start afresh.
+
+SIGINT / SIGTERM stop a sweep the way they stop ``train``: the training run in progress
+ends after its iteration with its checkpoint saved and no ``result.json`` (so ``resume``
+continues it), and :func:`run_plan` raises :class:`SweepInterrupted`."""
 
 from __future__ import annotations
 
@@ -15,11 +19,21 @@ import torch
 
 from ..io import write_json
 from ..metrics import METRIC_KEYS
+from ..training.run import Interrupts, Rollback
 from .plan import Plan, RunSpec
 
 EVAL_SEED_OFFSET = 1_000_003
 """Held-out evaluation: the env seed of training seed s is s + this (training uses s)."""
 RESULTS = "results.jsonl"
+
+
+class SweepInterrupted(Exception):
+    """SIGINT / SIGTERM stopped a sweep; ``signum`` is the signal, ``key`` the run it cut
+    short (None when it came between runs or during an evaluation, which finishes)."""
+
+    def __init__(self, signum: int, key: str | None):
+        super().__init__(signum, key)
+        self.signum, self.key = signum, key
 
 
 def _device(device: str) -> str:
@@ -41,7 +55,6 @@ def _commit() -> str:
 
 def _summarise(metrics: dict[str, np.ndarray]) -> dict[str, float]:
     return {k: float(np.mean(v)) for k, v in metrics.items() if k in METRIC_KEYS and len(v)}
-
 
 
 
@@ -74,9 +87,10 @@ def evaluate_checkpoint(path: Path, spec: RunSpec, episodes: int, device: str,
     return metrics, traj
 
 
-def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> Path:
+def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> tuple[Path, int | None]:
     """Train ``spec`` inside ``folder`` (continuing a checkpointed run there when
-    ``resume``); returns the run folder."""
+    ``resume``); returns the run folder and the signal that cut the run short (None when
+    it finished)."""
     from garl_warp.training import make_trainer
     from garl_warp.training.config import TrainConfig
 
@@ -88,7 +102,7 @@ def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> Path:
                                 checkpoint_every=max(1, spec.iterations // 10))
     trainer = make_trainer(cfg)
     trainer.train(progress=False)
-    return Path(trainer.run_dir)
+    return Path(trainer.run_dir), trainer.interrupted
 
 
 def run_plan(plan: Plan, out: str | Path, device: str = "auto", resume: bool = False,
@@ -97,6 +111,9 @@ def run_plan(plan: Plan, out: str | Path, device: str = "auto", resume: bool = F
 
     Returns:
         the path of the results file.
+
+    Raises:
+        SweepInterrupted: SIGINT / SIGTERM stopped the sweep (see the module docstring).
     """
     device = _device(device)
     out = Path(out)
@@ -122,25 +139,40 @@ def run_plan(plan: Plan, out: str | Path, device: str = "auto", resume: bool = F
         result = {"spec": spec.to_dict(), "commit": commit, "device": dev_name,
                   "eval_episodes": plan.eval_episodes, "checkpoints": {}}
         if spec.trained:
-            run_dir = _train(spec, folder, device, resume)
-            result["run_dir"] = str(run_dir.relative_to(out))
-            for which, name in (("final", "checkpoint.pt"), ("best", "best.pt")):
-                ck = run_dir / name
-                if not ck.is_file():
-                    continue
-                want = spec.key in fig7 and which == "final"
-                metrics, traj = evaluate_checkpoint(ck, spec, plan.eval_episodes, device, want)
-                result["checkpoints"][which] = metrics
-                if traj is not None:
-                    (out / "fig7").mkdir(exist_ok=True)
-                    np.savez_compressed(out / "fig7" / f"{spec.key}.npz", **traj)
-        else:
-            result["checkpoints"]["final"] = evaluate_untrained(spec, plan.eval_episodes, device)
-        result["seconds"] = time.perf_counter() - t0
-        write_json(done_file, result)
+            run_dir, cut = _train(spec, folder, device, resume)
+            if cut is not None:
+                # Checkpointed, not finished: no result, so a resumed sweep continues it.
+                raise SweepInterrupted(cut, spec.key)
+        # A signal during the evaluation lets it finish (the run is complete) and stops
+        # the sweep after its result is written; a second one abandons the evaluation.
+        try:
+            with Interrupts("finishing this run's evaluation, then stopping the "
+                            "sweep (again to abandon the evaluation)") as stop:
+                if spec.trained:
+                    result["run_dir"] = str(run_dir.relative_to(out))
+                    for which, name in (("final", "checkpoint.pt"), ("best", "best.pt")):
+                        ck = run_dir / name
+                        if not ck.is_file():
+                            continue
+                        want = spec.key in fig7 and which == "final"
+                        metrics, traj = evaluate_checkpoint(ck, spec, plan.eval_episodes, device,
+                                                            want)
+                        result["checkpoints"][which] = metrics
+                        if traj is not None:
+                            (out / "fig7").mkdir(exist_ok=True)
+                            np.savez_compressed(out / "fig7" / f"{spec.key}.npz", **traj)
+                else:
+                    result["checkpoints"]["final"] = evaluate_untrained(spec, plan.eval_episodes,
+                                                                        device)
+                result["seconds"] = time.perf_counter() - t0
+                write_json(done_file, result)
+        except Rollback as e:
+            raise SweepInterrupted(e.args[0], spec.key) from None
         lam = result["checkpoints"].get("final", {}).get("efficiency", float("nan"))
         log(f"[{i}/{len(todo)}] {spec.key}: λ={lam:.4f} ({result['seconds']:.1f} s, "
             f"{time.perf_counter() - t_start:.0f} s so far)")
+        if stop.signum is not None:
+            raise SweepInterrupted(stop.signum, None)
     if "table4" in plan.members:
         _table4(plan, out, device, log)
     return collect_results(out)
