@@ -359,6 +359,13 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     return f"garl-warp: warning: {message}\n"
 
 
+def _message(e: Exception) -> str:
+    """An error's text for the one-line report: an ``OSError``'s without its ``[Errno N]``."""
+    if isinstance(e, OSError) and e.strerror:
+        return f"{e.strerror}: {e.filename}" if e.filename else e.strerror
+    return str(e)
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
@@ -397,7 +404,7 @@ def main(argv: list[str] | None = None) -> int:
             eval_main(a.rest)
     except (ValueError, OSError) as e:
         # One line, no traceback: the message names the file/field and the problem.
-        print(f"garl-warp {a.cmd}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        print(f"garl-warp {a.cmd}: error: {' '.join(_message(e).split())}", file=sys.stderr)
         return 2
     except (MemoryError, torch_oom()) as e:
         print(f"garl-warp {a.cmd}: error: out of memory ({type(e).__name__}); use fewer worlds "

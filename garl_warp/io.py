@@ -9,6 +9,7 @@ left behind.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
@@ -35,9 +36,26 @@ def fsync_dir(folder: str | Path) -> None:
         os.close(fd)
 
 
+def _out_of_space(e: BaseException) -> bool:
+    """Whether a failed write ran out of disk space or quota: an ``OSError`` saying so, or
+    the ``RuntimeError`` torch's file writer turns it into (which drops the errno)."""
+    if isinstance(e, OSError):
+        return e.errno in (errno.ENOSPC, errno.EDQUOT)
+    if isinstance(e, RuntimeError):
+        text = str(e)
+        return "No space left" in text or "file write failed" in text or (
+            e.__cause__ is not None and _out_of_space(e.__cause__))
+    return False
+
+
 def atomic_write(path: str | Path, write: Callable[[str], None]) -> Path:
     """Call ``write(tmp_path)``, flush the result to disk and move it onto ``path``;
-    nothing is left behind (and ``path`` is untouched) when ``write`` fails."""
+    nothing is left behind (and ``path`` is untouched) when ``write`` fails.
+
+    Raises:
+        OSError: ``ENOSPC`` naming ``path`` when the disk (or quota) is full, whichever
+            way the writer reported it; any other error of ``write`` as it was.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMP_SUFFIX, dir=path.parent)
@@ -51,9 +69,12 @@ def atomic_write(path: str | Path, write: Callable[[str], None]) -> Path:
         # mkstemp makes the file private; give it the permissions a plain open() would.
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if _out_of_space(e):
+            what = "the file there before is kept" if path.exists() else "nothing was written"
+            raise OSError(errno.ENOSPC, f"no space left on device writing {path} ({what})") from e
         raise
     fsync_dir(path.parent)
     return path

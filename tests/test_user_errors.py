@@ -168,3 +168,37 @@ def test_run_stores_an_absolute_map_path(tmp_path, monkeypatch):
     (tmp_path / "m.geojson").write_text("{}")
     assert map_source("m.geojson") == str(tmp_path / "m.geojson")
     assert map_source("kaist-like") == "kaist-like"
+
+
+# ------------------------------------------------------------------ disk full, bad weights
+TINY = [*TRAIN, "--iterations", "2", "--checkpoint-every", "1", "--best-window", "100",
+        "--eval-episodes", "0", "--device", "cpu"]
+
+
+@pytest.mark.parametrize("error", [
+    OSError(28, "No space left on device"),
+    # What torch.save to a file name raises for the same failure (the errno is lost).
+    RuntimeError("[enforce fail at inline_container.cc:603] . PytorchStreamWriter failed "
+                 "writing file data/0: file write failed"),
+])
+def test_disk_full_keeps_the_previous_checkpoint(tmp_path, monkeypatch, error):
+    from garl_warp.training import checkpoint
+
+    writes, orig = [], checkpoint._write_bytes
+
+    def write(path, data):
+        writes.append(path)
+        if len(writes) == 2:  # the checkpoint of iteration 2
+            raise error
+        orig(path, data)
+
+    monkeypatch.setattr(checkpoint, "_write_bytes", write)
+    rc, _, err = _main(*TINY, "--run-dir", str(tmp_path))
+    # The progress bar shares stderr: the error is its one last line.
+    last = err.strip().splitlines()[-1]
+    assert rc == 2 and "Traceback" not in err and "no space left on device" in last, err
+    (run,) = tmp_path.iterdir()
+    assert str(run / "checkpoint.pt") in last
+    assert checkpoint.load_checkpoint(run)["iteration"] == 1
+    assert json.loads((run / "history.json").read_text())[-1]["iteration"] == 1
+    assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]

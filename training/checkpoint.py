@@ -38,7 +38,16 @@ def save_checkpoint(run_dir: Path, state: dict, name: str = CHECKPOINT) -> Path:
     payload = buf.getvalue()
     outer = {"format": FORMAT, "version": VERSION, "sha256": hashlib.sha256(payload).hexdigest(),
              "state": payload}
-    return atomic_write(Path(run_dir) / name, lambda tmp: torch.save(outer, tmp))
+    # Serialised in memory and written by Python, so a full disk surfaces as OSError(ENOSPC)
+    # (torch's own file writer reports it as a RuntimeError without the cause).
+    buf = io.BytesIO()
+    torch.save(outer, buf)
+    return atomic_write(Path(run_dir) / name, lambda tmp: _write_bytes(tmp, buf.getbuffer()))
+
+
+def _write_bytes(path: str, data: memoryview) -> None:
+    with open(path, "wb") as f:
+        f.write(data)
 
 
 def find_checkpoint(path: str | Path) -> Path:
