@@ -202,3 +202,32 @@ def test_disk_full_keeps_the_previous_checkpoint(tmp_path, monkeypatch, error):
     assert checkpoint.load_checkpoint(run)["iteration"] == 1
     assert json.loads((run / "history.json").read_text())[-1]["iteration"] == 1
     assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A run folder of one tiny GARL iteration."""
+    parent = tmp_path_factory.mktemp("tiny")
+    rc, _, err = _main(*TINY, "--iterations", "1", "--run-dir", str(parent))
+    assert rc == 0, err
+    (run,) = parent.iterdir()
+    return run
+
+
+@pytest.mark.parametrize("change,needle", [
+    # Another method's weights under this config: the modules' keys differ.
+    ({"method": "garl-no-mc"}, "key '"),
+    # Weights of other sizes (an older version's defaults).
+    ({"hidden": 16}, "in the checkpoint, ["),
+])
+def test_weights_that_do_not_fit_the_config(tmp_path, tiny_run, change, needle):
+    from garl_warp.training.checkpoint import load_checkpoint, save_checkpoint
+
+    state = load_checkpoint(tiny_run)
+    state["config"].update(change)
+    bad = save_checkpoint(tmp_path / "bad", state)
+    for argv in (["eval", str(bad), "--episodes", "1", "--no-baselines", "--no-swaps",
+                  "--device", "cpu"],
+                 ["train", "--resume", str(bad.parent), "--eval-episodes", "0"]):
+        err = _one_line_error(argv, "do not fit")
+        assert str(bad) in err and needle in err and "UGV" in err, err

@@ -9,8 +9,11 @@ load with ``weights_only=True`` (no code runs from a checkpoint).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
+import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
@@ -110,3 +113,42 @@ def _is_ippo(method) -> bool:
         return get_method(str(method)).kind == "ippo"
     except ValueError:
         return True
+
+
+def _mismatch(e: BaseException) -> str:
+    """The first concrete difference in a failed ``load_state_dict``: the module and its
+    first missing / unexpected key or size mismatch (torch lists them all, over lines)."""
+    text = str(e)
+    head = re.search(r"loading state_dict for (\w+)", text)
+    where = f"{head.group(1)}: " if head else ""
+    for pattern, say in ((r"size mismatch for ([\w.]+): copying a param with shape "
+                          r"torch\.Size\(\[([^\]]*)\]\) from checkpoint, the shape in current "
+                          r"model is torch\.Size\(\[([^\]]*)\]\)",
+                          "{0} is [{1}] in the checkpoint, [{2}] in the model"),
+                         (r"Missing key\(s\) in state_dict: ([^\n]*)", "missing {0}"),
+                         (r"Unexpected key\(s\) in state_dict: ([^\n]*)", "unexpected {0}")):
+        m = re.search(pattern, text)
+        if m:
+            groups = list(m.groups())
+            keys = re.findall(r'"([^"]+)"', groups[0]) if len(groups) == 1 else []
+            if keys:
+                more = f" (and {len(keys) - 1} more)" if len(keys) > 1 else ""
+                groups = [f"key {keys[0]!r}{more}"]
+            return where + say.format(*groups)
+    if isinstance(e, KeyError):
+        return f"no {e.args[0]!r} in the state"
+    return where + " ".join(text.split())
+
+
+@contextlib.contextmanager
+def weights_fit(path: str | Path, method: str) -> Iterator[None]:
+    """Turn a ``load_state_dict`` failure inside the block (weights of another method, of
+    other sizes, of an older version) into a one-line ``ValueError`` naming the checkpoint,
+    the module and the first difference."""
+    try:
+        yield
+    except (RuntimeError, ValueError, KeyError) as e:
+        p = Path(path)
+        p = p / CHECKPOINT if p.is_dir() else p
+        raise ValueError(f"{p}: the checkpoint's weights do not fit its {method!r} "
+                         f"configuration ({_mismatch(e)})") from None

@@ -23,7 +23,7 @@ from garl_warp.models.registry import get_method
 from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
 from garl_warp.rollout import rollout
 
-from .checkpoint import load_checkpoint
+from .checkpoint import load_checkpoint, weights_fit
 from .config import TrainConfig
 
 EVAL_SEED = 1_000_000
@@ -167,8 +167,9 @@ def load_learned(checkpoint: str, env: BatchedEnvBase):
     state = load_checkpoint(checkpoint, str(env.device))
     tc = train_config_of(state)
     ugv, uav = make_policies(env, tc)
-    ugv.load_state_dict(state["ugv"])
-    uav.load_state_dict(state["uav"])
+    with weights_fit(checkpoint, tc.method):
+        ugv.load_state_dict(state["ugv"])
+        uav.load_state_dict(state["uav"])
     return ugv.eval(), uav.eval(), tc
 
 
@@ -182,7 +183,12 @@ def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic
     method = get_method(tc.method)
     if method.kind == "learner":
         loader = method.policy_loader()
-        return (lambda e: loader(e, state, deterministic)), tc
+
+        def make(e: BatchedEnvBase) -> Policy:
+            with weights_fit(checkpoint, tc.method):
+                return loader(e, state, deterministic)
+
+        return make, tc
     ugv, uav, _ = load_learned(str(checkpoint), env)
     return (lambda e: learned_policy(ugv, uav, e, deterministic)), tc
 

@@ -24,7 +24,7 @@ from garl_warp.models.registry import get_method
 
 from . import distributed as ddp
 from . import run
-from .checkpoint import BEST_CHECKPOINT, CHECKPOINT, load_checkpoint, save_checkpoint
+from .checkpoint import BEST_CHECKPOINT, CHECKPOINT, load_checkpoint, save_checkpoint, weights_fit
 from .config import TrainConfig, jsonable
 from .evaluation import evaluate_checkpoint, format_table
 from .learner import LOOP_KEYS, Learner
@@ -76,7 +76,8 @@ class Trainer:
         self.best_lambda = -math.inf
         self.interrupted: int | None = None
         if resume_state is not None:
-            self._restore(resume_state)
+            with weights_fit(cfg.resume, cfg.method):
+                self._restore(resume_state)
         # Locked only now that every check has passed (a refused resume touches nothing).
         self.run_dir, self._lock = self._open_run_dir(resumed)
         self._saved_at = self.iteration if resume_state is not None else None
