@@ -144,6 +144,15 @@ def _ugv_step(name: str, env, cfg):
     return ugv, step
 
 
+def ugv_parameter_count(name: str, env, cfg=None) -> int:
+    """Parameters of method ``name``'s UGV policy on ``env`` (Table IV's "params"; the
+    default ``TrainConfig`` when ``cfg`` is None)."""
+    from garl_warp.training.config import TrainConfig
+
+    module, _ = _ugv_step(name, env, TrainConfig() if cfg is None else cfg)
+    return sum(p.numel() for p in module.parameters())
+
+
 def _time(step, obs, can, dev, repeats: int) -> float:
     """Median seconds of one ``step`` call (after 3 warm-up calls)."""
     with torch.no_grad(), torch.autocast("cuda", dtype=torch.bfloat16,

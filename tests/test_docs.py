@@ -1,0 +1,34 @@
+"""Numbers the documentation states that the code can recompute agree with it."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+from garl_warp import make_env
+from garl_warp.bench.suite import ugv_parameter_count
+from garl_warp.models.registry import method_names
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _readme_methods_table() -> dict[str, list[str]]:
+    """README "Baselines": method -> the cells of its row."""
+    rows = {}
+    for line in (ROOT / "README.md").read_text().splitlines():
+        m = re.match(r"\| `([\w-]+)` \|", line)
+        if m and line.count("|") == 7:
+            rows[m.group(1)] = [c.strip() for c in line.strip("|").split("|")]
+    return rows
+
+
+def test_readme_lists_every_method():
+    assert set(_readme_methods_table()) == set(method_names())
+
+
+@pytest.mark.parametrize("map_name,col", [("kaist-like", 0), ("ucla-like", 1)])
+def test_readme_parameter_counts_are_the_models(map_name, col):
+    env = make_env(map_name, num_worlds=1, device="cpu", validate=False)
+    for method, cells in _readme_methods_table().items():
+        stated = cells[4].split("/")[col].strip().replace(",", "")
+        assert stated == str(ugv_parameter_count(method, env)), (method, map_name, cells[4])
