@@ -12,17 +12,19 @@ _root = _Path(__file__).resolve().parent.parent
 if (_root / "kernels" / "pipeline.py").is_file() and str(_root) not in __path__:
     __path__.append(str(_root))
 
-from .env import EnvConfig, make_env  # noqa: E402
-from .maps import Map, MapError, load_map  # noqa: E402
-
 __all__ = ["EnvConfig", "Map", "MapError", "load_map", "make_env", "parallel_env", "vector_env"]
 __version__ = "0.1.0"
 
+# Where each entry point lives. They are imported on first use, not with the package: the
+# env pulls in torch and Warp (a second or more), and the command line must have its
+# Ctrl-C handling in place before that; the adapters pull in gymnasium and pettingzoo.
+_LAZY = {"EnvConfig": "env", "make_env": "env", "Map": "maps", "MapError": "maps",
+         "load_map": "maps", "vector_env": "env.adapters", "parallel_env": "env.adapters"}
+
 
 def __getattr__(name: str):
-    # The adapters pull in gymnasium and pettingzoo: import them only when asked for.
-    if name in ("vector_env", "parallel_env"):
-        from .env import adapters
+    if name in _LAZY:
+        import importlib
 
-        return getattr(adapters, name)
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
     raise AttributeError(f"module 'garl_warp' has no attribute {name!r}")

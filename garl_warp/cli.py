@@ -214,6 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .bench.learn_bench import LEARN_SEEDS, LEARN_WORLD_STEPS, LEARN_WORLDS
     from .bench.soak import SOAK_WORLD_STEPS, SOAK_WORLDS
     from .bench.train_bench import TRAIN_ITERATIONS, TRAIN_WORLDS, TRAIN_WORLDS_CPU
+    from .console import OneLineParser
     from .env import BACKENDS, EnvConfig
     from .env.config import SEMANTICS
     from .experiments.plan import EXPERIMENTS, PRESETS
@@ -222,7 +223,11 @@ def build_parser() -> argparse.ArgumentParser:
     from .training.evaluation import EVAL_EPISODES
 
     fmt = argparse.ArgumentDefaultsHelpFormatter
-    ap = argparse.ArgumentParser(prog="garl-warp", description=__doc__)
+    # Subcommand parsers are of the same class (one-line usage errors).
+    ap = OneLineParser(prog="garl-warp", description=__doc__)
+    ap.add_argument("--verbose", action="store_true",
+                    help="show Warp's start-up banner, CUDA-driver notice and kernel-module "
+                         "load lines (given anywhere on the line, for every command)")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     mp = sub.add_parser("maps", help="list, draw or convert campus maps")
@@ -366,18 +371,33 @@ def _message(e: Exception) -> str:
     return str(e)
 
 
+# Commands that never step a world: Warp is left alone (not even imported) for them.
+_NO_WARP = ("maps", "report", "methods")
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
-    argv = sys.argv[1:] if argv is None else argv
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # --verbose is the command line's, wherever it stands (train and eval parse the rest).
+    verbose = "--verbose" in argv
+    argv = [x for x in argv if x != "--verbose"]
+    cmd = next((x for x in argv if not x.startswith("-")), None)
+    prog = f"garl-warp {cmd}" if cmd else "garl-warp"
     warnings.formatwarning = _one_line_warning
-    ap = build_parser()
-    if argv and argv[0] in ("train", "eval"):
-        # These parse their own options (tyro / argparse) from the rest of the line.
-        a = argparse.Namespace(cmd=argv[0], rest=argv[1:])
-    else:
-        a = ap.parse_args(argv)
+    # Everything below, the imports of torch and Warp included, is inside the handlers: a
+    # Ctrl-C in the first second is the same one line as later.
     try:
+        if cmd is not None and cmd not in _NO_WARP and not {"-h", "--help"} & set(argv):
+            from .console import quiet_warp
+
+            quiet_warp(verbose)
+        ap = build_parser()
+        if argv and argv[0] in ("train", "eval"):
+            # These parse their own options (tyro / argparse) from the rest of the line.
+            a = argparse.Namespace(cmd=argv[0], rest=argv[1:])
+        else:
+            a = ap.parse_args(argv)
         if a.cmd == "maps":
             _maps(a)
         elif a.cmd == "rollout":
@@ -404,14 +424,14 @@ def main(argv: list[str] | None = None) -> int:
             eval_main(a.rest)
     except (ValueError, OSError) as e:
         # One line, no traceback: the message names the file/field and the problem.
-        print(f"garl-warp {a.cmd}: error: {' '.join(_message(e).split())}", file=sys.stderr)
+        print(f"{prog}: error: {' '.join(_message(e).split())}", file=sys.stderr)
         return 2
     except (MemoryError, torch_oom()) as e:
-        print(f"garl-warp {a.cmd}: error: out of memory ({type(e).__name__}); use fewer worlds "
+        print(f"{prog}: error: out of memory ({type(e).__name__}); use fewer worlds "
               "or a smaller map", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"garl-warp {a.cmd}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     return 0
 

@@ -1,7 +1,12 @@
-"""What the command lines print before slow work; shared by ``garl-warp`` and its
-``train`` subcommand, which import it rather than each other."""
+"""What the command lines print before slow work and how they report usage errors; shared
+by ``garl-warp`` and its ``train`` / ``eval`` subcommands, which import it rather than
+each other."""
 
 from __future__ import annotations
+
+import argparse
+import re
+import sys
 
 
 def announce_map(source: str) -> None:
@@ -12,3 +17,75 @@ def announce_map(source: str) -> None:
 
     if source not in BUILTIN and Path(source).exists():
         print(f"building the map of {source} (stops, shortest paths) ...", flush=True)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line naming the flag (exit status
+    2), as every other error of the command line; ``--help`` still prints the usage."""
+
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def tyro_error_line(text: str) -> str:
+    """tyro's boxed parse error (as it prints it to a stream that is not a terminal) as one
+    line: its first paragraph, the flag first; for a value no type accepted, the reason
+    of the last type tried (``--num-worlds: invalid literal for int() ...: 'abc'``)."""
+    lines = [ln.strip(" │╭╮╰╯") for ln in text.splitlines()]
+    body = [ln for ln in lines[1:] if ln and not set(ln) <= set("-─ ")]
+    para = []
+    for ln in lines[1:]:
+        if set(ln) <= set("-─ ") and para:
+            break
+        if not ln:
+            if para:
+                break
+            continue
+        if not set(ln) <= set("-─ "):
+            para.append(ln)
+    line = " ".join(para) or (body[0] if body else "invalid command line")
+    m = re.match(r"Error parsing (\S+): (.*)", line)
+    if m:
+        flag, line = m.groups()
+        reasons = [r.split(": ", 1)[1] for r in body if r.startswith("- <class") and ": " in r
+                   and "NoneType" not in r]
+        if "no type matching" in line and reasons:
+            line = reasons[-1]
+        line = f"{flag}: {line}"
+    return line
+
+
+def flag_names(message: str) -> str:
+    """A configuration error as the command line says it: ``TrainConfig.num_worlds`` ->
+    ``--num-worlds``, ``EnvConfig.x`` -> ``--env.x``, ``MADDPGConfig.x`` -> ``--maddpg.x``."""
+    prefix = {"TrainConfig": "", "EnvConfig": "env.", "MADDPGConfig": "maddpg."}
+
+    def flag(m: re.Match) -> str:
+        return "--" + prefix[m.group(1)] + m.group(2).replace("_", "-")
+
+    return re.sub(r"\b(TrainConfig|EnvConfig|MADDPGConfig)\.(\w+)", flag, message)
+
+
+def quiet_warp(verbose: bool = False) -> None:
+    """Warp without its start-up banner, CUDA-driver notice and per-module load lines
+    (``verbose`` keeps them): the log level (``quiet`` on Warp before 1.10) is set before
+    Warp initialises, and the driver's notice, which the native library prints itself, goes
+    to a closed stderr while it does."""
+    import os
+
+    import warp as wp
+
+    if verbose:
+        return
+    wp.config.quiet = True
+    if hasattr(wp, "LOG_WARNING"):
+        wp.config.log_level = wp.LOG_WARNING
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            wp.init()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)

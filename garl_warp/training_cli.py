@@ -11,17 +11,17 @@ def train_main(argv: list[str]) -> int:
     """``garl-warp train``; returns the exit status (130 / 143 after SIGINT / SIGTERM)."""
     import shlex
 
-    import tyro
-
-    from garl_warp.console import announce_map
+    from garl_warp.console import announce_map, flag_names
     from garl_warp.metrics import PAPER_METRICS, TABLE_METRICS
     from garl_warp.training import make_trainer, run
-    from garl_warp.training.config import TrainConfig
 
-    cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
+    cfg = parse_train_args(argv)
     if not cfg.resume:
         announce_map(cfg.map)
-    trainer = make_trainer(cfg, explicit=run.explicit_fields(argv))
+    try:
+        trainer = make_trainer(cfg, explicit=run.explicit_fields(argv))
+    except ValueError as e:
+        raise ValueError(flag_names(str(e))) from None
     print(f"run folder: {trainer.run_dir}")
     if trainer.iteration:
         print(f"resuming after iteration {trainer.iteration} of {trainer.cfg.iterations}")
@@ -42,6 +42,29 @@ def train_main(argv: list[str]) -> int:
         return run.exit_code(trainer.interrupted)
     trainer.evaluate_kept()
     return 0
+
+
+def parse_train_args(argv: list[str]):
+    """The ``TrainConfig`` of a ``garl-warp train`` command line (tyro); a parse error is a
+    one-line ``ValueError`` naming the flag instead of tyro's box (``--help`` prints as
+    tyro does)."""
+    import contextlib
+    import io
+
+    import tyro
+
+    from garl_warp.console import tyro_error_line
+    from garl_warp.training.config import TrainConfig
+
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err):
+            return tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
+    except SystemExit as e:
+        if e.code in (0, None):
+            raise
+        raise ValueError(f"{tyro_error_line(err.getvalue())} (see garl-warp train --help)"
+                         ) from None
 
 
 def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
@@ -83,10 +106,11 @@ def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None 
 
 
 def eval_main(argv: list[str]) -> None:
+    from garl_warp.console import OneLineParser
     from garl_warp.io import check_output_path, write_json
     from garl_warp.training.evaluation import EVAL_SEED, format_table
 
-    ap = argparse.ArgumentParser(prog="garl-warp eval", description="evaluate a checkpoint on "
+    ap = OneLineParser(prog="garl-warp eval", description="evaluate a checkpoint on "
                                  "held-out episodes, with random and greedy on the same ones",
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("checkpoint", help="a run folder (its checkpoint.pt), or a .pt file "

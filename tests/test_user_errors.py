@@ -37,11 +37,11 @@ TRAIN = ["train", "--num-worlds", "2", "--hidden", "8", "--env.episode-slots", "
 
 @pytest.mark.parametrize("flags,needle", [
     (["--device", "gpu"], "'gpu'"),
-    (["--hidden", "0"], "hidden"),
-    (["--gamma", "2"], "gamma"),
-    (["--gae-lambda", "-0.1"], "gae_lambda"),
-    (["--lr-ugv", "0"], "lr_ugv"),
-    (["--max-minutes", "-1"], "max_minutes"),
+    (["--hidden", "0"], "--hidden"),
+    (["--gamma", "2"], "--gamma"),
+    (["--gae-lambda", "-0.1"], "--gae-lambda"),
+    (["--lr-ugv", "0"], "--lr-ugv"),
+    (["--max-minutes", "-1"], "--max-minutes"),
     (["--num-worlds", "100000000"], "worlds fit"),
     (["--map", "no-such-map.geojson"], "no-such-map.geojson"),
 ])
@@ -231,3 +231,49 @@ def test_weights_that_do_not_fit_the_config(tmp_path, tiny_run, change, needle):
                  ["train", "--resume", str(bad.parent), "--eval-episodes", "0"]):
         err = _one_line_error(argv, "do not fit")
         assert str(bad) in err and needle in err and "UGV" in err, err
+
+
+# ------------------------------------------------------------------- the command line
+def _sigint_default() -> None:
+    # A shell's background job ignores SIGINT and its children inherit that: undo it.
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("delay", [0.3, 1.0])
+def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
+    import signal
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "garl_warp", *TINY, "--run-dir", str(tmp_path)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=_sigint_default)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "garl-warp train: interrupted"
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["train", "--num-worlds", "abc"], "--num-worlds: invalid literal"),
+    (["train", "--bogus"], "--bogus"),
+    (["train", "--env.num-ugvs", "x"], "--env.num-ugvs"),
+    (["eval"], "checkpoint"),
+    (["maps", "show", "kaist-like"], "-o/--output"),
+    (["rollout", "--worlds", "x"], "--worlds"),
+    (["experiment", "nosuch"], "nosuch"),
+])
+def test_parse_errors_are_one_line(argv, needle):
+    _one_line_error(argv, needle)
+
+
+def test_cpu_commands_are_quiet_unless_verbose(tmp_path):
+    argv = [sys.executable, "-m", "garl_warp", "rollout", "--worlds", "1", "--device", "cpu"]
+    quiet = subprocess.run(argv, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert quiet.returncode == 0, quiet.stderr
+    assert "Warp" not in quiet.stdout + quiet.stderr and "Module" not in quiet.stdout
+    loud = subprocess.run([*argv, "--verbose"], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path)
+    assert loud.returncode == 0 and "Module" in loud.stdout + loud.stderr
