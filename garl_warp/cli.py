@@ -72,6 +72,7 @@ def _maps(a: argparse.Namespace) -> None:
 
 
 def _rollout(a: argparse.Namespace) -> None:
+    from .console import check_maps
     from .env import make_env
     from .io import IMAGE_SUFFIXES, check_output_path
     from .policies.heuristics import POLICIES
@@ -87,6 +88,7 @@ def _rollout(a: argparse.Namespace) -> None:
         check_output_path(a.render, "--render", IMAGE_SUFFIXES)
     if a.json:
         check_output_path(a.json, "--json", (".json",))
+    check_maps([a.map], "--map")
     announce_map(a.map)
     opts = {"semantics": a.semantics}
     if a.num_sensors is not None:
@@ -128,6 +130,7 @@ def _int_list(flag: str, text: str) -> tuple[int, ...]:
 def _bench(a: argparse.Namespace) -> None:
     from .bench.env_bench import DEFAULT_WORLDS, QUICK_WORLDS, run_env_bench
     from .bench.suite import PARTS
+    from .console import check_maps, check_methods
     from .io import check_output_path
     from .training.config import check_device
 
@@ -148,6 +151,10 @@ def _bench(a: argparse.Namespace) -> None:
         if getattr(a, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
     check_output_path(a.out, "--out", (".json",))
+    check_maps([a.map], "--map")
+    if a.what in ("learn", "train"):
+        # Before any work: learn evaluates random and greedy for minutes first.
+        check_methods(tuple(x for x in a.methods.split(",") if x), "--methods")
     if a.what == "soak":
         from .bench.soak import SOAK_WORLD_STEPS, run_soak
 

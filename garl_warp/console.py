@@ -19,6 +19,31 @@ def announce_map(source: str) -> None:
         print(f"building the map of {source} (stops, shortest paths) ...", flush=True)
 
 
+def check_maps(sources: tuple[str, ...] | list[str], flag: str) -> None:
+    """``ValueError`` naming ``flag`` unless every map is a built-in name or an existing
+    file or folder; called before any work or any file is written."""
+    from pathlib import Path
+
+    from .maps.builtin import BUILTIN
+
+    bad = [s for s in sources if s not in BUILTIN and not Path(s).exists()]
+    if bad:
+        raise ValueError(f"{flag} {','.join(bad)}: not a built-in map ({', '.join(BUILTIN)}) "
+                         "nor an existing map file or folder")
+
+
+def check_methods(methods: tuple[str, ...] | list[str], flag: str,
+                  also: tuple[str, ...] = ()) -> None:
+    """``ValueError`` naming ``flag`` unless every method is registered (or in ``also``)."""
+    from .models.registry import method_names
+
+    known = (*method_names(), *also)
+    bad = [m for m in methods if m not in known]
+    if bad or not methods:
+        raise ValueError(f"{flag} {','.join(methods)!r}: unknown method(s) {', '.join(bad)}; "
+                         f"choose from {', '.join(known)}")
+
+
 class OneLineParser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose usage errors are one line naming the flag (exit status
     2), as every other error of the command line; ``--help`` still prints the usage."""

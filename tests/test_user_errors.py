@@ -95,6 +95,15 @@ def test_eval_on_missing_cuda_names_the_device(tmp_path):
     (["bench", "env", "--parts", "backends"], "--parts"),
     (["bench", "env", "--worlds", "1,x"], "--worlds"),
     (["bench", "env", "--out", "/no/such/folder/b.json"], "/no/such/folder"),
+    # Names are checked before any work (bench learn first evaluates random and greedy)
+    # and before any file (a sweep's plan.json would block a rerun with the same --out).
+    (["bench", "learn", "--methods", "garl,nosuch"], "nosuch"),
+    (["bench", "train", "--methods", "nosuch"], "nosuch"),
+    (["bench", "env", "--map", "nosuchmap"], "nosuchmap"),
+    (["rollout", "--map", "nosuchmap"], "nosuchmap"),
+    (["experiment", "table3", "--maps", "nosuchmap", "--dry-run"], "nosuchmap"),
+    (["experiment", "table3", "--maps", "nosuchmap", "--out", "x"], "nosuchmap"),
+    (["experiment", "fig3-6", "--methods", "nosuch", "--out", "x"], "nosuch"),
 ])
 def test_cli_errors_before_any_work(tmp_path, monkeypatch, argv, needle):
     monkeypatch.chdir(tmp_path)

@@ -34,10 +34,13 @@ def experiment_main(a: argparse.Namespace) -> int:
     import shlex
     import signal
 
+    from garl_warp.console import check_maps
     from garl_warp.training.run import exit_code
 
     from .runner import SweepInterrupted, _device, run_plan
 
+    if a.maps is not None:
+        check_maps(_names(a.maps), "--maps")
     device = _device(a.device)
     plan = build_plan([a.name], preset=a.preset, budget=a.budget, seeds=_ints(a.seeds, "--seeds"),
                       maps=_names(a.maps), methods=_names(a.methods), num_worlds=a.num_worlds,
