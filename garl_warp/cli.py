@@ -98,7 +98,8 @@ def _rollout(a: argparse.Namespace) -> None:
     policy = POLICIES[a.policy](env)
     out = rollout(env, policy, episodes=a.episodes, record_world=0 if a.render else None,
                   progress=True)
-    print(f"{a.policy} policy on {env.map.name}: {a.worlds} worlds x {a.episodes} episode(s), "
+    print(f"{a.policy} policy on {env.map.name}: {a.worlds} world{'s' if a.worlds != 1 else ''} "
+          f"x {a.episodes} episode{'s' if a.episodes != 1 else ''}, "
           f"U={a.ugvs}, V'={a.uavs_per_ugv}, semantics={a.semantics}, backend={a.backend}, "
           f"device={a.device}")
     print(metric_table(out["metrics"]))
@@ -221,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .bench.learn_bench import LEARN_SEEDS, LEARN_WORLD_STEPS, LEARN_WORLDS
     from .bench.soak import SOAK_WORLD_STEPS, SOAK_WORLDS
     from .bench.train_bench import TRAIN_ITERATIONS, TRAIN_WORLDS, TRAIN_WORLDS_CPU
-    from .console import OneLineParser
+    from .console import DefaultsFormatter, OneLineParser
     from .env import BACKENDS, EnvConfig
     from .env.config import SEMANTICS
     from .experiments.plan import EXPERIMENTS, PRESETS
@@ -229,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .models import METHODS
     from .training.evaluation import EVAL_EPISODES
 
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = DefaultsFormatter
     # Subcommand parsers are of the same class (one-line usage errors).
     ap = OneLineParser(prog="garl-warp", description=__doc__)
     ap.add_argument("--verbose", action="store_true",
@@ -333,7 +334,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "several small training runs at once faster than in turn)")
 
     xp = sub.add_parser("experiment", help="run one of the paper's experiments (tables, figures)")
-    xp.add_argument("name", choices=(*EXPERIMENTS, "all"))
+    xp.add_argument("name", choices=(*EXPERIMENTS, "all"),
+                    help="the experiment: table2 (layer counts), table3 (ablations), table4 "
+                         "(latency, parameters, memory), fig3-6 (U and V' sweeps), fig7 "
+                         "(trajectories), or all of them")
     xp.add_argument("--preset", choices=tuple(PRESETS), default="full",
                     help="full: the authors' budget, 5 seeds, both campuses (default); "
                          "smoke: every experiment at a tiny budget on the CPU in minutes")
@@ -350,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     xp.add_argument("--dry-run", action="store_true",
                     help="print the plan and its estimated time, run nothing")
     rep = sub.add_parser("report", help="Markdown tables and figures of an experiment folder")
-    rep.add_argument("folder", help="the --out folder of `garl-warp experiment`")
+    rep.add_argument("folder", help="the --out folder of garl-warp experiment")
 
     sub.add_parser("methods", help="every method train --method accepts: what it replaces, "
                    "its source")

@@ -44,6 +44,17 @@ def check_methods(methods: tuple[str, ...] | list[str], flag: str,
                          f"choose from {', '.join(known)}")
 
 
+class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Help with an argument's default appended only where its text does not already say
+    it and there is one to show (not None, not a flag's False)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action)
+
+
 class OneLineParser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose usage errors are one line naming the flag (exit status
     2), as every other error of the command line; ``--help`` still prints the usage."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from garl_warp.training.evaluation import EVAL_EPISODES, EVAL_WORLDS
 
@@ -56,15 +56,27 @@ def parse_train_args(argv: list[str]):
     from garl_warp.console import tyro_error_line
     from garl_warp.training.config import TrainConfig
 
-    err = io.StringIO()
+    err, out = io.StringIO(), io.StringIO()
+    helping = bool({"-h", "--help"} & set(argv))
     try:
-        with contextlib.redirect_stderr(err):
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(
+                out if helping else sys.stdout):
             return tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
     except SystemExit as e:
         if e.code in (0, None):
+            print(help_text(out.getvalue()), end="")
             raise
         raise ValueError(f"{tyro_error_line(err.getvalue())} (see garl-warp train --help)"
                          ) from None
+
+
+def help_text(text: str) -> str:
+    """tyro's help of ``TrainConfig`` as it reads best: the docstrings' reST backticks
+    dropped, and no "(default: None)" after a field whose text says what None means."""
+    import re
+
+    text = re.sub(r"(:\w+:)?`+([^`]+?)`+", r"\2", text)
+    return re.sub(r"\s*\(default:\s+None\)", "", text)
 
 
 def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
@@ -106,13 +118,13 @@ def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None 
 
 
 def eval_main(argv: list[str]) -> None:
-    from garl_warp.console import OneLineParser
+    from garl_warp.console import DefaultsFormatter, OneLineParser
     from garl_warp.io import check_output_path, write_json
     from garl_warp.training.evaluation import EVAL_SEED, format_table
 
     ap = OneLineParser(prog="garl-warp eval", description="evaluate a checkpoint on "
-                                 "held-out episodes, with random and greedy on the same ones",
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       "held-out episodes, with random and greedy on the same ones",
+                       formatter_class=DefaultsFormatter)
     ap.add_argument("checkpoint", help="a run folder (its checkpoint.pt), or a .pt file "
                     "such as the run's best.pt")
     ap.add_argument("--episodes", type=int, default=EVAL_EPISODES, help="held-out episodes")

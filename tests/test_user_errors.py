@@ -286,3 +286,17 @@ def test_cpu_commands_are_quiet_unless_verbose(tmp_path):
     loud = subprocess.run([*argv, "--verbose"], capture_output=True, text=True, timeout=300,
                           cwd=tmp_path)
     assert loud.returncode == 0 and "Module" in loud.stdout + loud.stderr
+
+
+def test_help_texts():
+    from garl_warp.models.registry import method_names
+
+    rc, out, _ = _main("train", "--help")
+    assert rc == 0 and all(m in out for m in method_names()), out
+    assert "`" not in out and "(default: None)" not in out
+    for argv in (["maps", "show", "--help"], ["rollout", "--help"], ["bench", "--help"],
+                 ["eval", "--help"]):
+        rc, out, _ = _main(*argv)
+        assert rc == 0 and "(default: None)" not in out, out
+    rc, out, _ = _main("experiment", "--help")
+    assert rc == 0 and "the experiment:" in out

@@ -133,7 +133,9 @@ def _figures(c: _Cells, out: Path) -> list[str]:
     lines = ["### Figs. 3–6", ""]
     plotted = sorted((m for m in EPISODE_METRICS if m.figure is not None), key=lambda m: m.figure)
     for num, metric in ((m.figure, m.key) for m in plotted):
-        fig, axes = plt.subplots(2, len(maps), figsize=(5 * len(maps), 8), squeeze=False)
+        # Constrained layout keeps the lower panels' titles clear of the upper x labels.
+        fig, axes = plt.subplots(2, len(maps), figsize=(5 * len(maps), 8), squeeze=False,
+                                 layout="constrained")
         for j, m in enumerate(maps):
             U, V = RunSpec.num_ugvs, RunSpec.uavs_per_ugv
             for i, (var, fixed, label) in enumerate((("U", ("V", V), f"No. of UGVs (U), V' = {V}"),
