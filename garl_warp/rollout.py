@@ -13,10 +13,11 @@ from .metrics import EPISODE_KEYS, PRINT_ORDER
 
 
 def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
-            episodes: int = 1, record_world: int | None = None, progress: bool = False) -> dict:
+            episodes: int = 1, record_world: int | None = None, progress: bool = False,
+            desc: str = "rollout") -> dict:
     """Step ``env`` with ``policy(obs, info)`` until every world finished ``episodes``.
 
-    ``progress`` shows a bar of the slots on a terminal.
+    ``progress`` shows a bar of the slots (labelled ``desc``) on a terminal.
 
     Returns ``metrics`` (dict of (episodes * W,) arrays), ``world_steps_per_s`` and, with
     ``record_world``, the trajectory of that world's first episode (``ugv_xy`` (T, U, 2),
@@ -42,7 +43,7 @@ def rollout(env: BatchedEnvBase, policy: Callable[[dict, dict | None], dict],
         record()
     steps = 0
     t0 = time.perf_counter()
-    for t in tqdm(range(episodes * T), desc="rollout", unit="slot", leave=False,
+    for t in tqdm(range(episodes * T), desc=desc, unit="slot", leave=False,
                   disable=None if progress else True):
         action = policy(obs, info)
         if record_world is not None and t == T - 1:

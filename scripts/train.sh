@@ -7,7 +7,9 @@ if python -c "import torch, sys; sys.exit(0 if torch.cuda.is_available() else 1)
     budget=()  # GPU: the defaults (4096 worlds, 300 iterations)
 else
     # A 2-core CPU: 120 iterations x 16 worlds (192k world-steps), 5-6 minutes of training
-    # (a 12-minute cap), so the whole script ends within 15 (docs/learning.md).
-    budget=(--num-worlds 16 --hidden 32 --epochs 4 --iterations 120 --max-minutes 12)
+    # (docs/learning.md). --max-minutes covers training and the evaluation after it (training
+    # stops early enough for the evaluation's estimated time); 14 leaves a minute of the 15
+    # for start-up on a loaded box.
+    budget=(--num-worlds 16 --hidden 32 --epochs 4 --iterations 120 --max-minutes 14)
 fi
 exec garl-warp train --method garl --map kaist-like --eval-episodes 50 "${budget[@]}" "$@"

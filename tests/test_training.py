@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SMALL = ["--num-worlds", "2", "--hidden", "8", "--epochs", "1", "--uav-minibatch-size", "100",
          "--env.episode-slots", "8", "--checkpoint-every", "1", "--seed", "3"]
 
@@ -108,3 +110,18 @@ def test_old_configs_bring_their_reward_costs_into_the_env(tmp_path):
     assert both["env"] == {"release_cost": 2.0, "uav_energy_cost": 0.5}
     new = {"method": "garl", "env": {"release_cost": 1.0}}
     assert upgrade_config(new) is new
+
+
+def test_max_minutes_keeps_time_for_the_evaluation():
+    from garl_warp.training import run
+
+    # 16 worlds x 100 slots in 2 s of rollout: 1/800 s per world-step (median of the last 5).
+    hist = [{"rollout_s": s} for s in (9.0, 2.0, 2.0, 2.0, 1.0, 3.0)]
+    reserve = run.eval_reserve_seconds(hist, num_worlds=16, slots=100, episodes=50)
+    assert reserve == pytest.approx(5 * 50 * 100 / 800)
+    assert run.eval_reserve_seconds(hist, 16, 100, episodes=0) == 0.0
+    assert run.eval_reserve_seconds([], 16, 100, episodes=50) == 0.0
+    # 14 minutes in all: training stops once what is left no longer holds the evaluation.
+    assert not run.out_of_time(14 * 60 - reserve - 1, 14, reserve)
+    assert run.out_of_time(14 * 60 - reserve + 1, 14, reserve)
+    assert not run.out_of_time(10**6, None, reserve) and not run.out_of_time(10**6, 0.0)

@@ -77,7 +77,8 @@ class TrainConfig:
 
     method: str = "garl"
     """garl | garl-no-mc | garl-no-e | garl-no-mc-e (paper Table III) | cubicmap | gam |
-    gat | ae-comm | dgn | ic3net (the baselines of §V-D; ``garl-warp methods`` lists them)."""
+    gat | ae-comm | dgn | ic3net | maddpg (the baselines of §V-D; ``garl-warp methods``
+    lists them)."""
     map: str = "kaist-like"
     """Built-in map name, map file or folder (see ``garl-warp maps``)."""
     num_worlds: int | None = None
@@ -86,8 +87,10 @@ class TrainConfig:
     """Training iterations (one T-slot episode per world each); default by device:
     300 on CUDA, 150 on the CPU."""
     max_minutes: float | None = None
-    """Stop (with a checkpoint) once this much wall time has passed; default 12 on the
-    CPU so that ``scripts/train.sh`` ends within 15 minutes, none on CUDA."""
+    """Stop (with a checkpoint) once this much wall time has passed, the evaluation of the
+    kept model after training (``eval_episodes``) included: training stops early enough
+    for its estimated time. Default 14 on the CPU so that ``scripts/train.sh`` ends within
+    15 minutes, none on CUDA."""
     seed: int = 0
     """Run seed: the env draws, the initial weights and the sampling all follow it."""
     device: str = "auto"
@@ -194,7 +197,7 @@ class TrainConfig:
         if out.iterations is None:
             out.iterations = 300 if cuda else 150
         if out.max_minutes is None and not cuda:
-            out.max_minutes = 12.0
+            out.max_minutes = 14.0
         from garl_warp.models.uav_policy import UAV_DISTS
 
         if self.uav_dist not in UAV_DISTS:

@@ -115,11 +115,14 @@ def mixed_policy(ugv_from: Policy, uav_from: Policy) -> Policy:
 
 
 def run_policy(env: BatchedEnvBase, make: Callable[[BatchedEnvBase], Policy], episodes_per_world: int,
-               sample_seed: int) -> dict[str, np.ndarray]:
-    """Per-episode metrics of ``make(env)`` from a fresh reset to episode 0."""
+               sample_seed: int, progress: bool = False, desc: str = "rollout"
+               ) -> dict[str, np.ndarray]:
+    """Per-episode metrics of ``make(env)`` from a fresh reset to episode 0; ``progress``
+    shows a bar of the slots (labelled ``desc``) on a terminal."""
     torch.manual_seed(sample_seed)
     env.reset(episode=0)
-    return rollout(env, make(env), episodes=episodes_per_world)["metrics"]
+    return rollout(env, make(env), episodes=episodes_per_world, progress=progress,
+                   desc=desc)["metrics"]
 
 
 def eval_env(map_name: str, env_cfg: dict, episodes: int, worlds: int | None, device: str,
@@ -133,7 +136,8 @@ def eval_env(map_name: str, env_cfg: dict, episodes: int, worlds: int | None, de
 
 
 def compare(env: BatchedEnvBase, per_world: int, learned: dict[str, Callable],
-            sample_seed: int = 0, baselines: bool = True, swaps: bool = True) -> dict:
+            sample_seed: int = 0, baselines: bool = True, swaps: bool = True,
+            progress: bool = False) -> dict:
     """Run every policy of ``learned`` ({name: make(env) -> policy}) and, with
     ``baselines``, random and greedy, on the same episodes; with ``swaps``, each learned
     policy's UGVs with greedy UAVs and greedy UGVs with its UAVs. Returns
@@ -149,8 +153,9 @@ def compare(env: BatchedEnvBase, per_world: int, learned: dict[str, Callable],
             makers[f"greedy_ugv+{name}_uav"] = (
                 lambda e, m=make: mixed_policy(GreedyPolicy(e), m(e)))
     out: dict = {"policies": {}}
-    for name, make in makers.items():
-        out["policies"][name] = summarise(run_policy(env, make, per_world, sample_seed))
+    for i, (name, make) in enumerate(makers.items(), 1):
+        out["policies"][name] = summarise(run_policy(
+            env, make, per_world, sample_seed, progress, f"eval {i}/{len(makers)} {name}"))
     if baselines:
         pol = out["policies"]
         lr, lg = pol["random"]["efficiency"]["mean"], pol["greedy"]["efficiency"]["mean"]
@@ -195,14 +200,16 @@ def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic
 
 def evaluate_checkpoint(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
                         device: str = "cpu", seed: int = EVAL_SEED, deterministic: bool = False,
-                        baselines: bool = True, swaps: bool = True) -> dict:
+                        baselines: bool = True, swaps: bool = True, progress: bool = False) -> dict:
     """The protocol for one checkpoint (module docstring). Returns :func:`compare`'s dict
-    with ``map``, ``method``, ``seed`` and ``deterministic`` added."""
+    with ``map``, ``method``, ``seed`` and ``deterministic`` added; ``progress`` shows a
+    bar per policy on a terminal."""
     state = load_checkpoint(checkpoint, device)
     c = state["config"]
     env, per_world = eval_env(c["map"], c["env"], episodes, worlds, device, seed)
     make, tc = checkpoint_policy(checkpoint, env, deterministic)
-    out = compare(env, per_world, {tc.method: make}, baselines=baselines, swaps=swaps)
+    out = compare(env, per_world, {tc.method: make}, baselines=baselines, swaps=swaps,
+                  progress=progress)
     out.update({"map": env.map.name, "method": tc.method, "seed": seed,
                 "deterministic": deterministic, "checkpoint": str(checkpoint)})
     return out

@@ -193,7 +193,11 @@ class Trainer:
                             f"ψ={row['collection_ratio']:.3f}, sps={row['world_steps_per_s']:.3g}")
                         if self.iteration % cfg.checkpoint_every == 0:
                             self.save(boundary)
-                        late = bool(cfg.max_minutes) and elapsed > 60 * cfg.max_minutes
+                        # max_minutes covers the evaluation of the kept model as well.
+                        reserve = run.eval_reserve_seconds(
+                            self.history, env.num_worlds, env.cfg.episode_slots,
+                            cfg.eval_episodes) if lead else 0.0
+                        late = run.out_of_time(elapsed, cfg.max_minutes, reserve)
                         if ddp.broadcast_object(late):
                             print(f"stopping after {self.iteration} iterations: max_minutes "
                                   "reached")
@@ -227,7 +231,10 @@ class Trainer:
             return None
         best = self.run_dir / BEST_CHECKPOINT
         path = best if best.is_file() else self.run_dir / CHECKPOINT
-        out = evaluate_checkpoint(str(path), self.cfg.eval_episodes, device=self.cfg.device)
+        print(f"evaluating {path.name} on {self.cfg.eval_episodes} held-out episodes with "
+              "random, greedy and the swaps ...", flush=True)
+        out = evaluate_checkpoint(str(path), self.cfg.eval_episodes, device=self.cfg.device,
+                                  progress=True)
         print(f"{path.name} on {out['episodes']} held-out episodes (env seed {out['seed']}), "
               f"stochastic policy; mean ± 95 % interval")
         print(format_table(out))

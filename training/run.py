@@ -315,6 +315,26 @@ def eta_seconds(done: int, total: int, elapsed: float, sec_per_it: float,
     return left
 
 
+def eval_reserve_seconds(history: list[dict], num_worlds: int, slots: int, episodes: int,
+                         policies: int = 5) -> float:
+    """Seconds the evaluation after training (``episodes`` held-out episodes of
+    ``policies`` policies: the learned one, random, greedy and the two swaps) is estimated
+    to take: its world-steps at the rollout speed of the recent iterations (median of the
+    last 5), which ran ``num_worlds`` worlds of ``slots`` slots. The evaluation steps more
+    worlds at once than training on the CPU, so this errs on the long side."""
+    recent = sorted(r["rollout_s"] for r in history[-5:])
+    if not recent or episodes <= 0:
+        return 0.0
+    per_world_step = recent[len(recent) // 2] / (num_worlds * slots)
+    return policies * episodes * slots * per_world_step
+
+
+def out_of_time(elapsed_s: float, max_minutes: float | None, reserve_s: float = 0.0) -> bool:
+    """Whether a run with ``max_minutes`` (None or 0: no limit) must stop training now,
+    ``reserve_s`` seconds being kept for what comes after it (the final evaluation)."""
+    return bool(max_minutes) and elapsed_s + reserve_s > 60 * max_minutes
+
+
 def fmt_duration(s: float) -> str:
     if not math.isfinite(s):
         return "?"
