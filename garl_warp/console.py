@@ -67,19 +67,20 @@ def tyro_error_line(text: str) -> str:
     """tyro's boxed parse error (as it prints it to a stream that is not a terminal) as one
     line: its first paragraph, the flag first; for a value no type accepted, the reason
     of the last type tried (``--num-worlds: invalid literal for int() ...: 'abc'``)."""
-    lines = [ln.strip(" │╭╮╰╯") for ln in text.splitlines()]
-    body = [ln for ln in lines[1:] if ln and not set(ln) <= set("-─ ")]
-    para = []
-    for ln in lines[1:]:
-        if set(ln) <= set("-─ ") and para:
-            break
-        if not ln:
+    def rule(ln: str) -> bool:
+        return set(ln) <= set("-─ ")
+
+    # Below the title: the first paragraph (up to a blank line or a rule) is the message.
+    lines = [ln.strip(" │╭╮╰╯") for ln in text.splitlines()][1:]
+    body = [ln for ln in lines if ln and not rule(ln)]
+    para: list[str] = []
+    for ln in lines:
+        if not ln or rule(ln):
             if para:
                 break
             continue
-        if not set(ln) <= set("-─ "):
-            para.append(ln)
-    line = " ".join(para) or (body[0] if body else "invalid command line")
+        para.append(ln)
+    line = " ".join(para) or "invalid command line"
     m = re.match(r"Error parsing (\S+): (.*)", line)
     if m:
         flag, line = m.groups()
