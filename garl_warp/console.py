@@ -32,12 +32,11 @@ def check_maps(sources: tuple[str, ...] | list[str], flag: str) -> None:
                          "nor an existing map file or folder")
 
 
-def check_methods(methods: tuple[str, ...] | list[str], flag: str,
-                  also: tuple[str, ...] = ()) -> None:
-    """``ValueError`` naming ``flag`` unless every method is registered (or in ``also``)."""
+def check_methods(methods: tuple[str, ...] | list[str], flag: str) -> None:
+    """``ValueError`` naming ``flag`` unless every method is registered."""
     from .models.registry import method_names
 
-    known = (*method_names(), *also)
+    known = method_names()
     bad = [m for m in methods if m not in known]
     if bad or not methods:
         raise ValueError(f"{flag} {','.join(methods)!r}: unknown method(s) {', '.join(bad)}; "
