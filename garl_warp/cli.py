@@ -72,6 +72,7 @@ def _maps(a: argparse.Namespace) -> None:
 
 
 def _rollout(a: argparse.Namespace) -> None:
+    from .console import check_maps
     from .env import make_env
     from .io import IMAGE_SUFFIXES, check_output_path
     from .policies.heuristics import POLICIES
@@ -87,6 +88,7 @@ def _rollout(a: argparse.Namespace) -> None:
         check_output_path(a.render, "--render", IMAGE_SUFFIXES)
     if a.json:
         check_output_path(a.json, "--json", (".json",))
+    check_maps([a.map], "--map")
     announce_map(a.map)
     opts = {"semantics": a.semantics}
     if a.num_sensors is not None:
@@ -96,7 +98,8 @@ def _rollout(a: argparse.Namespace) -> None:
     policy = POLICIES[a.policy](env)
     out = rollout(env, policy, episodes=a.episodes, record_world=0 if a.render else None,
                   progress=True)
-    print(f"{a.policy} policy on {env.map.name}: {a.worlds} worlds x {a.episodes} episode(s), "
+    print(f"{a.policy} policy on {env.map.name}: {a.worlds} world{'s' if a.worlds != 1 else ''} "
+          f"x {a.episodes} episode{'s' if a.episodes != 1 else ''}, "
           f"U={a.ugvs}, V'={a.uavs_per_ugv}, semantics={a.semantics}, backend={a.backend}, "
           f"device={a.device}")
     print(metric_table(out["metrics"]))
@@ -128,6 +131,7 @@ def _int_list(flag: str, text: str) -> tuple[int, ...]:
 def _bench(a: argparse.Namespace) -> None:
     from .bench.env_bench import DEFAULT_WORLDS, QUICK_WORLDS, run_env_bench
     from .bench.suite import PARTS
+    from .console import check_maps, check_methods
     from .io import check_output_path
     from .training.config import check_device
 
@@ -148,6 +152,10 @@ def _bench(a: argparse.Namespace) -> None:
         if getattr(a, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
     check_output_path(a.out, "--out", (".json",))
+    check_maps([a.map], "--map")
+    if a.what in ("learn", "train"):
+        # Before any work: learn evaluates random and greedy for minutes first.
+        check_methods(tuple(x for x in a.methods.split(",") if x), "--methods")
     if a.what == "soak":
         from .bench.soak import SOAK_WORLD_STEPS, run_soak
 
@@ -214,6 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .bench.learn_bench import LEARN_SEEDS, LEARN_WORLD_STEPS, LEARN_WORLDS
     from .bench.soak import SOAK_WORLD_STEPS, SOAK_WORLDS
     from .bench.train_bench import TRAIN_ITERATIONS, TRAIN_WORLDS, TRAIN_WORLDS_CPU
+    from .console import DefaultsFormatter, OneLineParser
     from .env import BACKENDS, EnvConfig
     from .env.config import SEMANTICS
     from .experiments.plan import EXPERIMENTS, PRESETS
@@ -221,8 +230,12 @@ def build_parser() -> argparse.ArgumentParser:
     from .models import METHODS
     from .training.evaluation import EVAL_EPISODES
 
-    fmt = argparse.ArgumentDefaultsHelpFormatter
-    ap = argparse.ArgumentParser(prog="garl-warp", description=__doc__)
+    fmt = DefaultsFormatter
+    # Subcommand parsers are of the same class (one-line usage errors).
+    ap = OneLineParser(prog="garl-warp", description=__doc__)
+    ap.add_argument("--verbose", action="store_true",
+                    help="show Warp's start-up banner, CUDA-driver notice and kernel-module "
+                         "load lines (given anywhere on the line, for every command)")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     mp = sub.add_parser("maps", help="list, draw or convert campus maps")
@@ -321,7 +334,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "several small training runs at once faster than in turn)")
 
     xp = sub.add_parser("experiment", help="run one of the paper's experiments (tables, figures)")
-    xp.add_argument("name", choices=(*EXPERIMENTS, "all"))
+    xp.add_argument("name", choices=(*EXPERIMENTS, "all"),
+                    help="the experiment: table2 (layer counts), table3 (ablations), table4 "
+                         "(latency, parameters, memory), fig3-6 (U and V' sweeps), fig7 "
+                         "(trajectories), or all of them")
     xp.add_argument("--preset", choices=tuple(PRESETS), default="full",
                     help="full: the authors' budget, 5 seeds, both campuses (default); "
                          "smoke: every experiment at a tiny budget on the CPU in minutes")
@@ -338,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     xp.add_argument("--dry-run", action="store_true",
                     help="print the plan and its estimated time, run nothing")
     rep = sub.add_parser("report", help="Markdown tables and figures of an experiment folder")
-    rep.add_argument("folder", help="the --out folder of `garl-warp experiment`")
+    rep.add_argument("folder", help="the --out folder of garl-warp experiment")
 
     sub.add_parser("methods", help="every method train --method accepts: what it replaces, "
                    "its source")
@@ -359,18 +375,40 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     return f"garl-warp: warning: {message}\n"
 
 
+def _message(e: Exception) -> str:
+    """An error's text for the one-line report: an ``OSError``'s without its ``[Errno N]``."""
+    if isinstance(e, OSError) and e.strerror:
+        return f"{e.strerror}: {e.filename}" if e.filename else e.strerror
+    return str(e)
+
+
+# Commands that never step a world: Warp is left alone (not even imported) for them.
+_NO_WARP = ("maps", "report", "methods")
+
+
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
-    argv = sys.argv[1:] if argv is None else argv
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # --verbose is the command line's, wherever it stands (train and eval parse the rest).
+    verbose = "--verbose" in argv
+    argv = [x for x in argv if x != "--verbose"]
+    cmd = next((x for x in argv if not x.startswith("-")), None)
+    prog = f"garl-warp {cmd}" if cmd else "garl-warp"
     warnings.formatwarning = _one_line_warning
-    ap = build_parser()
-    if argv and argv[0] in ("train", "eval"):
-        # These parse their own options (tyro / argparse) from the rest of the line.
-        a = argparse.Namespace(cmd=argv[0], rest=argv[1:])
-    else:
-        a = ap.parse_args(argv)
+    # Everything below, the imports of torch and Warp included, is inside the handlers: a
+    # Ctrl-C in the first second is the same one line as later.
     try:
+        if cmd is not None and cmd not in _NO_WARP and not {"-h", "--help"} & set(argv):
+            from .console import quiet_warp
+
+            quiet_warp(verbose)
+        ap = build_parser()
+        if argv and argv[0] in ("train", "eval"):
+            # These parse their own options (tyro / argparse) from the rest of the line.
+            a = argparse.Namespace(cmd=argv[0], rest=argv[1:])
+        else:
+            a = ap.parse_args(argv)
         if a.cmd == "maps":
             _maps(a)
         elif a.cmd == "rollout":
@@ -380,7 +418,7 @@ def main(argv: list[str] | None = None) -> int:
         elif a.cmd == "experiment":
             from .experiments.cli import experiment_main
 
-            experiment_main(a)
+            return experiment_main(a)
         elif a.cmd == "report":
             from .experiments import write_report
 
@@ -397,14 +435,14 @@ def main(argv: list[str] | None = None) -> int:
             eval_main(a.rest)
     except (ValueError, OSError) as e:
         # One line, no traceback: the message names the file/field and the problem.
-        print(f"garl-warp {a.cmd}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        print(f"{prog}: error: {' '.join(_message(e).split())}", file=sys.stderr)
         return 2
     except (MemoryError, torch_oom()) as e:
-        print(f"garl-warp {a.cmd}: error: out of memory ({type(e).__name__}); use fewer worlds "
+        print(f"{prog}: error: out of memory ({type(e).__name__}); use fewer worlds "
               "or a smaller map", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"garl-warp {a.cmd}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     return 0
 

@@ -37,11 +37,11 @@ TRAIN = ["train", "--num-worlds", "2", "--hidden", "8", "--env.episode-slots", "
 
 @pytest.mark.parametrize("flags,needle", [
     (["--device", "gpu"], "'gpu'"),
-    (["--hidden", "0"], "hidden"),
-    (["--gamma", "2"], "gamma"),
-    (["--gae-lambda", "-0.1"], "gae_lambda"),
-    (["--lr-ugv", "0"], "lr_ugv"),
-    (["--max-minutes", "-1"], "max_minutes"),
+    (["--hidden", "0"], "--hidden"),
+    (["--gamma", "2"], "--gamma"),
+    (["--gae-lambda", "-0.1"], "--gae-lambda"),
+    (["--lr-ugv", "0"], "--lr-ugv"),
+    (["--max-minutes", "-1"], "--max-minutes"),
     (["--num-worlds", "100000000"], "worlds fit"),
     (["--map", "no-such-map.geojson"], "no-such-map.geojson"),
 ])
@@ -95,6 +95,15 @@ def test_eval_on_missing_cuda_names_the_device(tmp_path):
     (["bench", "env", "--parts", "backends"], "--parts"),
     (["bench", "env", "--worlds", "1,x"], "--worlds"),
     (["bench", "env", "--out", "/no/such/folder/b.json"], "/no/such/folder"),
+    # Names are checked before any work (bench learn first evaluates random and greedy)
+    # and before any file (a sweep's plan.json would block a rerun with the same --out).
+    (["bench", "learn", "--methods", "garl,nosuch"], "nosuch"),
+    (["bench", "train", "--methods", "nosuch"], "nosuch"),
+    (["bench", "env", "--map", "nosuchmap"], "nosuchmap"),
+    (["rollout", "--map", "nosuchmap"], "nosuchmap"),
+    (["experiment", "table3", "--maps", "nosuchmap", "--dry-run"], "nosuchmap"),
+    (["experiment", "table3", "--maps", "nosuchmap", "--out", "x"], "nosuchmap"),
+    (["experiment", "fig3-6", "--methods", "nosuch", "--out", "x"], "nosuch"),
 ])
 def test_cli_errors_before_any_work(tmp_path, monkeypatch, argv, needle):
     monkeypatch.chdir(tmp_path)
@@ -168,3 +177,126 @@ def test_run_stores_an_absolute_map_path(tmp_path, monkeypatch):
     (tmp_path / "m.geojson").write_text("{}")
     assert map_source("m.geojson") == str(tmp_path / "m.geojson")
     assert map_source("kaist-like") == "kaist-like"
+
+
+# ------------------------------------------------------------------ disk full, bad weights
+TINY = [*TRAIN, "--iterations", "2", "--checkpoint-every", "1", "--best-window", "100",
+        "--eval-episodes", "0", "--device", "cpu"]
+
+
+@pytest.mark.parametrize("error", [
+    OSError(28, "No space left on device"),
+    # What torch.save to a file name raises for the same failure (the errno is lost).
+    RuntimeError("[enforce fail at inline_container.cc:603] . PytorchStreamWriter failed "
+                 "writing file data/0: file write failed"),
+])
+def test_disk_full_keeps_the_previous_checkpoint(tmp_path, monkeypatch, error):
+    from garl_warp.training import checkpoint
+
+    writes, orig = [], checkpoint._write_bytes
+
+    def write(path, data):
+        writes.append(path)
+        if len(writes) == 2:  # the checkpoint of iteration 2
+            raise error
+        orig(path, data)
+
+    monkeypatch.setattr(checkpoint, "_write_bytes", write)
+    rc, _, err = _main(*TINY, "--run-dir", str(tmp_path))
+    # The progress bar shares stderr: the error is its one last line.
+    last = err.strip().splitlines()[-1]
+    assert rc == 2 and "Traceback" not in err and "no space left on device" in last, err
+    (run,) = tmp_path.iterdir()
+    assert str(run / "checkpoint.pt") in last
+    assert checkpoint.load_checkpoint(run)["iteration"] == 1
+    assert json.loads((run / "history.json").read_text())[-1]["iteration"] == 1
+    assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A run folder of one tiny GARL iteration."""
+    parent = tmp_path_factory.mktemp("tiny")
+    rc, _, err = _main(*TINY, "--iterations", "1", "--run-dir", str(parent))
+    assert rc == 0, err
+    (run,) = parent.iterdir()
+    return run
+
+
+@pytest.mark.parametrize("change,needle", [
+    # Another method's weights under this config: the modules' keys differ.
+    ({"method": "garl-no-mc"}, "key '"),
+    # Weights of other sizes (an older version's defaults).
+    ({"hidden": 16}, "in the checkpoint, ["),
+])
+def test_weights_that_do_not_fit_the_config(tmp_path, tiny_run, change, needle):
+    from garl_warp.training.checkpoint import load_checkpoint, save_checkpoint
+
+    state = load_checkpoint(tiny_run)
+    state["config"].update(change)
+    bad = save_checkpoint(tmp_path / "bad", state)
+    for argv in (["eval", str(bad), "--episodes", "1", "--no-baselines", "--no-swaps",
+                  "--device", "cpu"],
+                 ["train", "--resume", str(bad.parent), "--eval-episodes", "0"]):
+        err = _one_line_error(argv, "do not fit")
+        assert str(bad) in err and needle in err and "UGV" in err, err
+
+
+# ------------------------------------------------------------------- the command line
+def _sigint_default() -> None:
+    # A shell's background job ignores SIGINT and its children inherit that: undo it.
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("delay", [0.3, 1.0])
+def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
+    import signal
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "garl_warp", *TINY, "--run-dir", str(tmp_path)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=_sigint_default)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=300)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "garl-warp train: interrupted"
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["train", "--num-worlds", "abc"], "--num-worlds: invalid literal"),
+    (["train", "--bogus"], "--bogus"),
+    (["train", "--env.num-ugvs", "x"], "--env.num-ugvs"),
+    (["eval"], "checkpoint"),
+    (["maps", "show", "kaist-like"], "-o/--output"),
+    (["rollout", "--worlds", "x"], "--worlds"),
+    (["experiment", "nosuch"], "nosuch"),
+])
+def test_parse_errors_are_one_line(argv, needle):
+    _one_line_error(argv, needle)
+
+
+def test_cpu_commands_are_quiet_unless_verbose(tmp_path):
+    argv = [sys.executable, "-m", "garl_warp", "rollout", "--worlds", "1", "--device", "cpu"]
+    quiet = subprocess.run(argv, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert quiet.returncode == 0, quiet.stderr
+    assert "Warp" not in quiet.stdout + quiet.stderr and "Module" not in quiet.stdout
+    loud = subprocess.run([*argv, "--verbose"], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path)
+    assert loud.returncode == 0 and "Module" in loud.stdout + loud.stderr
+
+
+def test_help_texts():
+    from garl_warp.models.registry import method_names
+
+    rc, out, _ = _main("train", "--help")
+    assert rc == 0 and all(m in out for m in method_names()), out
+    assert "`" not in out and "(default: None)" not in out
+    for argv in (["maps", "show", "--help"], ["rollout", "--help"], ["bench", "--help"],
+                 ["eval", "--help"]):
+        rc, out, _ = _main(*argv)
+        assert rc == 0 and "(default: None)" not in out, out
+    rc, out, _ = _main("experiment", "--help")
+    assert rc == 0 and "the experiment:" in out

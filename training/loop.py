@@ -24,7 +24,7 @@ from garl_warp.models.registry import get_method
 
 from . import distributed as ddp
 from . import run
-from .checkpoint import BEST_CHECKPOINT, CHECKPOINT, load_checkpoint, save_checkpoint
+from .checkpoint import BEST_CHECKPOINT, CHECKPOINT, load_checkpoint, save_checkpoint, weights_fit
 from .config import TrainConfig, jsonable
 from .evaluation import evaluate_checkpoint, format_table
 from .learner import LOOP_KEYS, Learner
@@ -76,7 +76,8 @@ class Trainer:
         self.best_lambda = -math.inf
         self.interrupted: int | None = None
         if resume_state is not None:
-            self._restore(resume_state)
+            with weights_fit(cfg.resume, cfg.method):
+                self._restore(resume_state)
         # Locked only now that every check has passed (a refused resume touches nothing).
         self.run_dir, self._lock = self._open_run_dir(resumed)
         self._saved_at = self.iteration if resume_state is not None else None
@@ -192,7 +193,11 @@ class Trainer:
                             f"ψ={row['collection_ratio']:.3f}, sps={row['world_steps_per_s']:.3g}")
                         if self.iteration % cfg.checkpoint_every == 0:
                             self.save(boundary)
-                        late = bool(cfg.max_minutes) and elapsed > 60 * cfg.max_minutes
+                        # max_minutes covers the evaluation of the kept model as well.
+                        reserve = run.eval_reserve_seconds(
+                            self.history, env.num_worlds, env.cfg.episode_slots,
+                            cfg.eval_episodes) if lead else 0.0
+                        late = run.out_of_time(elapsed, cfg.max_minutes, reserve)
                         if ddp.broadcast_object(late):
                             print(f"stopping after {self.iteration} iterations: max_minutes "
                                   "reached")
@@ -226,7 +231,10 @@ class Trainer:
             return None
         best = self.run_dir / BEST_CHECKPOINT
         path = best if best.is_file() else self.run_dir / CHECKPOINT
-        out = evaluate_checkpoint(str(path), self.cfg.eval_episodes, device=self.cfg.device)
+        print(f"evaluating {path.name} on {self.cfg.eval_episodes} held-out episodes with "
+              "random, greedy and the swaps ...", flush=True)
+        out = evaluate_checkpoint(str(path), self.cfg.eval_episodes, device=self.cfg.device,
+                                  progress=True)
         print(f"{path.name} on {out['episodes']} held-out episodes (env seed {out['seed']}), "
               f"stochastic policy; mean ± 95 % interval")
         print(format_table(out))

@@ -181,7 +181,11 @@ class Interrupts:
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self):
+    def __init__(self, doing: str = "finishing this iteration, then saving (again to abandon "
+                                    "it and keep the last complete one)"):
+        """Args:
+            doing: what the first signal's notice says happens next."""
+        self.doing = doing
         self.signum: int | None = None
         self._count = 0
         self._old: dict = {}
@@ -195,9 +199,7 @@ class Interrupts:
         self._count += 1
         if self._count == 1:
             self.signum = signum
-            print(f"\n{signal.Signals(signum).name}: finishing this iteration, then saving "
-                  "(again to abandon it and keep the last complete one)", file=sys.stderr,
-                  flush=True)
+            print(f"\n{signal.Signals(signum).name}: {self.doing}", file=sys.stderr, flush=True)
         elif self._count == 2:
             raise Rollback(signum)
 
@@ -311,6 +313,26 @@ def eta_seconds(done: int, total: int, elapsed: float, sec_per_it: float,
     if max_minutes:
         left = min(left, max(0.0, 60 * max_minutes - elapsed) + sec_per_it)
     return left
+
+
+def eval_reserve_seconds(history: list[dict], num_worlds: int, slots: int, episodes: int,
+                         policies: int = 5) -> float:
+    """Seconds the evaluation after training (``episodes`` held-out episodes of
+    ``policies`` policies: the learned one, random, greedy and the two swaps) is estimated
+    to take: its world-steps at the rollout speed of the recent iterations (median of the
+    last 5), which ran ``num_worlds`` worlds of ``slots`` slots. The evaluation steps more
+    worlds at once than training on the CPU, so this errs on the long side."""
+    recent = sorted(r["rollout_s"] for r in history[-5:])
+    if not recent or episodes <= 0:
+        return 0.0
+    per_world_step = recent[len(recent) // 2] / (num_worlds * slots)
+    return policies * episodes * slots * per_world_step
+
+
+def out_of_time(elapsed_s: float, max_minutes: float | None, reserve_s: float = 0.0) -> bool:
+    """Whether a run with ``max_minutes`` (None or 0: no limit) must stop training now,
+    ``reserve_s`` seconds being kept for what comes after it (the final evaluation)."""
+    return bool(max_minutes) and elapsed_s + reserve_s > 60 * max_minutes
 
 
 def fmt_duration(s: float) -> str:
