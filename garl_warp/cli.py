@@ -389,6 +389,8 @@ _NO_WARP = ("maps", "report", "methods")
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
+    # Called as the process's command (not from Python with its own argv): SIGINT is ours.
+    as_command = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     # --verbose is the command line's, wherever it stands (train and eval parse the rest).
     verbose = "--verbose" in argv
@@ -398,6 +400,39 @@ def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _one_line_warning
     # Everything below, the imports of torch and Warp included, is inside the handlers: a
     # Ctrl-C in the first second is the same one line as later.
+    previous = _end_on_sigint(prog) if as_command else None
+    try:
+        return _dispatch(argv, cmd, prog, verbose)
+    finally:
+        if previous is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, previous)
+
+
+def _end_on_sigint(prog: str):
+    """Make SIGINT end the process at once with the one line and status 130; returns the
+    handler it replaced.
+
+    A KeyboardInterrupt raised while torch's or Warp's bindings call back into Python (as
+    they do while loading) unwinds through native code and aborts the process instead.
+    Whatever keeps state takes SIGINT over with its own handler for as long as it runs (a
+    training run: ``training.run.Interrupts``, which a sweep's runs use too), so what is
+    left to stop here has nothing to save: files are written atomically and run folders
+    are locked by ``flock``, which ends with the process.
+    """
+    import os
+    import signal
+
+    def end(signum, frame):
+        os.write(2, f"{prog}: interrupted\n".encode())
+        os._exit(130)
+
+    return signal.signal(signal.SIGINT, end)
+
+
+def _dispatch(argv: list[str], cmd: str | None, prog: str, verbose: bool) -> int:
+    """Run the command line's command; errors become one line and an exit status."""
     try:
         if cmd is not None and cmd not in _NO_WARP and not {"-h", "--help"} & set(argv):
             from .console import quiet_warp
