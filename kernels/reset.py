@@ -72,6 +72,8 @@ def _reset_world(
 def _reset_sensors(
     # Model:
     params: Params,
+    world_seed: wp.array(dtype=wp.uint32),
+    world_index: wp.array(dtype=wp.int32),
     # Data in:
     force: int,
     done_in: wp.array(dtype=wp.int32),
@@ -86,9 +88,10 @@ def _reset_sensors(
     world = int(0)
     episode = int(0)
     if params.data_redraw != 0:
-        world = params.world_offset + worldid
+        world = world_index[worldid]
         episode = episode_in[worldid]
-    x = params.data_min + params.data_span * uniform01(params.seed, world, episode, sensorid)
+    x = params.data_min + params.data_span * uniform01(world_seed[worldid], world, episode,
+                                                       sensorid)
     d0_out[worldid, sensorid] = x
     d_out[worldid, sensorid] = x
 
@@ -119,7 +122,8 @@ def reset_worlds(m: Model, d: Data, force: bool = False) -> None:
                        d.ugv_waiting, d.ugv_acc, d.ugv_spent, d.ugv_hits, d.memory_dirty,
                        d.uav_pos, d.uav_energy, d.uav_released, d.uav_window, d.uav_hit,
                        d.uav_rls, d.uav_eff, d.uav_used, d.uav_recharged], device=dev)
-    wp.launch(_reset_sensors, dim=(W, p.num_sensors), inputs=[p, flag, d.done, d.episode],
+    wp.launch(_reset_sensors, dim=(W, p.num_sensors),
+              inputs=[p, m.world_seed, m.world_index, flag, d.done, d.episode],
               outputs=[d.d0, d.d], device=dev)
     wp.launch(_reset_memory, dim=(W, p.num_ugvs, p.num_sensors), inputs=[p, flag, d.done],
               outputs=[d.sensor_memory], device=dev)

@@ -35,8 +35,6 @@ class Params:
     paper_text: int
     data_redraw: int
     start_stop: int
-    seed: wp.uint32
-    world_offset: int
     width: float
     height: float
     ugv_max_travel: float
@@ -75,9 +73,8 @@ class Params:
     grid_cell: float
 
 
-def make_params(st: StaticWorld, cfg: EnvConfig, seed: int, world_offset: int = 0) -> Params:
+def make_params(st: StaticWorld, cfg: EnvConfig) -> Params:
     p = Params()
-    p.world_offset = world_offset
     p.num_ugvs, p.uavs_per_ugv, p.num_uavs = cfg.num_ugvs, cfg.uavs_per_ugv, cfg.num_uavs
     p.num_stops, p.num_sensors, p.num_polys = st.num_stops, st.num_sensors, len(st.poly_lo)
     p.episode_slots, p.release_slots, p.start_stop = (cfg.episode_slots, cfg.release_slots,
@@ -85,7 +82,6 @@ def make_params(st: StaticWorld, cfg: EnvConfig, seed: int, world_offset: int = 
     p.recall_slots = cfg.recall_slots
     p.paper_text = 1 if cfg.semantics == "paper-text" else 0
     p.data_redraw = 1 if cfg.data_redraw else 0
-    p.seed = wp.uint32(seed & 0xFFFFFFFF)
     p.width, p.height = st.width, st.height
     p.ugv_max_travel, p.uav_max_travel = cfg.ugv_max_travel, cfg.uav_max_travel
     p.uav_battery = cfg.uav_battery
@@ -117,20 +113,25 @@ class Model:
 
     Attributes:
         params: :class:`Params`.
+        world_seed (W,) u32 and world_index (W,) i32: each world's seed and index within
+        its run, the counters of its d0 draws (a population of runs differs per slice).
         stop_pos (B,) vec2; next_hop (B, B) i32; sp_dist (B, B) f32; stop_free (B,) i32;
         edge_a, edge_b (E,) vec2; poly_start (K+1,) i32; poly_lo, poly_hi (K,) vec2;
         cell_start (grid cells + 1,) i32; cell_edges (L,) i32; sensor_pos (P,) vec2;
         reach_start (B+1,) i32; reach_sensor (R,) i32; raster (RY, RX) f32.
     """
 
-    def __init__(self, st: StaticWorld, cfg: EnvConfig, seed: int, device, world_offset: int = 0):
+    def __init__(self, st: StaticWorld, cfg: EnvConfig, world_seed: np.ndarray,
+                 world_index: np.ndarray, device):
         def arr(x, dtype):
             x = np.ascontiguousarray(x)
             if x.size == 0:  # warp needs at least one element to bind an array
                 x = np.zeros((1,) + x.shape[1:], dtype=x.dtype)
             return wp.array(x, dtype=dtype, device=device)
 
-        self.params = make_params(st, cfg, seed, world_offset)
+        self.params = make_params(st, cfg)
+        self.world_seed = arr(world_seed & 0xFFFFFFFF, wp.uint32)
+        self.world_index = arr(world_index, wp.int32)
         self.stop_pos = arr(st.stop_pos, wp.vec2)
         self.next_hop = arr(st.next_hop, wp.int32)
         self.sp_dist = arr(st.sp_dist, wp.float32)

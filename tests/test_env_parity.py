@@ -194,3 +194,25 @@ def test_reward_costs_are_the_old_trainer_shaping(backend):
         seen["spent"] += int((spent > 0).sum())
         seen["end"] += int(term.any())
     assert seen["release"] > 0 and seen["spent"] > 0 and seen["end"] == 2
+
+
+@pytest.mark.parametrize("redraw", [False, True])
+@pytest.mark.parametrize("backend", ["warp", "torch", "numpy"])
+def test_per_slice_seeds_draw_what_lone_runs_draw(backend, redraw):
+    """A batch with seeds (3, 5, 11) holds in slice r exactly the worlds a batch of its own
+    with seed r draws (a population of runs in one env), episode after episode."""
+    seeds, per = (3, 5, 11), 2
+    env = make_env("kaist-like", num_worlds=per * len(seeds), seed=seeds, backend=backend,
+                   data_redraw=redraw, world_offset=1)
+    alone = [make_env(env.map, num_worlds=per, seed=s, backend=backend, data_redraw=redraw,
+                      world_offset=1) for s in seeds]
+    for episode in (0, 4):
+        env.reset(episode=episode)
+        d0 = env.state["sensor_data0"].cpu().clone()
+        for r, e in enumerate(alone):
+            e.reset(episode=episode)
+            torch.testing.assert_close(d0[r * per:(r + 1) * per],
+                                       e.state["sensor_data0"].cpu(), rtol=0, atol=0)
+    assert not torch.equal(d0[:per], d0[per:2 * per])
+    with pytest.raises(ValueError, match="multiple"):
+        make_env(env.map, num_worlds=5, seed=seeds, backend=backend)

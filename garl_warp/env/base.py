@@ -58,7 +58,10 @@ class BatchedEnvBase:
         map: a :class:`Map` or anything :func:`load_map` accepts.
         num_worlds: W, worlds stepped together.
         device: torch/warp device string (``"cpu"``, ``"cuda"``, ``"cuda:1"``).
-        seed: run seed (d0 draws depend on seed, world index and episode number).
+        seed: run seed (d0 draws depend on seed, world index and episode number), or a
+            sequence of R seeds for a population of R runs in one batch: ``num_worlds``
+            must then be a multiple of R, and slice r (worlds ``[r W/R, (r + 1) W/R)``)
+            draws exactly what a batch of W/R worlds with seed ``seed[r]`` draws.
         validate: check every action (costs a host sync per step); default on for CPU.
         world_offset: index of this batch's first world in a larger run (the d0 draws follow
             the global world index, so ranks of a distributed run hold disjoint worlds).
@@ -83,10 +86,16 @@ class BatchedEnvBase:
         self.device = torch.device(device)
         if self.device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"device {device!r} asked for, but CUDA is not available")
-        self.seed = int(seed)
         if not isinstance(world_offset, int) or world_offset < 0:
             raise ValueError(f"world_offset must be an integer >= 0, got {world_offset!r}")
         self.world_offset = world_offset
+        self.seeds = world_seeds_of(seed, num_worlds)
+        self.seed = self.seeds[0]
+        per = num_worlds // len(self.seeds)
+        self.world_seed = np.repeat(np.array(self.seeds, dtype=np.int64), per)
+        """(W,) the seed of each world's draws."""
+        self.world_index = world_offset + np.tile(np.arange(per, dtype=np.int64), len(self.seeds))
+        """(W,) each world's index within its own run (the draws' world counter)."""
         self.validate = (self.device.type == "cpu") if validate is None else bool(validate)
         self.num_ugvs, self.num_uavs = self.cfg.num_ugvs, self.cfg.num_uavs
         self.num_stops, self.num_sensors = self.static.num_stops, self.static.num_sensors
@@ -167,3 +176,15 @@ class BatchedEnvBase:
 
 def as_numpy(x) -> np.ndarray:
     return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+
+
+def world_seeds_of(seed, num_worlds: int) -> tuple[int, ...]:
+    """The env's seeds as a tuple (one for a lone run), checked against ``num_worlds``."""
+    seeds = (seed,) if isinstance(seed, int | np.integer) else tuple(seed)
+    if not seeds or not all(isinstance(s, int | np.integer) and not isinstance(s, bool)
+                            for s in seeds):
+        raise ValueError(f"seed must be an integer or a non-empty sequence of integers, "
+                         f"got {seed!r}")
+    if num_worlds % len(seeds):
+        raise ValueError(f"num_worlds {num_worlds} is not a multiple of the {len(seeds)} seeds")
+    return tuple(int(s) for s in seeds)

@@ -20,8 +20,8 @@ class NumpyEnv(BatchedEnvBase):
     def __init__(self, map, num_worlds: int = DEFAULT_NUM_WORLDS, device: str = "cpu", seed: int = 0,
                  validate: bool | None = None, world_offset: int = 0, **options):
         super().__init__(map, num_worlds, device, seed, validate, world_offset, **options)
-        self.worlds = [ReferenceWorld(self.static, self.cfg, self.seed, world_offset + w)
-                       for w in range(num_worlds)]
+        self.worlds = [ReferenceWorld(self.static, self.cfg, int(self.world_seed[w]),
+                                      int(self.world_index[w])) for w in range(num_worlds)]
         self.obs: dict | None = None
 
     def _stack_obs(self, per_world: list[dict]) -> dict:

@@ -25,10 +25,11 @@ def _mix32(x: torch.Tensor) -> torch.Tensor:
     return x ^ (x >> 16)
 
 
-def uniform01(seed: int, world: torch.Tensor, episode: torch.Tensor, index: torch.Tensor
-              ) -> torch.Tensor:
-    """The counter-based draw of ``reference.uniform01``, broadcast over tensors."""
-    h = _mix32(torch.tensor((seed & MASK32) ^ 0x9E3779B9, dtype=torch.int64))
+def uniform01(seed: int | torch.Tensor, world: torch.Tensor, episode: torch.Tensor,
+              index: torch.Tensor) -> torch.Tensor:
+    """The counter-based draw of ``reference.uniform01``, broadcast over tensors (``seed``
+    an int or an int64 tensor of per-world seeds)."""
+    h = _mix32((torch.as_tensor(seed, dtype=torch.int64) & MASK32) ^ 0x9E3779B9)
     h = _mix32(h ^ (world & MASK32))
     h = _mix32(h ^ ((episode * 0x85EBCA6B) & MASK32))
     h = _mix32(h ^ ((index * 0xC2B2AE35 + 0x27D4EB2F) & MASK32))
@@ -126,10 +127,11 @@ class TorchEnv(BatchedEnvBase):
     # --------------------------------------------------------------- reset
     def _reset_where(self, mask: torch.Tensor) -> None:
         cfg, st = self.cfg, self.static
-        W, P = self.num_worlds, self.num_sensors
+        P = self.num_sensors
         m1, m2 = mask[:, None], mask[:, None, None]
         self.t = torch.where(mask, 0, self.t)
-        world = self.world_offset + torch.arange(W, device=self.device)[:, None]
+        world = torch.as_tensor(self.world_index, device=self.device)[:, None]
+        seed = torch.as_tensor(self.world_seed, device=self.device)[:, None]
         index = torch.arange(P, device=self.device)[None, :]
         # The span is rounded to float32 first, as the reference and the kernels do.
         span = (torch.tensor(cfg.data_max) - torch.tensor(cfg.data_min)).item()
@@ -137,7 +139,7 @@ class TorchEnv(BatchedEnvBase):
             episode = self.episode.long()[:, None]
         else:  # one draw per map and seed: world 0's first episode for every world
             world, episode = torch.zeros_like(world), torch.zeros_like(world)
-        draw = cfg.data_min + span * uniform01(self.seed, world, episode, index)
+        draw = cfg.data_min + span * uniform01(seed, world, episode, index)
         self.d0 = torch.where(m1, draw, self.d0)
         self.d = torch.where(m1, draw, self.d)
         self.ugv_stop = torch.where(m1, st.start_stop, self.ugv_stop)

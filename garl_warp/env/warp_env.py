@@ -52,7 +52,8 @@ class WarpEnv(BatchedEnvBase):
             self._torch_stream = (torch.cuda.Stream(self.device) if current.cuda_stream == 0
                                   else current)
             self._stream = wp.stream_from_torch(self._torch_stream)
-        self.model = Model(self.static, self.cfg, self.seed, self.wp_device, self.world_offset)
+        self.model = Model(self.static, self.cfg, self.world_seed, self.world_index,
+                           self.wp_device)
         self.data = Data(num_worlds, self.static, self.cfg, self.wp_device)
         self._make_views()
         self._graph = None
