@@ -9,11 +9,19 @@ masked GAE below. Likewise a UAV contributes only the slots it flew, and each of
 flights is its own segment. The critics predict returns in running standard units
 (:mod:`.value_norm`); advantages are normalised over the whole batch. The PPO maths is in
 :mod:`.ppo`; the loop around this learner (checkpoints, resume, logging) in :mod:`.loop`.
+
+The learner trains a population of R runs of one method at once (:mod:`.population`; a
+lone run is R = 1): one env of R x W worlds (slice r seeded with run r's seed), the
+networks stacked per run (:mod:`.stacked`), every random draw counter-based per run
+(:mod:`.sampling`), and the statistics (advantages, return normalisers, minibatch counts,
+KL early stopping, gradient clipping, Adam) per run, so run r learns exactly what it
+would alone.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict
 
 import torch
@@ -23,14 +31,16 @@ from garl_warp.env import make_env
 from garl_warp.maps import load_map
 from garl_warp.models import UAVPolicy, UGVGraph
 from garl_warp.models.registry import build_ugv_policy
-from garl_warp.models.ugv_base import UGVActorCritic
+from garl_warp.models.ugv_base import UGVActorCritic, log_prob_entropy
 
 from . import distributed as ddp
 from . import run
+from . import sampling as rng
 from .config import TrainConfig
 from .learner import Learner
-from .ppo import flight_ends, masked_gae, normalise_advantages, ppo_loss
-from .value_norm import ReturnNormaliser
+from .ppo import flight_ends, masked_gae, normalise_advantages_per_run, ppo_loss
+from .stacked import StackedAdam, StackedModule, clip_grad_norm
+from .value_norm import RunNormalisers
 
 
 def make_policies(env, cfg: TrainConfig) -> tuple[UGVActorCritic, UAVPolicy]:
@@ -43,34 +53,56 @@ def make_policies(env, cfg: TrainConfig) -> tuple[UGVActorCritic, UAVPolicy]:
 
 
 class IPPO(Learner):
-    """The IPPO learner of ``cfg.method``'s UGV policy and the UAV policy (module docstring):
-    env, policies, optimisers, return normalisers and the rollout buffer, built once."""
+    """The IPPO learner of ``cfg.method``'s UGV policy and the UAV policy for the runs of
+    ``seeds`` (module docstring): env, stacked policies, optimisers, return normalisers
+    and the rollout buffer, built once.
 
-    def __init__(self, cfg: TrainConfig, rank: int = 0, world_size: int = 1):
+    Args:
+        seeds: the population's run seeds (default: ``cfg.seed`` alone); each run has
+            ``cfg.num_worlds`` worlds.
+    """
+
+    def __init__(self, cfg: TrainConfig, rank: int = 0, world_size: int = 1,
+                 seeds: Sequence[int] | None = None):
         super().__init__(cfg, rank, world_size)
+        self.seeds = tuple(int(s) for s in (seeds if seeds is not None else (cfg.seed,)))
+        self.runs = R = len(self.seeds)
         env_kw = {k: v for k, v in asdict(cfg.env).items()}
         the_map = load_map(cfg.map)
-        run.check_memory(cfg, the_map.num_stops, the_map.num_sensors)
+        per_run = TrainConfig(**{**cfg.__dict__, "num_worlds": cfg.num_worlds * R})
+        run.check_memory(per_run, the_map.num_stops, the_map.num_sensors)
         try:
-            # Each rank owns worlds [rank * W, (rank + 1) * W) of the whole run.
-            self.env = make_env(the_map, num_worlds=cfg.num_worlds, device=cfg.device,
-                                seed=cfg.seed, validate=False,
+            # Each rank owns worlds [rank * W, (rank + 1) * W) of each run.
+            self.env = make_env(the_map, num_worlds=cfg.num_worlds * R, device=cfg.device,
+                                seed=self.seeds, validate=False,
                                 world_offset=rank * cfg.num_worlds, **env_kw)
-            env = self.env
-            self.ugv, self.uav = make_policies(env, cfg)
+            ugvs, uavs = [], []
+            for s in self.seeds:
+                # The initial weights follow each run's seed, as a lone run's do.
+                torch.manual_seed(s)
+                u, v = make_policies(self.env, cfg)
+                ddp.broadcast_parameters([u, v])
+                ugvs.append(u)
+                uavs.append(v)
+            self.ugv, self.uav = ugvs[0], uavs[0]
+            self.ugv_net, self.uav_net = StackedModule(ugvs), StackedModule(uavs)
             self._alloc()
         except (torch.OutOfMemoryError, MemoryError) as e:
             per = run.bytes_per_world(cfg, the_map.num_stops, the_map.num_sensors,
                                       self.device.type == "cuda")
-            raise ValueError(run.memory_error(cfg, per, run.free_memory(cfg.device)) +
+            raise ValueError(run.memory_error(per_run, per, run.free_memory(cfg.device)) +
                              f" ({type(e).__name__})") from None
-        ddp.broadcast_parameters([self.ugv, self.uav])
-        self.opt_ugv = torch.optim.Adam(self.ugv.parameters(), lr=cfg.lr_ugv, eps=1e-5,
-                                        weight_decay=cfg.weight_decay)
-        self.opt_uav = torch.optim.Adam(self.uav.parameters(), lr=cfg.lr_uav, eps=1e-5,
-                                        weight_decay=cfg.weight_decay)
-        self.ugv_norm = ReturnNormaliser(cfg.value_norm_decay).to(self.device)
-        self.uav_norm = ReturnNormaliser(cfg.value_norm_decay).to(self.device)
+        if R > 1 and getattr(self.ugv, "has_aux", False):
+            raise ValueError(f"IPPO: method {cfg.method!r} has an auxiliary loss over whole "
+                             "minibatches, which a population cannot keep per run; train its "
+                             "seeds one by one")
+        self.opt_ugv = StackedAdam(self.ugv_net.params, lr=cfg.lr_ugv, eps=1e-5,
+                                   weight_decay=cfg.weight_decay)
+        self.opt_uav = StackedAdam(self.uav_net.params, lr=cfg.lr_uav, eps=1e-5,
+                                   weight_decay=cfg.weight_decay)
+        self.ugv_norm = RunNormalisers(R, cfg.value_norm_decay, self.device)
+        self.uav_norm = RunNormalisers(R, cfg.value_norm_decay, self.device)
+        self.seed_t = torch.tensor(self.seeds, dtype=torch.int64, device=self.device)
 
     def _alloc(self) -> None:
         env, T = self.env, self.env.cfg.episode_slots
@@ -82,8 +114,9 @@ class IPPO(Learner):
         def z(*shape, dtype=torch.float32):
             return torch.zeros(shape, dtype=dtype, device=dev)
 
-        # A dict of (T, W, agents, ...) tensors: a policy with extra per-agent inputs or
-        # state adds its own keys here and in ``rollout``.
+        # A dict of (T, R W, agents, ...) tensors (the env's world order: run-major): a
+        # policy with extra per-agent inputs or state adds its own keys here and in
+        # ``rollout``.
         self.buf = {
             "time_left": z(T, W), "ugv_last_value": z(W, U), "uav_last_value": z(W, N),
             "ugv_memory": z(T, W, U, B), "ugv_stop": z(T, W, U, dtype=torch.int32),
@@ -106,15 +139,72 @@ class IPPO(Learner):
         use = self.cfg.amp and self.device.type == "cuda"
         return torch.autocast("cuda", dtype=torch.bfloat16, enabled=use)
 
+    def _runs(self, x: torch.Tensor) -> torch.Tensor:
+        """(R W, ...) -> (R, W, ...), a view."""
+        return x.view(self.runs, -1, *x.shape[1:])
+
     # ------------------------------------------------------------------ rollout
+    def _act(self, obs: dict, can_release: torch.Tensor, state: dict, target_mask, keys,
+             t: int):
+        """Every run's actions, log-probs and values for one slot, drawn from the runs'
+        streams. Shapes: env-ordered (R W, ...) in and out; UAV outputs (R W, N, ...)."""
+        rs = self._runs
+        ugv_obs = {k: rs(obs[k]) for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
+        st = {k: rs(v) for k, v in state.items()}
+        with self._autocast():
+            raw = self.ugv_net.call("heads", ugv_obs, rs(can_release), st,
+                                    None if target_mask is None else rs(target_mask))
+            crop, vec = rs(obs["uav_crop"]), rs(obs["uav_vec"])
+            par, v_uav = self.uav_net.call("heads", crop.flatten(1, 2), vec.flatten(1, 2))
+        raw = {k: v.float() for k, v in raw.items()}
+        release = rng.bernoulli(raw["release"], rng.uniform(keys, t, rng.RELEASE,
+                                                            raw["release"].shape[1:]))
+        target = rng.categorical(raw["target"], rng.uniform(keys, t, rng.TARGET,
+                                                            raw["target"].shape[1:]))
+        actions = {"release": release.long(), "target": target}
+        carried = {k[len("state_"):]: v for k, v in raw.items() if k.startswith("state_")}
+        if "gate" in raw:
+            gate = rng.bernoulli(raw["gate"], rng.uniform(keys, t, rng.GATE,
+                                                          raw["gate"].shape[1:]))
+            actions["gate"] = gate.long()
+            carried["gate"] = gate
+        lp_ugv, _ = log_prob_entropy(raw, actions)
+        par = par.float()
+        M = par.shape[1]
+        if self.uav.dist_kind == "beta":
+            u = rng.uniform(keys, t, rng.UAV_MOVE, (M, 2, 2, rng.GAMMA_TRIES, 3))
+            x = rng.beta(par[..., :2], par[..., 2:], u)
+        else:
+            u = rng.uniform(keys, t, rng.UAV_MOVE, (M, 2, 2))
+            x = par[..., :2] + par[..., 2:] * rng.normal(u[..., 0], u[..., 1])
+        move = self.uav.move_of(x)
+        lp_uav, _ = self.uav.log_prob_entropy(par, move)
+        flat = lambda x: x.flatten(0, 1)  # noqa: E731
+        return ({k: flat(v) for k, v in actions.items()}, lp_ugv, raw["value"],
+                {k: flat(v) for k, v in carried.items()}, move, lp_uav, v_uav.float())
+
+    def _values(self, obs: dict, state: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every run's values of ``obs`` (normalised units): UGV (R, W, U), UAV (R, W N)."""
+        rs = self._runs
+        ugv_obs = {k: rs(obs[k]) for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
+        cr = torch.zeros_like(rs(self.env.info["ugv_can_release"]))
+        with self._autocast():
+            raw = self.ugv_net.call("heads", ugv_obs, cr, {k: rs(v) for k, v in state.items()},
+                                    None)
+            _, v_uav = self.uav_net.call("heads", rs(obs["uav_crop"]).flatten(1, 2),
+                                         rs(obs["uav_vec"]).flatten(1, 2))
+        return raw["value"].float(), v_uav.float()
+
     @torch.no_grad()
     def rollout(self, iteration: int) -> dict[str, torch.Tensor]:
         """One episode into the buffer, with each decision's log-prob and value
-        (:meth:`.learner.Learner.rollout`)."""
+        (:meth:`.learner.Learner.rollout`); each metric (R W,), run-major."""
         env, b, T = self.env, self.buf, self.env.cfg.episode_slots
         W, N = env.num_worlds, env.num_uavs
+        keys = rng.stream_keys(self.seed_t, iteration, self.rank, rng.ROLLOUT)
         obs = env.reset(episode=iteration)
         state = self.ugv.initial_state(W, env.num_ugvs)
+        rs = self._runs
         for t in range(T):
             can_release, target_mask = env.info["ugv_can_release"], env.info["ugv_target_mask"]
             for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec"):
@@ -123,19 +213,16 @@ class IPPO(Learner):
             b["ugv_target_mask"][t].copy_(target_mask)
             for k, v in state.items():
                 b[f"ugv_state_{k}"][t].copy_(v)
-            with self._autocast():
-                a_ugv, lp_ugv, v_ugv, carried = self.ugv.act(obs, can_release, state,
-                                                              target_mask=target_mask)
-                move, lp_uav, v_uav = self.uav.act(obs["uav_crop"].flatten(0, 1),
-                                                   obs["uav_vec"].flatten(0, 1))
+            a_ugv, lp_ugv, v_ugv, carried, move, lp_uav, v_uav = self._act(
+                obs, can_release, state, target_mask, keys, t)
             for k, v in a_ugv.items():
                 b[f"ugv_{k}"][t] = v
-            b["ugv_logp"][t] = lp_ugv.float()
-            b["ugv_value"][t] = self.ugv_norm.denormalise(v_ugv.float())
-            move = move.float().view(W, N, 2)
+            rs(b["ugv_logp"][t]).copy_(lp_ugv)
+            rs(b["ugv_value"][t]).copy_(self.ugv_norm.denormalise(v_ugv))
+            move = move.reshape(W, N, 2)
             b["uav_move"][t] = move
-            b["uav_logp"][t] = lp_uav.float().view(W, N)
-            b["uav_value"][t] = self.uav_norm.denormalise(v_uav.float().view(W, N))
+            b["uav_logp"][t] = lp_uav.reshape(W, N)
+            b["uav_value"][t] = self.uav_norm.denormalise(v_uav).reshape(W, N)
             obs, rew, term, _, info = env.step({"ugv_release": a_ugv["release"],
                                                 "ugv_target": a_ugv["target"],
                                                 "uav_move": move})
@@ -147,83 +234,101 @@ class IPPO(Learner):
         # The last step ended every world's episode: its metrics are in info["episode"] and
         # the observation each world ended in (before the automatic reset) in final_obs.
         if self.cfg.bootstrap_end:
-            final = info["final_obs"]
-            with self._autocast():
-                _, _, v_ugv, _ = self.ugv.act(final, torch.zeros_like(can_release), carried)
-                _, _, v_uav = self.uav.act(final["uav_crop"].flatten(0, 1),
-                                           final["uav_vec"].flatten(0, 1))
-            b["ugv_last_value"].copy_(self.ugv_norm.denormalise(v_ugv.float()))
-            b["uav_last_value"].copy_(self.uav_norm.denormalise(v_uav.float().view(W, N)))
+            v_ugv, v_uav = self._values(info["final_obs"], carried)
+            b["ugv_last_value"].copy_(self.ugv_norm.denormalise(v_ugv).flatten(0, 1))
+            b["uav_last_value"].copy_(self.uav_norm.denormalise(v_uav).reshape(W, N))
         else:
             b["ugv_last_value"].zero_()
             b["uav_last_value"].zero_()
         return {k: v.clone() for k, v in info["episode"].items()}
 
     # ------------------------------------------------------------------- update
-    def _minibatch_count(self, samples: int, size: int) -> int:
-        """ceil(all ranks' samples / size), within [1, max_minibatches]: the same on every
-        rank, so every rank takes the same number of optimiser steps."""
-        total = ddp.sum_over_ranks(samples, self.device)
-        return max(1, min(self.cfg.max_minibatches, math.ceil(total / size)))
+    def _per_run(self, x: torch.Tensor, agents: int) -> torch.Tensor:
+        """(T, R W, ...) -> (R, T W, ...) (``agents`` = 0) or (R, T W A, ...) (``agents`` =
+        1, the agent dim A after W folded in): each run's rows, slot-major as a lone run
+        flattens them."""
+        T = x.shape[0]
+        y = x.view(T, self.runs, -1, *x.shape[2:]).transpose(0, 1)
+        return y.reshape(self.runs, -1, *x.shape[2 + agents:])
 
-    def _minibatches(self, n: int, count: int, gen: torch.Generator):
-        """``count`` disjoint random index sets over ``n`` rows (some may be empty when n
-        is small)."""
-        perm = torch.randperm(n, generator=gen, device="cpu").to(self.device)
-        size = max(1, math.ceil(n / count))
-        for i in range(count):
-            yield perm[i * size:(i + 1) * size]
-
-    def _step(self, opt, params, loss) -> torch.Tensor:
-        params = list(params)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        ddp.average_gradients(params)
-        norm = nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)
-        opt.step()
-        return norm
-
-    def _fit(self, prefix: str, model: nn.Module, opt, data: dict, rows: int, samples: int,
-             loss_of, gen: torch.Generator, logs: dict) -> None:
-        """Up to ``cfg.epochs`` passes of minibatch steps over ``data`` (a dict of tensors
-        with ``rows`` rows); stops early once a minibatch's KL (before its step, averaged
-        over ranks) exceeds 1.5 x ``cfg.target_kl``. ``loss_of(minibatch)`` -> ppo_loss."""
-        cfg = self.cfg
-        if ddp.sum_over_ranks(rows, self.device) == 0:
-            return
-        count = self._minibatch_count(samples, getattr(cfg, f"{prefix}_minibatch_size"))
-        steps, stopped = 0, False
-        for _ in range(cfg.epochs):
-            for idx in self._minibatches(rows, count, gen):
-                d = loss_of({k: v[idx] for k, v in data.items()}) if idx.numel() else None
-                if cfg.target_kl > 0:
-                    kl = d["kl"] if d is not None else torch.zeros((), device=self.device)
-                    if ddp.mean_scalar(kl) > 1.5 * cfg.target_kl:
-                        stopped = True
-                        break
-                if d is None:
-                    # An empty minibatch still joins the gradient all-reduce (with zero
-                    # gradients) under several ranks, so that every rank steps alike.
-                    if self.world_size > 1:
-                        self._step(opt, model.parameters(),
-                                   sum((p * 0).sum() for p in model.parameters()))
+    def _fit(self, prefix: str, net: StackedModule, opt: StackedAdam, data: dict,
+             valid: torch.Tensor, samples: torch.Tensor, loss_of, keys: torch.Tensor,
+             purpose: int, logs: dict) -> None:
+        """Up to ``cfg.epochs`` passes of minibatch steps over each run's valid rows of
+        ``data`` ((R, n, ...) tensors); a run stops early once a minibatch's KL (before its
+        step, averaged over ranks) exceeds 1.5 x ``cfg.target_kl``. ``loss_of(minibatch,
+        weight)`` -> ppo_loss per run. ``samples`` (R,) sizes the minibatch count."""
+        cfg, R, dev = self.cfg, self.runs, self.device
+        n = valid.sum(1)
+        total = ddp.sum_tensor(samples.to(torch.int64))
+        size_cfg = getattr(cfg, f"{prefix}_minibatch_size")
+        count = ((total + size_cfg - 1) // size_cfg).clamp(1, cfg.max_minibatches)
+        size = ((n + count - 1) // count).clamp(min=1)
+        any_rows = ddp.sum_tensor(n) > 0
+        n_h, count_h, size_h = n.tolist(), count.tolist(), size.tolist()
+        run_idx = torch.arange(R, device=dev)[:, None]
+        steps = torch.zeros(R, device=dev)
+        stopped = ~any_rows
+        sums: dict[str, torch.Tensor] = {}
+        rows = valid.shape[1]
+        # Every minibatch is padded to one width that depends on the configuration alone
+        # (no run's minibatch is wider), so that a run's sums see the same shapes in any
+        # population: the kernels' summation order, and so the bits, are a lone run's.
+        width = min(rows, max(size_cfg, math.ceil(rows / cfg.max_minibatches)))
+        for epoch in range(cfg.epochs):
+            u = rng.uniform(keys, epoch, purpose, (rows,))
+            # Valid rows first, in random order: the run's permutation of its own rows.
+            perm = torch.where(valid, u, 2.0).argsort(dim=1, stable=True)
+            for i in range(max(count_h)):
+                # This minibatch's rows per run: [i size_r, (i + 1) size_r) of its permutation.
+                lens = [max(0, min(s, m - i * s)) if i < c else 0
+                        for m, c, s in zip(n_h, count_h, size_h, strict=True)]
+                if int(ddp.sum_tensor(torch.tensor(max(lens), device=dev))) == 0:
                     continue
-                gn = self._step(opt, model.parameters(), d["loss"])
-                steps += 1
+                j = torch.arange(width, device=dev)[None, :]
+                lens_t = torch.tensor(lens, device=dev)
+                pos = (i * size)[:, None] + j
+                weight = j < lens_t[:, None]
+                idx = perm[run_idx, pos.clamp(max=rows - 1)]
+                mb = {k: v[run_idx, idx] for k, v in data.items()}
+                d = loss_of(mb, weight)
+                nonempty = ddp.sum_tensor(lens_t) > 0
+                if cfg.target_kl > 0:
+                    kl = ddp.sum_tensor(torch.where(weight.any(1), d["kl"].detach(), 0.0))
+                    stopped = stopped | (kl / self.world_size > 1.5 * cfg.target_kl)
+                active = ~stopped & nonempty
+                if not bool(active.any()):
+                    if bool(stopped.all()):
+                        break
+                    continue
+                net.zero_grad()
+                d["loss"].sum().backward()
+                params = list(net.params.values())
+                ddp.average_gradients(params)
+                gn = clip_grad_norm(params, cfg.max_grad_norm)
+                opt.step(active)
+                steps += active.float()
+                a = active.float()
                 for k, v in d.items():
                     if k != "loss":
-                        logs.setdefault(f"{prefix}_{k}", []).append(v.detach())
-                logs.setdefault(f"{prefix}_grad_norm", []).append(gn.detach())
-            if stopped:
+                        sums[f"{prefix}_{k}"] = sums.get(f"{prefix}_{k}", 0) + v.detach() * a
+                sums[f"{prefix}_grad_norm"] = sums.get(f"{prefix}_grad_norm", 0) + gn * a
+            if bool(stopped.all()):
                 break
-        logs[f"{prefix}_steps"] = [torch.tensor(float(steps))]
-        logs[f"{prefix}_minibatches"] = [torch.tensor(float(count))]
-        logs[f"{prefix}_early_stop"] = [torch.tensor(float(stopped))]
+        for k, v in sums.items():
+            logs[k] = torch.where(steps > 0, v / steps.clamp(min=1), 0.0)
+        logs[f"{prefix}_steps"] = steps
+        logs[f"{prefix}_minibatches"] = count.float()
+        logs[f"{prefix}_early_stop"] = (stopped & any_rows).float() if cfg.target_kl > 0 \
+            else torch.zeros(R, device=dev)
 
-    def update(self, iteration: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
+    def update(self, iteration: int, gen: torch.Generator | None = None
+               ) -> dict[str, torch.Tensor]:
         """GAE over the buffer, then up to ``cfg.epochs`` passes of minibatch PPO steps per
-        agent type, minibatches drawn from ``gen`` (:meth:`.learner.Learner.update`)."""
-        cfg, b = self.cfg, self.buf
+        agent type and run, minibatches drawn from each run's stream (``gen`` is unused:
+        :meth:`.learner.Learner.update`). Returns (R,) tensors, one entry per run."""
+        cfg, b, R = self.cfg, self.buf, self.runs
+        keys = rng.stream_keys(self.seed_t, iteration, self.rank, rng.UPDATE)
         ugv_acted, uav_acted = b["ugv_acted"], b["uav_acted"]
         adv_u, ret_u = masked_gae(b["ugv_reward"], b["ugv_value"], ugv_acted,
                                   b["ugv_last_value"], cfg.gamma if cfg.ugv_gamma is None
@@ -231,79 +336,102 @@ class IPPO(Learner):
         ends = flight_ends(uav_acted) if cfg.uav_flight_segments else None
         adv_v, ret_v = masked_gae(b["uav_reward"], b["uav_value"], uav_acted,
                                   b["uav_last_value"], cfg.gamma, cfg.gae_lambda, ends)
-        # Value targets in running standard units (statistics updated with this batch);
-        # advantages normalised over the whole batch, as the authors do.
-        self.ugv_norm.update(ret_u[ugv_acted])
-        self.uav_norm.update(ret_v[uav_acted])
-        adv_u = normalise_advantages(adv_u, ugv_acted.float())
-        adv_v = normalise_advantages(adv_v, uav_acted.float())
+        # Per run: value targets in its running standard units (statistics updated with
+        # this batch), advantages normalised over its whole batch, as the authors do.
+        pr = self._per_run
+        acted_u, acted_v = pr(ugv_acted, 0), pr(uav_acted, 1)  # (R, T W, U), (R, T W N)
+        self.ugv_norm.update(pr(ret_u, 1), pr(ugv_acted, 1))
+        self.uav_norm.update(pr(ret_v, 1), acted_v)
+        U = self.env.num_ugvs
+        adv_u = normalise_advantages_per_run(pr(adv_u, 1), pr(ugv_acted, 1).float()
+                                             ).view(R, -1, U)
+        adv_v = normalise_advantages_per_run(pr(adv_v, 1), acted_v.float())
         # UGV samples are whole (slot, world) pairs, since E-Comm needs every UGV of the
         # world; the loss is weighted by which UGVs decided.
-        flat = lambda x: x.flatten(0, 1)  # noqa: E731
-        ugv_rows = flat(ugv_acted).any(dim=1).nonzero().squeeze(1)
-        uav_rows = flat(uav_acted).flatten(0, 1).nonzero().squeeze(1)
         ugv_keys = ["time_left", "ugv_memory", "ugv_stop", "ugv_pos", "ugv_can_release",
                     "ugv_target_mask", "ugv_logp", "ugv_acted"]
         ugv_keys += [k for k in b if k.startswith("ugv_state_")]
         ugv_keys += [f"ugv_{k}" for k in self.ugv.action_keys()]
-        ugv = {k: flat(b[k])[ugv_rows] for k in ugv_keys}
-        ugv["adv"] = flat(adv_u)[ugv_rows]
-        ugv["ret"] = self.ugv_norm.normalise(flat(ret_u)[ugv_rows])
-        ugv["old_value"] = self.ugv_norm.normalise(flat(b["ugv_value"])[ugv_rows])
-        fl2 = lambda x: x.flatten(0, 2)  # noqa: E731
-        uav = {k: fl2(b[k])[uav_rows] for k in ("uav_crop", "uav_vec", "uav_move", "uav_logp")}
-        uav["adv"] = fl2(adv_v)[uav_rows]
-        uav["ret"] = self.uav_norm.normalise(fl2(ret_v)[uav_rows])
-        uav["old_value"] = self.uav_norm.normalise(fl2(b["uav_value"])[uav_rows])
+        ugv = {k: pr(b[k], 0) for k in ugv_keys}
+        ugv["adv"] = adv_u
+        ugv["ret"] = self.ugv_norm.normalise(pr(ret_u, 0))
+        ugv["old_value"] = self.ugv_norm.normalise(pr(b["ugv_value"], 0))
+        uav = {k: pr(b[k], 1) for k in ("uav_crop", "uav_vec", "uav_move", "uav_logp")}
+        uav["adv"] = adv_v
+        uav["ret"] = self.uav_norm.normalise(pr(ret_v, 1))
+        uav["old_value"] = self.uav_norm.normalise(pr(b["uav_value"], 1))
 
-        def ugv_loss(mb: dict) -> dict:
+        def ugv_loss(mb: dict, weight: torch.Tensor) -> dict:
             obs = {k: mb[k] for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
             actions = {k: mb[f"ugv_{k}"] for k in self.ugv.action_keys()}
             state = {k[len("ugv_state_"):]: v for k, v in mb.items() if k.startswith("ugv_state_")}
             with self._autocast():
-                logp, ent, value, aux = self.ugv.evaluate(obs, mb["ugv_can_release"], actions,
-                                                          state, mb["ugv_target_mask"])
-            d = ppo_loss(logp.float(), mb["ugv_logp"], mb["adv"], value.float(),
-                         mb["old_value"], mb["ret"], ent.float(), mb["ugv_acted"].float(), cfg)
+                raw = self.ugv_net.call("heads", obs, mb["ugv_can_release"], state,
+                                        mb["ugv_target_mask"])
+            raw = {k: v.float() for k, v in raw.items()}
+            logp, ent = log_prob_entropy(raw, actions)
+            w = mb["ugv_acted"].float() * weight.unsqueeze(-1).float()
+            d = ppo_loss(logp, mb["ugv_logp"], mb["adv"], raw["value"], mb["old_value"],
+                         mb["ret"], ent, w, cfg, per_run=True)
             # A method's own auxiliary loss (AE-Comm's reconstruction; zero for the others).
-            d["aux"] = aux.float()
+            d["aux"] = raw["aux"]
             d["loss"] = d["loss"] + d["aux"]
             return d
 
-        def uav_loss(mb: dict) -> dict:
+        def uav_loss(mb: dict, weight: torch.Tensor) -> dict:
             with self._autocast():
-                logp, ent, value = self.uav.evaluate(mb["uav_crop"], mb["uav_vec"], mb["uav_move"])
-            return ppo_loss(logp.float(), mb["uav_logp"], mb["adv"], value.float(),
-                            mb["old_value"], mb["ret"], ent.float(),
-                            torch.ones_like(mb["uav_logp"]), cfg)
+                par, value = self.uav_net.call("heads", mb["uav_crop"], mb["uav_vec"])
+            logp, ent = self.uav.log_prob_entropy(par.float(), mb["uav_move"])
+            return ppo_loss(logp, mb["uav_logp"], mb["adv"], value.float(), mb["old_value"],
+                            mb["ret"], ent, weight.float(), cfg, per_run=True)
 
-        logs: dict[str, list[torch.Tensor]] = {}
-        n_ugv = int(ugv_acted.sum())
-        self._fit("ugv", self.ugv, self.opt_ugv, ugv, int(ugv_rows.numel()), n_ugv, ugv_loss,
-                  gen, logs)
-        self._fit("uav", self.uav, self.opt_uav, uav, int(uav_rows.numel()),
-                  int(uav_rows.numel()), uav_loss, gen, logs)
-        out = {k: torch.stack(v).float().mean() for k, v in logs.items()}
-        out["ugv_samples"] = torch.tensor(float(n_ugv))
-        out["uav_samples"] = torch.tensor(float(uav_rows.numel()))
+        logs: dict[str, torch.Tensor] = {}
+        ugv_rows = acted_u.any(dim=2)
+        n_ugv = acted_u.sum((1, 2))
+        self._fit("ugv", self.ugv_net, self.opt_ugv, ugv, ugv_rows, n_ugv, ugv_loss, keys,
+                  rng.UGV_ROWS, logs)
+        n_uav = acted_v.sum(1)
+        self._fit("uav", self.uav_net, self.opt_uav, uav, acted_v, n_uav, uav_loss, keys,
+                  rng.UAV_ROWS, logs)
+        out = {k: v.float() for k, v in logs.items()}
+        out["ugv_samples"], out["uav_samples"] = n_ugv.float(), n_uav.float()
         out["ugv_return_std"], out["uav_return_std"] = self.ugv_norm.std, self.uav_norm.std
         return out
 
     # -------------------------------------------------------------------- state
-    def state_dict(self) -> dict:
-        """Both policies, their Adam states and both return normalisers (the rollout
+    def run_state_dict(self, r: int) -> dict:
+        """Run r's state in a lone run's checkpoint format: both policies, their Adam
+        states (``torch.optim.Adam``'s layout) and both return normalisers (the rollout
         buffer is refilled every iteration)."""
-        return {"ugv": self.ugv.state_dict(), "uav": self.uav.state_dict(),
-                "opt_ugv": self.opt_ugv.state_dict(), "opt_uav": self.opt_uav.state_dict(),
-                "ugv_norm": self.ugv_norm.state_dict(), "uav_norm": self.uav_norm.state_dict()}
+        return {"ugv": self.ugv_net.run_state_dict(r), "uav": self.uav_net.run_state_dict(r),
+                "opt_ugv": self.opt_ugv.run_state_dict(r),
+                "opt_uav": self.opt_uav.run_state_dict(r),
+                "ugv_norm": self.ugv_norm.run_state_dict(r),
+                "uav_norm": self.uav_norm.run_state_dict(r)}
+
+    def load_run_state_dict(self, r: int, state: dict) -> None:
+        """Put back run r's state from :meth:`run_state_dict`'s (a lone run's) format."""
+        self.ugv_net.load_run_state_dict(r, state["ugv"])
+        self.uav_net.load_run_state_dict(r, state["uav"])
+        self.opt_ugv.load_run_state_dict(r, state["opt_ugv"])
+        self.opt_uav.load_run_state_dict(r, state["opt_uav"])
+        self.ugv_norm.load_run_state_dict(r, state["ugv_norm"])
+        self.uav_norm.load_run_state_dict(r, state["uav_norm"])
+
+    def state_dict(self) -> dict:
+        """The lone run's state (:meth:`run_state_dict` of run 0)."""
+        self._lone("state_dict")
+        return self.run_state_dict(0)
 
     def load_state_dict(self, state: dict) -> None:
-        self.ugv.load_state_dict(state["ugv"])
-        self.uav.load_state_dict(state["uav"])
-        self.opt_ugv.load_state_dict(state["opt_ugv"])
-        self.opt_uav.load_state_dict(state["opt_uav"])
-        self.ugv_norm.load_state_dict(state["ugv_norm"])
-        self.uav_norm.load_state_dict(state["uav_norm"])
+        self._lone("load_state_dict")
+        self.load_run_state_dict(0, state)
+
+    def _lone(self, what: str) -> None:
+        if self.runs != 1:
+            raise ValueError(f"IPPO.{what}: a population of {self.runs} runs has one state per "
+                             "run (run_state_dict)")
 
     def networks(self) -> list[nn.Module]:
-        return [self.ugv, self.uav]
+        """Run 0's networks with its current parameters (copied in on each call)."""
+        return [self.ugv_net.module_of(0), self.uav_net.module_of(0)]

@@ -58,28 +58,38 @@ def flight_ends(acted: torch.Tensor) -> torch.Tensor:
 
 def ppo_loss(logp: torch.Tensor, old_logp: torch.Tensor, adv: torch.Tensor,
              value: torch.Tensor, old_value: torch.Tensor, ret: torch.Tensor,
-             entropy: torch.Tensor, weight: torch.Tensor, cfg: TrainConfig) -> dict:
+             entropy: torch.Tensor, weight: torch.Tensor, cfg: TrainConfig,
+             per_run: bool = False) -> dict:
     """Eq. 2 with the clipped ratio (eq. 15) and clipped value loss (eq. 16), averaged over
     the entries where ``weight`` is 1. ``value``, ``old_value`` and ``ret`` are in the
     same (normalised) units; ``adv`` is already normalised.
 
     Shapes: every tensor (M, ...) alike -> {"loss", "policy", "value", "entropy", "kl",
-    "clipfrac", "explained_var"}, each a scalar tensor."""
-    n = weight.sum().clamp(min=1.0)
+    "clipfrac", "explained_var"}, each a scalar tensor; with ``per_run`` dim 0 is the run
+    and each is (R,), every run averaged over its own entries."""
+    dims = tuple(range(1, weight.dim())) if per_run else tuple(range(weight.dim()))
+
+    def total(x):
+        return row_sum(x) if per_run else x.sum(dim=dims)
+
+    n = total(weight).clamp(min=1.0)
     ratio = (logp - old_logp).exp()
     pg = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv)
     vf = (value - ret) ** 2
     if cfg.value_clip > 0:
         v_clip = old_value + (value - old_value).clamp(-cfg.value_clip, cfg.value_clip)
         vf = torch.max(vf, (v_clip - ret) ** 2)
-    pol = (pg * weight).sum() / n
-    val = (vf * weight).sum() / n
-    ent = (entropy * weight).sum() / n
+    pol = total(pg * weight) / n
+    val = total(vf * weight) / n
+    ent = total(entropy * weight) / n
     with torch.no_grad():
-        kl = (((ratio - 1) - (logp - old_logp)) * weight).sum() / n
-        clipfrac = (((ratio - 1).abs() > cfg.clip).float() * weight).sum() / n
-        var = (((ret - (ret * weight).sum() / n) ** 2) * weight).sum() / n
-        explained = 1 - (((ret - value) ** 2) * weight).sum() / n / var.clamp(min=1e-8)
+        kl = total(((ratio - 1) - (logp - old_logp)) * weight) / n
+        clipfrac = total(((ratio - 1).abs() > cfg.clip).float() * weight) / n
+        mean_ret = total(ret * weight) / n
+        centred = ret - mean_ret.view(*mean_ret.shape, *([1] * len(dims))) if per_run \
+            else ret - mean_ret
+        var = total(centred ** 2 * weight) / n
+        explained = 1 - total((ret - value) ** 2 * weight) / n / var.clamp(min=1e-8)
     return {"loss": pol + cfg.vf_coef * val - cfg.ent_coef * ent, "policy": pol, "value": val,
             "entropy": ent, "kl": kl, "clipfrac": clipfrac, "explained_var": explained}
 
@@ -95,3 +105,23 @@ def normalise_advantages(adv: torch.Tensor, weight: torch.Tensor) -> torch.Tenso
     mean = s[0] / n
     std = (s[1] / n - mean ** 2).clamp(min=0.0).sqrt()
     return torch.where(weight > 0, (adv - mean) / (std + 1e-8), torch.zeros_like(adv))
+
+
+def normalise_advantages_per_run(adv: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """:func:`normalise_advantages` of each run over its own entries (pooled over ranks).
+
+    Shapes: adv, weight (R, n) -> (R, n)."""
+    s = ddp.sum_tensor(torch.stack([row_sum(adv * weight), row_sum(adv ** 2 * weight),
+                                    row_sum(weight)]))
+    n = s[2].clamp(min=1.0)
+    mean = s[0] / n
+    std = (s[1] / n - mean ** 2).clamp(min=0.0).sqrt()
+    return torch.where(weight > 0, (adv - mean[:, None]) / (std[:, None] + 1e-8),
+                       torch.zeros_like(adv))
+
+
+def row_sum(x: torch.Tensor) -> torch.Tensor:
+    """The sum over all dims but the first, in index order (a running sum on the CPU), so
+    that a run's sum has the same bits whatever the other rows (runs) are and however many
+    zeros pad it at the end. Shapes: x (R, ...) -> (R,)."""
+    return x.flatten(1).cumsum(1)[:, -1] if x[0].numel() else x.new_zeros(x.shape[0])

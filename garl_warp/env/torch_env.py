@@ -15,7 +15,7 @@ from .base import DEFAULT_NUM_WORLDS, BatchedEnvBase
 MASK32 = 0xFFFFFFFF
 
 
-def _mix32(x: torch.Tensor) -> torch.Tensor:
+def mix32(x: torch.Tensor) -> torch.Tensor:
     """lowbias32 on int64 tensors holding uint32 values (products wrap; low bits kept)."""
     x = x & MASK32
     x = x ^ (x >> 16)
@@ -29,10 +29,10 @@ def uniform01(seed: int | torch.Tensor, world: torch.Tensor, episode: torch.Tens
               index: torch.Tensor) -> torch.Tensor:
     """The counter-based draw of ``reference.uniform01``, broadcast over tensors (``seed``
     an int or an int64 tensor of per-world seeds)."""
-    h = _mix32((torch.as_tensor(seed, dtype=torch.int64) & MASK32) ^ 0x9E3779B9)
-    h = _mix32(h ^ (world & MASK32))
-    h = _mix32(h ^ ((episode * 0x85EBCA6B) & MASK32))
-    h = _mix32(h ^ ((index * 0xC2B2AE35 + 0x27D4EB2F) & MASK32))
+    h = mix32((torch.as_tensor(seed, dtype=torch.int64) & MASK32) ^ 0x9E3779B9)
+    h = mix32(h ^ (world & MASK32))
+    h = mix32(h ^ ((episode * 0x85EBCA6B) & MASK32))
+    h = mix32(h ^ ((index * 0xC2B2AE35 + 0x27D4EB2F) & MASK32))
     return (h >> 8).to(torch.float32) * (1.0 / 16777216.0)
 
 

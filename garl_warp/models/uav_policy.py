@@ -56,17 +56,41 @@ class UAVPolicy(UAVEncoder):
         """The encoder's features (M, hidden)."""
         return UAVEncoder.forward(self, crop, vec)
 
-    def dist(self, crop: torch.Tensor, vec: torch.Tensor):
-        """The move distribution (over x in (0, 1)^2 for beta, over the move for normal)
-        and the value."""
+    def heads(self, crop: torch.Tensor, vec: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The raw outputs, tensors only (a population ``vmap``s over it): the
+        distribution's parameters (M, 4) (beta: a and b per axis, each >= 1) or (M, 4)
+        (normal: mean and std per axis), and the value (M,)."""
         h = self.features(crop, vec)
         out = self.head(h).float()
         if self.dist_kind == "beta":
-            ab = 1.0 + nn.functional.softplus(out)
-            d = Beta(ab[:, :2], ab[:, 2:])
+            par = 1.0 + nn.functional.softplus(out)
         else:
-            d = Normal(torch.tanh(out), torch.tanh(self.std_param).exp().expand_as(out))
-        return d, self.value(h).squeeze(-1)
+            par = torch.cat([torch.tanh(out),
+                             torch.tanh(self.std_param).exp().expand_as(out)], -1)
+        return par, self.value(h).squeeze(-1)
+
+    def dist_of(self, par: torch.Tensor):
+        """The move distribution (over x in (0, 1)^2 for beta, over the move for normal)
+        of :meth:`heads`' parameters (..., 4)."""
+        if self.dist_kind == "beta":
+            return Beta(par[..., :2], par[..., 2:])
+        return Normal(par[..., :2], par[..., 2:])
+
+    def dist(self, crop: torch.Tensor, vec: torch.Tensor):
+        """The move distribution and the value."""
+        par, value = self.heads(crop, vec)
+        return self.dist_of(par), value
+
+    def move_of(self, x: torch.Tensor) -> torch.Tensor:
+        """The move of a draw ``x`` of the distribution (beta: x in (0, 1) per axis)."""
+        return 2 * x.clamp(_EDGE, 1 - _EDGE) - 1 if self.dist_kind == "beta" else x
+
+    def log_prob_entropy(self, par: torch.Tensor, move: torch.Tensor
+                         ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Log-prob and entropy of ``move`` (..., 2) under :meth:`heads`' parameters
+        (..., 4); each (...)."""
+        d = self.dist_of(par)
+        return self._logp(d, move), self._entropy(d)
 
     def _logp(self, d, move: torch.Tensor) -> torch.Tensor:
         if self.dist_kind == "beta":

@@ -58,6 +58,8 @@ class UGVActorCritic(nn.Module):
     """
 
     gated: bool = False
+    has_aux: bool = False
+    """Whether ``encode`` returns an auxiliary loss (over the whole batch it sees)."""
 
     def build_heads(self, hidden: int) -> None:
         self.release_head = mlp(hidden, hidden, 1)
@@ -92,19 +94,38 @@ class UGVActorCritic(nn.Module):
     def encode(self, obs: dict, state: dict[str, torch.Tensor]) -> Encoding:
         raise NotImplementedError(f"{type(self).__name__} must implement encode()")
 
-    def distributions(self, enc: Encoding, can_release: torch.Tensor,
-               target_mask: torch.Tensor | None):
+    def heads(self, obs: dict, can_release: torch.Tensor, state: dict[str, torch.Tensor],
+              target_mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """The raw outputs, tensors only (so that a population of parameter sets can
+        ``vmap`` over it): ``release`` (W, U) and, for a gated policy, ``gate`` (W, U)
+        logits; ``target`` (W, U, B) logits; ``value`` (W, U); ``aux`` (); and
+        ``state_<k>`` the next recurrent state (without the gate)."""
+        enc = self.encode(obs, state)
+        out = self._logits(enc, can_release, target_mask)
+        out["aux"] = enc.aux if enc.aux is not None else out["value"].new_zeros(())
+        out.update({f"state_{k}": v for k, v in enc.state.items()})
+        return out
+
+    def _logits(self, enc: Encoding, can_release: torch.Tensor,
+                target_mask: torch.Tensor | None) -> dict[str, torch.Tensor]:
         h, nodes = enc.h, enc.nodes
         W, U, B, D = nodes.shape
-        release_logit = self.release_head(h).squeeze(-1).masked_fill(~can_release, -1e9)
+        out = {"release": self.release_head(h).squeeze(-1).masked_fill(~can_release, -1e9)}
         z = enc.z if enc.z is not None else torch.zeros(W, U, B, dtype=h.dtype, device=h.device)
         per_stop = torch.cat([nodes, h.unsqueeze(2).expand(W, U, B, D), z.unsqueeze(-1)], -1)
         target_logits = self.target_head(per_stop).squeeze(-1)
         if target_mask is not None:
             target_logits = target_logits.masked_fill(~target_mask, -1e9)
-        gate = Bernoulli(logits=self.gate_head(h).squeeze(-1)) if self.gated else None
-        return (Bernoulli(logits=release_logit), Categorical(logits=target_logits), gate,
-                self.value_head(h).squeeze(-1))
+        out["target"] = target_logits
+        if self.gated:
+            out["gate"] = self.gate_head(h).squeeze(-1)
+        out["value"] = self.value_head(h).squeeze(-1)
+        return out
+
+    def distributions(self, enc: Encoding, can_release: torch.Tensor,
+                      target_mask: torch.Tensor | None):
+        """(release, target, gate or None) distributions and the value."""
+        return distributions_of(self._logits(enc, can_release, target_mask))
 
     def act(self, obs: dict, can_release: torch.Tensor, state: dict[str, torch.Tensor],
             deterministic: bool = False, target_mask: torch.Tensor | None = None):
@@ -136,16 +157,33 @@ class UGVActorCritic(nn.Module):
         """Log-prob, entropy, value (each (W, U)) of given actions in the given state, and
         the auxiliary loss (a scalar; zero for most methods)."""
         enc = self.encode(obs, state)
-        rel_d, tgt_d, gate_d, value = self.distributions(enc, can_release, target_mask)
-        r = actions["release"].to(rel_d.probs.dtype)
-        logp = rel_d.log_prob(r) + (1 - r) * tgt_d.log_prob(actions["target"])
-        entropy = rel_d.entropy() + (1 - rel_d.probs) * tgt_d.entropy()
-        if gate_d is not None:
-            logp = logp + gate_d.log_prob(actions["gate"].to(gate_d.probs.dtype))
-            entropy = entropy + gate_d.entropy()
+        logp, entropy = log_prob_entropy(self._logits(enc, can_release, target_mask), actions)
+        value = self.value_head(enc.h).squeeze(-1)
         aux = enc.aux if enc.aux is not None else value.new_zeros(())
         return logp, entropy, value, aux
 
     def action_keys(self) -> tuple[str, ...]:
         """Names of the actions ``act`` returns (all long, (W, U))."""
         return ("release", "target", "gate") if self.gated else ("release", "target")
+
+
+def distributions_of(raw: dict[str, torch.Tensor]):
+    """The release and target (and gate, else None) distributions and the value of the
+    raw outputs of :meth:`UGVActorCritic.heads` (any leading dims)."""
+    gate = Bernoulli(logits=raw["gate"]) if "gate" in raw else None
+    return Bernoulli(logits=raw["release"]), Categorical(logits=raw["target"]), gate, raw["value"]
+
+
+def log_prob_entropy(raw: dict[str, torch.Tensor], actions: dict[str, torch.Tensor]
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Log-prob and entropy of the composite action (the target counts only where the UGV
+    drives). Shapes: raw as :meth:`UGVActorCritic.heads` with any leading dims (...),
+    actions (...) long -> (...), (...)."""
+    rel_d, tgt_d, gate_d, _ = distributions_of(raw)
+    r = actions["release"].to(rel_d.probs.dtype)
+    logp = rel_d.log_prob(r) + (1 - r) * tgt_d.log_prob(actions["target"])
+    entropy = rel_d.entropy() + (1 - rel_d.probs) * tgt_d.entropy()
+    if gate_d is not None:
+        logp = logp + gate_d.log_prob(actions["gate"].to(gate_d.probs.dtype))
+        entropy = entropy + gate_d.entropy()
+    return logp, entropy

@@ -36,6 +36,8 @@ class AECommPolicy(UGVActorCritic):
         of the reconstruction loss (ours: 1).
     """
 
+    has_aux = True
+
     def __init__(self, graph: UGVGraph, num_ugvs: int, hidden: int = 64, gcn_layers: int = 3,
                  msg_dim: int = 10, embed_dim: int = 32, recon_coef: float = 1.0):
         super().__init__()

@@ -1,0 +1,85 @@
+"""A population of R runs in one process against the same runs trained one by one."""
+
+import pytest
+import torch
+
+from garl_warp.training import make_trainer
+from garl_warp.training.config import TrainConfig
+from garl_warp.training.population import PopulationTrainer
+
+SEEDS = (0, 1, 2)
+TINY = dict(method="garl", map="kaist-like", num_worlds=2, iterations=2, hidden=8,
+            mc_layers=1, e_layers=1, epochs=2, ugv_minibatch_size=16, uav_minibatch_size=64,
+            device="cpu", checkpoint_every=1, max_minutes=None, best_window=1,
+            env={"episode_slots": 12})
+
+
+def tiny(tmp_path, **kw) -> TrainConfig:
+    from garl_warp.env.config import EnvConfig
+
+    args = {**TINY, **kw}
+    args["env"] = EnvConfig(**args["env"]) if isinstance(args["env"], dict) else args["env"]
+    return TrainConfig(run_dir=str(tmp_path), **args)
+
+
+def _params(state: dict) -> dict[str, torch.Tensor]:
+    return {f"{net}.{k}": v for net in ("ugv", "uav") for k, v in state[net].items()}
+
+
+# The rollouts are bit-equal; the update's batched backward (a (3, ...) batch of matrix
+# products instead of a (1, ...) one) sums the weight gradients in another order, so the
+# parameters agree to float32 rounding: 1.2e-7 after two iterations here.
+BOUND = 1e-5
+
+
+def test_population_equals_runs_one_by_one(tmp_path):
+    """Run r of a population of 3 ends with the parameters, Adam moments and return
+    statistics of the lone run of seed r (to float32 rounding, :data:`BOUND`), after the
+    same first episode bit for bit."""
+    pop = PopulationTrainer(tiny(tmp_path / "pop"), SEEDS)
+    hist = pop.train(progress=False)
+    for r, s in enumerate(SEEDS):
+        lone = make_trainer(tiny(tmp_path / f"lone{s}", seed=s))
+        lone_hist = lone.train(progress=False)
+        got, want = pop.run_state(r), lone.state()
+        for k, v in _params(want).items():
+            torch.testing.assert_close(_params(got)[k], v, rtol=0, atol=BOUND, msg=k)
+        for opt in ("opt_ugv", "opt_uav"):
+            for i, st in want[opt]["state"].items():
+                torch.testing.assert_close(got[opt]["state"][i]["exp_avg"], st["exp_avg"],
+                                           rtol=0, atol=BOUND)
+        torch.testing.assert_close(got["ugv_norm"]["mean"], want["ugv_norm"]["mean"],
+                                   rtol=1e-5, atol=0)
+        assert hist[r][0]["efficiency"] == lone_hist[0]["efficiency"]
+        assert hist[r][-1]["efficiency"] == pytest.approx(lone_hist[-1]["efficiency"], 1e-4)
+    # The seeds do differ: otherwise the test could not fail.
+    assert not torch.equal(_params(pop.run_state(0))["ugv.readout.weight"],
+                           _params(pop.run_state(1))["ugv.readout.weight"])
+
+
+def test_population_resumes_exactly(tmp_path):
+    """A population stopped after one iteration and resumed ends bit for bit where an
+    uninterrupted one does; each run folder is a lone run's (``best.pt`` too), and
+    ``--resume`` of one continues that run alone (to float32 rounding)."""
+    whole = PopulationTrainer(tiny(tmp_path / "whole"), SEEDS[:2])
+    whole.train(progress=False)
+    cut = PopulationTrainer(tiny(tmp_path / "cut", iterations=1), SEEDS[:2])
+    cut.train(progress=False)
+    assert (cut.run_dirs[1] / "best.pt").is_file()
+    again = PopulationTrainer(tiny(tmp_path / "cut", iterations=2, resume=str(cut.pop_dir)))
+    assert again.iteration == 1
+    again.train(progress=False)
+    for r in range(2):
+        for k, v in _params(whole.run_state(r)).items():
+            torch.testing.assert_close(_params(again.run_state(r))[k], v, rtol=0, atol=0)
+    alone = PopulationTrainer(tiny(tmp_path / "alone", iterations=1), SEEDS[:2])
+    alone.train(progress=False)
+    lone = make_trainer(tiny(tmp_path / "alone", iterations=2, resume=str(alone.run_dirs[1])))
+    lone.train(progress=False)
+    for k, v in _params(whole.run_state(1)).items():
+        torch.testing.assert_close(_params(lone.state())[k], v, rtol=0, atol=BOUND, msg=k)
+
+
+def test_population_refuses_other_learners(tmp_path):
+    with pytest.raises(ValueError, match="own learner"):
+        PopulationTrainer(tiny(tmp_path, method="maddpg"), SEEDS)

@@ -1,0 +1,177 @@
+"""R parameter sets of one network, stacked along a leading run dim, and what trains them
+as R independent networks: a batched forward (``torch.func.vmap`` over
+``functional_call``), gradient-norm clipping per run and Adam per run.
+
+A population of R runs of one method holds its networks this way; a lone run is R = 1,
+so both follow one code path.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.func import functional_call, vmap
+
+from .ppo import row_sum
+
+
+class _Method(nn.Module):
+    """Calls ``inner.<name>``: ``functional_call`` runs ``forward`` only."""
+
+    def __init__(self, inner: nn.Module, name: str):
+        super().__init__()
+        self.inner, self.name = inner, name
+
+    def forward(self, *args):
+        return getattr(self.inner, self.name)(*args)
+
+
+class StackedModule:
+    """R copies of ``modules[0]``'s architecture with each module's own parameters.
+
+    Args:
+        modules: R modules of one architecture (built with each run's seed); the first
+            keeps the structure and the buffers, which the runs share (the stop graph).
+
+    Attributes:
+        params: name -> (R, *shape) leaf tensors, trained in place.
+    """
+
+    def __init__(self, modules: list[nn.Module]):
+        self.base = modules[0]
+        self.runs = len(modules)
+        self.names = [n for n, _ in self.base.named_parameters()]
+        self.params = {n: torch.stack([dict(m.named_parameters())[n].detach()
+                                       for m in modules]).clone().requires_grad_(True)
+                       for n in self.names}
+        self._calls: dict[str, _Method] = {}
+
+    def call(self, name: str, *args):
+        """``base.<name>(*args)`` for every run. Shapes: every tensor of ``args`` (and of
+        the output) has the run dim first, (R, ...). A lone run (R = 1) is vmapped too:
+        the same kernels for every R keep a population's runs bit-equal to lone ones."""
+        if name not in self._calls:
+            self._calls[name] = _Method(self.base, name)
+        wrapper = self._calls[name]
+        def one(p, *a):
+            return functional_call(wrapper, {f"inner.{n}": v for n, v in p.items()}, a)
+
+        in_dims = (0, *(None if a is None else 0 for a in args))
+        return vmap(one, in_dims=in_dims, randomness="error")(self.params, *args)
+
+    def run_state_dict(self, r: int) -> dict[str, torch.Tensor]:
+        """Run r's ``state_dict`` in the format of a lone module's (buffers included)."""
+        out = {k: v for k, v in self.base.state_dict().items()}
+        out.update({n: self.params[n][r].detach() for n in self.names})
+        return out
+
+    @torch.no_grad()
+    def load_run_state_dict(self, r: int, state: dict[str, torch.Tensor]) -> None:
+        """Put back run r's parameters from a lone module's ``state_dict``."""
+        missing = [n for n in self.names if n not in state]
+        if missing:
+            raise ValueError(f"StackedModule: the state has no {missing[:3]}")
+        for n in self.names:
+            self.params[n][r].copy_(state[n])
+
+    def module_of(self, r: int) -> nn.Module:
+        """``base`` with run r's parameters loaded (for evaluation and the spread check)."""
+        self.base.load_state_dict(self.run_state_dict(r))
+        return self.base
+
+    def zero_grad(self) -> None:
+        for p in self.params.values():
+            p.grad = None
+
+
+def _tree(x, fn):
+    if isinstance(x, torch.Tensor):
+        return fn(x)
+    if isinstance(x, dict):
+        return {k: _tree(v, fn) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return type(x)(_tree(v, fn) for v in x)
+    return x
+
+
+@torch.no_grad()
+def clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Clip each run's gradient to ``max_norm`` (torch's ``clip_grad_norm_`` per run).
+    Shapes: params (R, ...) each -> the norms before clipping (R,)."""
+    grads = [p.grad if p.grad is not None else torch.zeros_like(p) for p in params]
+    norms = torch.stack([row_sum(g * g).sqrt() for g in grads])
+    norms = row_sum((norms * norms).T.contiguous()).sqrt()
+    coef = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(coef.view(-1, *([1] * (g.dim() - 1))))
+    return norms
+
+
+class StackedAdam:
+    """Adam with L2 weight decay (``torch.optim.Adam``'s arithmetic) over stacked
+    parameters, with a step count per run, stepping only the runs asked to.
+
+    Args:
+        params: name -> (R, ...) tensors. lr, eps, weight_decay, betas: Adam's.
+    """
+
+    def __init__(self, params: dict[str, torch.Tensor], lr: float, eps: float = 1e-8,
+                 weight_decay: float = 0.0, betas: tuple[float, float] = (0.9, 0.999)):
+        self.params = params
+        self.lr, self.eps, self.weight_decay, self.betas = lr, eps, weight_decay, betas
+        first = next(iter(params.values()))
+        self.steps = torch.zeros(first.shape[0], dtype=torch.float64, device=first.device)
+        self.exp_avg = {n: torch.zeros_like(p) for n, p in params.items()}
+        self.exp_avg_sq = {n: torch.zeros_like(p) for n, p in params.items()}
+
+    @torch.no_grad()
+    def step(self, active: torch.Tensor) -> None:
+        """One Adam step of the runs where ``active`` (R,) bool is set."""
+        b1, b2 = self.betas
+        steps = self.steps + active.double()
+        bc1 = 1 - b1 ** steps.clamp(min=1)
+        bc2 = 1 - b2 ** steps.clamp(min=1)
+        step_size = (self.lr / bc1).float()
+        bc2_sqrt = bc2.sqrt().float()
+        for n, p in self.params.items():
+            shape = (-1, *([1] * (p.dim() - 1)))
+            on = active.view(shape)
+            g = p.grad if p.grad is not None else torch.zeros_like(p)
+            if self.weight_decay:
+                g = g.add(p, alpha=self.weight_decay)
+            m = self.exp_avg[n].lerp(g, 1 - b1)
+            v = self.exp_avg_sq[n].mul(b2).addcmul_(g, g, value=1 - b2)
+            denom = (v.sqrt() / bc2_sqrt.view(shape)).add_(self.eps)
+            new = p - step_size.view(shape) * m / denom
+            p.copy_(torch.where(on, new, p))
+            self.exp_avg[n].copy_(torch.where(on, m, self.exp_avg[n]))
+            self.exp_avg_sq[n].copy_(torch.where(on, v, self.exp_avg_sq[n]))
+        self.steps = steps
+
+    def run_state_dict(self, r: int) -> dict:
+        """Run r's state in ``torch.optim.Adam.state_dict``'s format (parameters numbered
+        in module order)."""
+        state = {} if self.steps[r] == 0 else {
+            i: {"step": torch.tensor(float(self.steps[r])), "exp_avg": self.exp_avg[n][r].clone(),
+                "exp_avg_sq": self.exp_avg_sq[n][r].clone()}
+            for i, n in enumerate(self.params)}
+        group = {"lr": self.lr, "betas": self.betas, "eps": self.eps,
+                 "weight_decay": self.weight_decay, "amsgrad": False, "maximize": False,
+                 "foreach": None, "capturable": False, "differentiable": False,
+                 "fused": None, "params": list(range(len(self.params)))}
+        return {"state": state, "param_groups": [group]}
+
+    @torch.no_grad()
+    def load_run_state_dict(self, r: int, state: dict) -> None:
+        """Put back run r's state from :meth:`run_state_dict`'s (or a lone
+        ``torch.optim.Adam``'s) format."""
+        per = state["state"]
+        if len(per) not in (0, len(self.params)):
+            raise ValueError(f"StackedAdam: the state has {len(per)} parameters, the network "
+                             f"{len(self.params)}")
+        for i, n in enumerate(self.params):
+            s = per.get(i) if i in per else per.get(str(i))
+            self.exp_avg[n][r].copy_(s["exp_avg"] if s else 0)
+            self.exp_avg_sq[n][r].copy_(s["exp_avg_sq"] if s else 0)
+        first = per.get(0, per.get("0")) if per else None
+        self.steps[r] = float(first["step"]) if first else 0.0
