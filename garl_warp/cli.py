@@ -182,6 +182,15 @@ def _bench(a: argparse.Namespace) -> None:
     elif a.what == "train":
         from .bench.train_bench import run_train_bench
 
+        if a.populations:
+            from .bench.learn_bench import parse_overrides
+            from .bench.train_bench import run_population_bench
+
+            run_population_bench(a.methods.split(",")[0], a.map, a.train_worlds,
+                                 a.train_iterations,
+                                 tuple(int(x) for x in a.populations.split(",")), a.device,
+                                 a.out, **parse_overrides(a.set))
+            return
         run_train_bench(tuple(a.methods.split(",")), map_name=a.map, num_worlds=a.train_worlds,
                         iterations=a.train_iterations, device=a.device, out=a.out)
     else:
@@ -290,6 +299,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"worlds of the training part on CUDA ({TRAIN_WORLDS_CPU} on the CPU)")
     bp.add_argument("--train-iterations", type=int, default=TRAIN_ITERATIONS,
                     help="iterations of the training part")
+    bp.add_argument("--populations", default=None, metavar="R,R,...",
+                    help="train: time populations of these sizes (R runs of --train-worlds "
+                         "worlds each in one process, garl-warp train --seeds) against one "
+                         "run alone, for the first of --methods; --set FIELD=VALUE applies")
     bp.add_argument("--world-steps", type=float,
                     help=f"soak: world-steps to run (worlds x slots; default "
                          f"{_sci(SOAK_WORLD_STEPS)}); learn: world-steps per training run "

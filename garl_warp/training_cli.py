@@ -7,6 +7,42 @@ import argparse
 from garl_warp.training.evaluation import EVAL_EPISODES, EVAL_WORLDS
 
 
+def _population_seeds(argv: list[str]) -> tuple[tuple[int, ...] | None, list[str]]:
+    """``--seeds 0,1,2`` (or ``--seeds=0,1,2``) out of ``argv``: the seeds and the rest."""
+    rest, seeds = [], None
+    it = iter(argv)
+    for a in it:
+        if a == "--seeds" or a.startswith("--seeds="):
+            text = a.split("=", 1)[1] if "=" in a else next(it, "")
+            try:
+                seeds = tuple(int(x) for x in text.split(",") if x.strip())
+            except ValueError:
+                raise ValueError(f"--seeds {text!r}: comma-separated integers, e.g. 0,1,2") \
+                    from None
+        else:
+            rest.append(a)
+    return seeds, rest
+
+
+def _train_population(cfg, seeds: tuple[int, ...], explicit: set[str]) -> int:
+    """``garl-warp train --seeds ...`` (or ``--resume`` of a population folder)."""
+    from garl_warp.training import run
+    from garl_warp.training.population import PopulationTrainer
+
+    trainer = PopulationTrainer(cfg, seeds, explicit)
+    print(f"population folder: {trainer.pop_dir} ({len(trainer.seeds)} runs, seeds "
+          f"{','.join(map(str, trainer.seeds))})")
+    trainer.train()
+    for d, hist in zip(trainer.run_dirs, trainer.histories, strict=True):
+        if hist:
+            print(f"{d.name}: iteration {hist[-1]['iteration']} λ={hist[-1]['efficiency']:.4f}")
+    if trainer.interrupted is not None:
+        print(f"stopped after iteration {trainer.iteration}, checkpoints saved; continue with: "
+              f"garl-warp train --resume {trainer.pop_dir}")
+        return run.exit_code(trainer.interrupted)
+    return 0
+
+
 def train_main(argv: list[str]) -> int:
     """``garl-warp train``; returns the exit status (130 / 143 after SIGINT / SIGTERM)."""
     import shlex
@@ -18,9 +54,15 @@ def train_main(argv: list[str]) -> int:
     from garl_warp.training import make_trainer, run
     from garl_warp.training.config import TrainConfig
 
+    seeds, argv = _population_seeds(argv)
     cfg = tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
     if not cfg.resume:
         announce_map(cfg.map)
+    from pathlib import Path
+
+    from garl_warp.training.population import POPULATION_FILE
+    if seeds is not None or (cfg.resume and (Path(cfg.resume) / POPULATION_FILE).is_file()):
+        return _train_population(cfg, seeds or (), run.explicit_fields(argv))
     trainer = make_trainer(cfg, explicit=run.explicit_fields(argv))
     print(f"run folder: {trainer.run_dir}")
     if trainer.iteration:

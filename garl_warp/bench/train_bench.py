@@ -65,6 +65,80 @@ def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-l
     return records
 
 
+POPULATIONS = (1, 5, 20, 40)
+"""Population sizes R timed on CUDA when none are asked for."""
+POPULATIONS_CPU = (1, 3)
+"""Population sizes R timed on the CPU when none are asked for."""
+
+
+def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
+                         num_worlds: int = TRAIN_WORLDS_CPU, iterations: int = 3,
+                         populations: tuple[int, ...] | None = None, device: str = "auto",
+                         out: str | None = None, **overrides) -> list[dict]:
+    """World-steps per second of one run alone (the lone trainer) and of populations of R
+    runs of ``num_worlds`` worlds each (:mod:`garl_warp.training.population`), measured in
+    one invocation: aggregate and per run, the wall time of an iteration over one run's,
+    the share of the rollout and the update, peak GPU memory on CUDA.
+
+    Args:
+        overrides: TrainConfig fields for every run (``hidden=32, epochs=4`` is the CPU
+            configuration of ``scripts/train.sh``).
+    """
+    from garl_warp.training import make_trainer
+    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.population import PopulationTrainer
+
+    torch.set_num_threads(max(1, len(__import__("os").sched_getaffinity(0))))
+    cuda = torch.cuda.is_available() and device != "cpu"
+    populations = populations or (POPULATIONS if cuda else POPULATIONS_CPU)
+    records: list[dict] = []
+
+    def timed(make) -> tuple[list[dict], object]:
+        with tempfile.TemporaryDirectory() as tmp:
+            cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
+                              iterations=iterations, device=device, run_dir=tmp,
+                              checkpoint_every=iterations, max_minutes=None, **overrides)
+            tr = make(cfg)
+            if tr.device.type == "cuda":
+                torch.cuda.reset_peak_memory_stats(tr.device)
+            hist = tr.train(progress=False)
+        return hist, tr
+
+    def steady(rows: list[dict], key: str) -> float:
+        return statistics.median(r[key] for r in (rows[1:] if len(rows) > 1 else rows))
+
+    hist, tr = timed(make_trainer)
+    one_wall = steady(hist, "rollout_s") + steady(hist, "update_s")
+    rows = [("alone", 1, hist, tr)]
+    for R in populations:
+        hists, ptr = timed(lambda cfg, R=R: PopulationTrainer(cfg, tuple(range(R))))
+        rows.append(("population", R, hists[0], ptr))
+    for kind, R, h, t in rows:
+        rollout, update = steady(h, "rollout_s"), steady(h, "update_s")
+        wall = rollout + update
+        steps = num_worlds * t.env.cfg.episode_slots * R
+        rec = {"kind": "train_population", "runner": kind, "method": method,
+               "device": device_name(t.device), "map": map_name, "worlds_per_run": num_worlds,
+               "population": R, "iterations": len(h), "wall_s_per_iteration": wall,
+               "aggregate_world_steps_per_s": steps / wall,
+               "per_run_world_steps_per_s": steps / wall / R,
+               "wall_ratio_vs_one": wall / one_wall,
+               "rollout_share": rollout / wall, "update_share": update / wall,
+               "threads": torch.get_num_threads(), "overrides": overrides}
+        if t.device.type == "cuda":
+            rec["peak_mem_bytes"] = torch.cuda.max_memory_allocated(t.device)
+        records.append(rec)
+        print(f"{kind:<10} R={R:>3} W={num_worlds:>5}/run  {rec['aggregate_world_steps_per_s']:9.4g} "
+              f"world-steps/s in all, {rec['per_run_world_steps_per_s']:9.4g} per run, wall x"
+              f"{rec['wall_ratio_vs_one']:.2f} of one run; rollout {rec['rollout_share']:.0%} "
+              f"update {rec['update_share']:.0%}"
+              + (f"  peak {rec['peak_mem_bytes'] / 2**30:.1f} GiB" if "peak_mem_bytes" in rec
+                 else ""), flush=True)
+    if out:
+        write_json(out, {"machine": machine_info(), "records": records})
+    return records
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--methods", default=",".join(METHODS))
