@@ -45,6 +45,7 @@ class StackedModule:
                                        for m in modules]).clone().requires_grad_(True)
                        for n in self.names}
         self._calls: dict[str, _Method] = {}
+        self._direct = False
 
     def call(self, name: str, *args):
         """``base.<name>(*args)`` for every run. Shapes: every tensor of ``args`` (and of
@@ -56,8 +57,22 @@ class StackedModule:
         def one(p, *a):
             return functional_call(wrapper, {f"inner.{n}": v for n, v in p.items()}, a)
 
+        if self._direct:
+            p = {f"inner.{n}": v[0] for n, v in self.params.items()}
+            out = functional_call(wrapper, p, tuple(_tree(a, lambda t: t[0]) for a in args))
+            return _tree(out, lambda t: t.unsqueeze(0))
         in_dims = (0, *(None if a is None else 0 for a in args))
-        return vmap(one, in_dims=in_dims, randomness="error")(self.params, *args)
+        try:
+            return vmap(one, in_dims=in_dims, randomness="error")(self.params, *args)
+        except (RuntimeError, ValueError) as e:
+            # A network vmap cannot batch (an in-place index write, an LSTM cell) still
+            # trains alone, called directly; a population of it cannot.
+            if self.runs > 1:
+                raise ValueError(f"StackedModule: {type(self.base).__name__} cannot be "
+                                 f"batched over a population ({e}); train its seeds one by "
+                                 "one") from None
+            self._direct = True
+            return self.call(name, *args)
 
     def run_state_dict(self, r: int) -> dict[str, torch.Tensor]:
         """Run r's ``state_dict`` in the format of a lone module's (buffers included)."""
