@@ -251,6 +251,18 @@ class IPPO(Learner):
         y = x.view(T, self.runs, -1, *x.shape[2:]).transpose(0, 1)
         return y.reshape(self.runs, -1, *x.shape[2 + agents:])
 
+    def _step(self, net: StackedModule, opt: StackedAdam, loss: torch.Tensor,
+              active: torch.Tensor) -> torch.Tensor:
+        """One optimiser step of the ``active`` (R,) runs on the sum of the runs' losses
+        (each run's gradient is its own loss's); returns the norms before clipping (R,)."""
+        net.zero_grad()
+        loss.backward()
+        params = list(net.params.values())
+        ddp.average_gradients(params)
+        norm = clip_grad_norm(params, self.cfg.max_grad_norm)
+        opt.step(active)
+        return norm
+
     def _fit(self, prefix: str, net: StackedModule, opt: StackedAdam, data: dict,
              valid: torch.Tensor, samples: torch.Tensor, loss_of, keys: torch.Tensor,
              purpose: int, logs: dict) -> None:
@@ -301,12 +313,7 @@ class IPPO(Learner):
                     if bool(stopped.all()):
                         break
                     continue
-                net.zero_grad()
-                d["loss"].sum().backward()
-                params = list(net.params.values())
-                ddp.average_gradients(params)
-                gn = clip_grad_norm(params, cfg.max_grad_norm)
-                opt.step(active)
+                gn = self._step(net, opt, d["loss"].sum(), active)
                 steps += active.float()
                 a = active.float()
                 for k, v in d.items():
