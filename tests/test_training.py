@@ -77,10 +77,11 @@ def test_one_update_changes_both_policies(tmp_path):
     tr = make_trainer(TrainConfig(num_worlds=2, hidden=8, epochs=1, uav_minibatch_size=100,
                                   iterations=1, run_dir=str(tmp_path),
                                   env=EnvConfig(episode_slots=8))).learner
-    before = [p.detach().clone() for p in list(tr.ugv.parameters()) + list(tr.uav.parameters())]
+    # networks(): the modules with the learner's current (stacked) parameters loaded.
+    before = [p.detach().clone() for net in tr.networks() for p in net.parameters()]
     tr.rollout(0)
     logs = tr.update(0, torch.Generator().manual_seed(0))
-    after = list(tr.ugv.parameters()) + list(tr.uav.parameters())
+    after = [p.detach().clone() for net in tr.networks() for p in net.parameters()]
     n_ugv = len(list(tr.ugv.parameters()))
     assert any(not torch.equal(a, b) for a, b in zip(after[:n_ugv], before[:n_ugv], strict=True))
     assert any(not torch.equal(a, b) for a, b in zip(after[n_ugv:], before[n_ugv:], strict=True))
