@@ -82,10 +82,12 @@ class StackedModule:
 
     @torch.no_grad()
     def load_run_state_dict(self, r: int, state: dict[str, torch.Tensor]) -> None:
-        """Put back run r's parameters from a lone module's ``state_dict``."""
-        missing = [n for n in self.names if n not in state]
-        if missing:
-            raise ValueError(f"StackedModule: the state has no {missing[:3]}")
+        """Put back run r's parameters from a lone module's ``state_dict``.
+
+        The state is first loaded strictly into ``base`` (whose own parameters are never
+        trained): weights of another method or size fail there with torch's own message,
+        naming the module and the first missing, unexpected or mis-sized key."""
+        self.base.load_state_dict(state)
         for n in self.names:
             self.params[n][r].copy_(state[n])
 
