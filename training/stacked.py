@@ -64,6 +64,8 @@ class StackedModule:
         in_dims = (0, *(None if a is None else 0 for a in args))
         try:
             return vmap(one, in_dims=in_dims, randomness="error")(self.params, *args)
+        except torch.OutOfMemoryError:
+            raise  # the trainer's memory message, not "cannot be batched"
         except (RuntimeError, ValueError) as e:
             # A network vmap cannot batch (an in-place index write, an LSTM cell) still
             # trains alone, called directly; a population of it cannot.

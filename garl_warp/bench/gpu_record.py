@@ -39,9 +39,9 @@ def collect(folders: list[Path], commit: str) -> dict:
         card = _load(folder / "card.json")
         if card and "card" not in rec:
             rec["card"] = {k: card[k] for k in ("nvidia_smi", "cuda_device", "torch", "warp")}
-        for line in (folder / "parts.jsonl").read_text().splitlines() if (
-                folder / "parts.jsonl").is_file() else []:
-            rec["parts"].append(json.loads(line))
+        parts = folder / "parts.jsonl"
+        if parts.is_file():
+            rec["parts"] += [json.loads(line) for line in parts.read_text().splitlines()]
         tests = _load(folder / "pytest.json")
         if tests and "tests" not in rec:
             rec["tests"] = tests
