@@ -7,6 +7,7 @@
 #   bench    `bench all`, one part at a time (BENCH_PARTS): backends (warp graph / plain, torch,
 #            NumPy reference), table4, policy, scaling                              -> bench-PART.json
 #   train    training iterations of GARL and the ablations, one run                    -> train.json
+#   population  one run alone vs populations of POPULATIONS runs in one process        -> population.json
 #   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
@@ -80,6 +81,16 @@ if has train; then
         --iterations "${TRAIN_ITERATIONS:-5}" --methods "${TRAIN_METHODS:-garl,garl-no-mc,garl-no-e,garl-no-mc-e}" \
         --device cuda --out "$out/train.json" 2>&1 | grep -v "^Module " | tee "$out/train.log"
     stamp train "${PIPESTATUS[0]}" $((SECONDS - t0))
+fi
+if has population; then
+    # R runs of POP_WORLDS worlds each in one process against one run alone (issue: aggregate
+    # training world-steps/s of a population).
+    t0=$SECONDS
+    timeout "${POP_TIMEOUT:-300}" "$py" -m garl_warp bench train --methods "${POP_METHOD:-garl}" \
+        --populations "${POPULATIONS:-1,5,20,40}" --train-worlds "${POP_WORLDS:-1024}" \
+        --train-iterations "${POP_ITERATIONS:-3}" --device cuda ${POP_SET:-} \
+        --out "$out/population.json" 2>&1 | grep -v "^Module " | tee "$out/population.log"
+    stamp population "${PIPESTATUS[0]}" $((SECONDS - t0))
 fi
 if has probe; then
     # Seconds per training iteration at the learning benchmark's size: one run alone, then

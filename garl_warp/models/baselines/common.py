@@ -95,3 +95,18 @@ def readout(layer: nn.Linear, H: torch.Tensor, obs: dict) -> torch.Tensor:
     at_own = H.gather(1, stops.reshape(-1, 1, 1).expand(-1, 1, D)).squeeze(1)
     cat = torch.cat([at_own, H.mean(dim=1), time_left(obs, U)], -1)
     return torch.relu(layer(cat)).view(W, U, -1)
+
+
+def lstm_cell(cell: nn.LSTMCell, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor]
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+    """``cell(x, (h, c))`` written out (PyTorch's gate order i, f, g, o), because
+    ``torch.func.vmap`` has no batching rule for the fused ``aten::lstm_cell`` and a
+    population of runs calls every network under it. Same parameters, same state_dict.
+
+    Shapes: x (M, in), h, c (M, D) -> h', c' (M, D)."""
+    h, c = state
+    gates = nn.functional.linear(x, cell.weight_ih, cell.bias_ih) + \
+        nn.functional.linear(h, cell.weight_hh, cell.bias_hh)
+    i, f, g, o = gates.chunk(4, -1)
+    c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+    return torch.sigmoid(o) * torch.tanh(c), c

@@ -141,11 +141,13 @@ class CubicMapPolicy(UGVActorCritic):
         c = self.context_cnn(score.view(M, 1, G, G) * mem)
         # 4. Cubic write at the 3 x 3 window around the UGV.
         wy, wx = _window(cy, cx, 3)
-        canvas = mem.new_zeros(M, G + 2, G + 2, C)
-        canvas[rows[:, None, None], wy[:, :, None], wx[:, None, :]] = (
-            self.write_in(x).permute(0, 2, 3, 1).to(canvas.dtype))
-        inside = torch.zeros(M, G + 2, G + 2, dtype=torch.bool, device=mem.device)
-        inside[rows[:, None, None], wy[:, :, None], wx[:, None, :]] = True
+        # Out-of-place writes: under a population's vmap the values and indices are
+        # batched and a tensor made here is not, which an in-place write cannot combine.
+        window = (rows[:, None, None], wy[:, :, None], wx[:, None, :])
+        canvas = mem.new_zeros(M, G + 2, G + 2, C).index_put(
+            window, self.write_in(x).permute(0, 2, 3, 1).to(mem.dtype))
+        inside = torch.zeros(M, G + 2, G + 2, dtype=torch.bool, device=mem.device).index_put(
+            window, torch.ones((), dtype=torch.bool, device=mem.device))
         canvas, inside = canvas[:, 1:-1, 1:-1].permute(0, 3, 1, 2), inside[:, None, 1:-1, 1:-1]
         new_mem = torch.where(inside, self.gru(canvas, mem).to(mem.dtype), mem)
         # 5. Output and per-stop features.

@@ -8,7 +8,7 @@ from torch import nn
 
 from ..ugv_base import Encoding, UGVActorCritic
 from ..ugv_policy import UGVGraph
-from .common import StopInputs, neighbour_table, time_left
+from .common import StopInputs, lstm_cell, neighbour_table, time_left
 
 
 class GAMPolicy(UGVActorCritic):
@@ -63,8 +63,11 @@ class GAMPolicy(UGVActorCritic):
         c = o.new_zeros(M, D)
         keys = self.k(o)
         cur = start
-        visited = torch.zeros(M, B, dtype=torch.bool, device=o.device)
-        visited[rows, cur] = True
+        # Out-of-place writes: under a population's vmap the indices are batched and a
+        # tensor made here is not, which an in-place write cannot combine.
+        mark = torch.ones((), dtype=torch.bool, device=o.device)
+        visited = torch.zeros(M, B, dtype=torch.bool, device=o.device).index_put(
+            (rows, cur), mark)
         path = []
         inp = o.new_zeros(M, 2 * D)
         for _ in range(self.steps):
@@ -75,14 +78,14 @@ class GAMPolicy(UGVActorCritic):
             alpha = torch.softmax(score, -1).nan_to_num(0.0)  # an isolated stop reads nothing
             read = (alpha.unsqueeze(-1) * o[rows[:, None], nbr]).sum(1)
             inp = torch.cat([o[rows, cur], read], -1)
-            h, c = self.core(inp, (h, c))
+            h, c = lstm_cell(self.core, inp, (h, c))
             # Next stop: the most important unvisited neighbour, else the most important.
             seen = visited[rows[:, None], nbr]
             rank = score.detach().masked_fill(seen & valid, -1e30)
             rank = torch.where((~seen & valid).any(-1, keepdim=True), rank, score.detach())
             nxt = nbr.gather(1, rank.argmax(-1, keepdim=True)).squeeze(1)
             cur = torch.where(valid.any(-1), nxt, cur)
-            visited[rows, cur] = True
+            visited = visited.index_put((rows, cur), mark)
         return h, inp, torch.stack(path, 1)
 
     def encode(self, obs: dict, state: dict[str, torch.Tensor]) -> Encoding:

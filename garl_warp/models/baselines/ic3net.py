@@ -10,7 +10,7 @@ from torch import nn
 
 from ..ugv_base import Encoding, UGVActorCritic
 from ..ugv_policy import UGVGraph
-from .common import GCNReadout
+from .common import GCNReadout, lstm_cell
 
 
 def gated_mean(h: torch.Tensor, gate: torch.Tensor) -> torch.Tensor:
@@ -56,7 +56,7 @@ class IC3NetPolicy(UGVActorCritic):
         W, U, D = x.shape
         h0, c0 = state["h"].to(x.dtype), state["c"].to(x.dtype)
         received = self.comm(gated_mean(h0, state["gate"].to(x.dtype)))
-        h, c = self.cell((x + received).reshape(W * U, D), (h0.reshape(W * U, D),
-                                                            c0.reshape(W * U, D)))
+        h, c = lstm_cell(self.cell, (x + received).reshape(W * U, D),
+                         (h0.reshape(W * U, D), c0.reshape(W * U, D)))
         h, c = h.view(W, U, D), c.view(W, U, D)
         return Encoding(h, nodes, state={"h": h.float(), "c": c.float()})
