@@ -182,11 +182,12 @@ def _bench(a: argparse.Namespace) -> None:
                       "--learn-worlds", str(a.learn_worlds), "--device", a.device,
                       "--eval-episodes", str(a.eval_episodes)]
             shared += [f"--set={x}" for x in a.set or ()] + [f"--env={x}" for x in a.env or ()]
-            run_parallel(methods, seeds, a.jobs, shared, a.out, a.plot)
+            run_parallel(methods, seeds, a.jobs, shared, a.out, a.plot, a.population)
             return
         run_learn_bench(methods, seeds, int(a.world_steps or LEARN_WORLD_STEPS),
                         a.learn_worlds, a.map, a.device, a.eval_episodes,
-                        parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot)
+                        parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot,
+                        population=a.population)
     elif a.what == "train":
         from .bench.train_bench import run_train_bench
 
@@ -343,8 +344,13 @@ def build_parser() -> argparse.ArgumentParser:
                          "num_ugvs=8")
     lg.add_argument("--plot", help="write the learning curves to this image")
     lg.add_argument("--jobs", type=int, default=1,
-                    help="(method, seed) runs at a time, each its own process (a GPU runs "
-                         "several small training runs at once faster than in turn)")
+                    help="trainings at a time, each its own process: a method's population, "
+                         "or one seed of a method that cannot train as one (a GPU runs "
+                         "several small trainings at once faster than in turn)")
+    lg.add_argument("--no-population", dest="population", action="store_false",
+                    help="train every seed alone, one after the other, instead of the seeds "
+                         "of a method as one population in one process (the default where "
+                         "the method can: every IPPO method but ae-comm)")
 
     xp = sub.add_parser("experiment", help="run one of the paper's experiments (tables, figures)")
     xp.add_argument("name", choices=(*EXPERIMENTS, "all"),

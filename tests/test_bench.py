@@ -152,3 +152,21 @@ def test_bench_train_runs_maddpg(tmp_path):
          "--device", "cpu", "--out", str(out))
     (rec,) = json.loads(out.read_text())["records"]
     assert rec["method"] == "maddpg" and rec["iterations"] == 2 and rec["world_steps_per_s"] > 0
+
+
+def test_bench_learn_population_is_the_lone_runs(tmp_path):
+    """``bench learn`` trains a method's seeds as one population by default; each seed's
+    record matches ``--no-population`` (its lone run) to float32 rounding, and the record
+    says how it ran."""
+    common = ("learn", "--methods", "garl-no-mc-e", "--seeds", "2", "--world-steps", "48",
+              "--learn-worlds", "2", "--eval-episodes", "2", "--device", "cpu", "--set",
+              "hidden=8", "--set", "mc_layers=1", "--env", "episode_slots=8")
+    _run(*common, "--out", str(tmp_path / "pop.json"))
+    _run(*common, "--no-population", "--out", str(tmp_path / "lone.json"))
+    pop, lone = (json.loads((tmp_path / f).read_text()) for f in ("pop.json", "lone.json"))
+    assert [r["population"] for r in pop["runs"]] == [2, 2]
+    assert [r["population"] for r in lone["runs"]] == [1, 1]
+    for a, b in zip(pop["runs"], lone["runs"], strict=True):
+        assert a["seed"] == b["seed"] and a["iterations"] == b["iterations"] == 3
+        assert a["curve"]["efficiency"][0] == b["curve"]["efficiency"][0]
+        assert abs(a["final"]["efficiency"] - b["final"]["efficiency"]) < 1e-3

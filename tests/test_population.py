@@ -83,3 +83,27 @@ def test_population_resumes_exactly(tmp_path):
 def test_population_refuses_other_learners(tmp_path):
     with pytest.raises(ValueError, match="own learner"):
         PopulationTrainer(tiny(tmp_path, method="maddpg"), SEEDS)
+
+
+@pytest.mark.parametrize("method", ["gat", "dgn", "cubicmap", "gam", "ic3net"])
+def test_baselines_train_as_populations(tmp_path, method):
+    """Every IPPO baseline that trains together gives each run of a population of 2 what
+    the lone run of its seed gets (to :data:`BOUND`); cubicmap, gam and ic3net write out
+    what vmap cannot batch (in-place index writes, the fused LSTM cell)."""
+    from garl_warp.models.registry import get_method
+
+    assert get_method(method).trains_together
+    pop = PopulationTrainer(tiny(tmp_path / "pop", method=method, iterations=1), SEEDS[:2])
+    pop.train(progress=False)
+    lone = make_trainer(tiny(tmp_path / "lone", method=method, iterations=1, seed=SEEDS[1]))
+    lone.train(progress=False)
+    for k, v in _params(lone.state()).items():
+        torch.testing.assert_close(_params(pop.run_state(1))[k], v, rtol=0, atol=BOUND, msg=k)
+
+
+def test_population_refuses_coupled_losses(tmp_path):
+    """ae-comm's reconstruction loss is one mean over a whole minibatch: refused before
+    any folder is made."""
+    with pytest.raises(ValueError, match="cannot train as a population"):
+        PopulationTrainer(tiny(tmp_path / "x", method="ae-comm"), SEEDS)
+    assert not (tmp_path / "x").exists()

@@ -61,9 +61,14 @@ class PopulationTrainer:
         if not seeds or len(set(seeds)) != len(seeds):
             raise ValueError(f"PopulationTrainer: seeds must be distinct and at least one, "
                              f"got {list(seeds)}")
-        if get_method(cfg.method).kind != "ippo":
+        method = get_method(cfg.method)
+        if method.kind != "ippo":
             raise ValueError(f"PopulationTrainer: method {cfg.method!r} has its own learner; "
                              "a population trains IPPO methods only")
+        if not method.trains_together and len(seeds) > 1:
+            raise ValueError(f"PopulationTrainer: method {cfg.method!r} cannot train as a "
+                             "population (its loss couples a whole minibatch); train its "
+                             "seeds one by one")
         cfg = TrainConfig(**{**cfg.__dict__, "seed": seeds[0]}).resolved()
         cfg.map = run.map_source(cfg.map)
         self.cfg, self.seeds = cfg, seeds

@@ -31,6 +31,7 @@ from garl_warp.training.evaluation import EVAL_EPISODES
 from ..io import write_json
 from ..metrics import PAPER_METRICS, TABLE_METRICS
 from ..models import METHODS
+from ..models.registry import get_method
 from ..paper import AUTHORS_BUDGET
 from .env_bench import device_name, machine_info
 
@@ -90,38 +91,40 @@ def _interval_dict(values: list[float]) -> dict:
     return {"mean": m, "ci95": h, "n": len(vals)}
 
 
-def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: int,
-            device: str, overrides: dict, env_overrides: dict, run_dir: str, env,
-            per_world: int, lam_random: float, lam_greedy: float,
-            tmp_root: str | None = None) -> dict:
-    """Train one (method, seed) and evaluate it; see the module docstring."""
+def _config(method: str, seed: int, map_name: str, num_worlds: int, iterations: int,
+            device: str, overrides: dict, env_overrides: dict, run_dir: str):
     from garl_warp.env.config import EnvConfig
-    from garl_warp.training import make_trainer
-    from garl_warp.training.checkpoint import BEST_CHECKPOINT
-    from garl_warp.training.config import TrainConfig, jsonable
-    from garl_warp.training.evaluation import checkpoint_policy, compare, normalised_score
+    from garl_warp.training.config import TrainConfig
 
     # max_minutes (a --set field) caps a run's wall time; the run then reports the
     # world-steps it reached.
     overrides = {"max_minutes": None, **overrides}
-    cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
-                      iterations=iterations, device=device, seed=seed, run_dir=run_dir,
-                      checkpoint_every=iterations,
-                      env=EnvConfig.from_kwargs(**env_overrides), **overrides)
-    t0 = time.perf_counter()
-    tr = make_trainer(cfg)
-    hist = tr.train(progress=False)
-    wall = time.perf_counter() - t0
-    T = tr.env.cfg.episode_slots
+    return TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
+                       iterations=iterations, device=device, seed=seed, run_dir=run_dir,
+                       checkpoint_every=iterations,
+                       env=EnvConfig.from_kwargs(**env_overrides), **overrides)
+
+
+def _record(method: str, seed: int, hist: list[dict], cfg, run_dir: Path, wall: float,
+            population: int, T: int, tmp_root: str | None, env, per_world: int,
+            lam_random: float, lam_greedy: float) -> dict:
+    """One trained run's record: its curve and both its checkpoints evaluated on the
+    held-out episodes (module docstring)."""
+    from garl_warp.training.checkpoint import BEST_CHECKPOINT
+    from garl_warp.training.config import jsonable
+    from garl_warp.training.evaluation import checkpoint_policy, compare, normalised_score
+
+    num_worlds = cfg.num_worlds
     steps = [r["iteration"] * num_worlds * T for r in hist]
     lam = [r["efficiency"] for r in hist]
-    k = tr.cfg.best_window
+    k = cfg.best_window
     running = [float(np.mean(lam[max(0, i - k + 1):i + 1])) for i in range(len(lam))]
-    config = jsonable(tr.cfg)
-    if run_dir == tmp_root:
+    config = jsonable(cfg)
+    if tmp_root is not None and str(cfg.run_dir) == tmp_root:
         config["run_dir"] = "(a temporary folder)"
     rec = {"method": method, "seed": seed, "iterations": len(hist), "world_steps": steps[-1],
-           "wall_s": wall, "device": device_name(tr.device), "config": config,
+           "wall_s": wall, "population": population, "device": device_name(env.device),
+           "config": config,
            "curve": {"world_steps": steps, "efficiency": lam, "running": running,
                      **{m: [r[m] for r in hist] for m in METRICS if m != "efficiency"}},
            "auc": float(np.mean(lam)),
@@ -129,8 +132,7 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
            "world_steps_to_greedy": _first_pass(steps, running, lam_greedy),
            "running_at_authors_budget": next((r for st, r in zip(steps, running, strict=True)
                                               if st >= AUTHORS_BUDGET), None)}
-    ckpts = {"final": tr.run_dir / "checkpoint.pt", "best": tr.run_dir / BEST_CHECKPOINT}
-    del tr
+    ckpts = {"final": run_dir / "checkpoint.pt", "best": run_dir / BEST_CHECKPOINT}
     for which, path in ckpts.items():
         if not path.is_file():  # fewer iterations than the best window
             path = ckpts["final"]
@@ -146,14 +148,64 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     return rec
 
 
+def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: int,
+            device: str, overrides: dict, env_overrides: dict, run_dir: str, env,
+            per_world: int, lam_random: float, lam_greedy: float,
+            tmp_root: str | None = None) -> dict:
+    """Train one (method, seed) alone and evaluate it; see the module docstring."""
+    from garl_warp.training import make_trainer
+
+    cfg = _config(method, seed, map_name, num_worlds, iterations, device, overrides,
+                  env_overrides, run_dir)
+    t0 = time.perf_counter()
+    tr = make_trainer(cfg)
+    hist = tr.train(progress=False)
+    wall = time.perf_counter() - t0
+    T, cfg, folder = tr.env.cfg.episode_slots, tr.cfg, tr.run_dir
+    del tr
+    return _record(method, seed, hist, cfg, folder, wall, 1, T, tmp_root, env, per_world,
+                   lam_random, lam_greedy)
+
+
+def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_worlds: int,
+                   iterations: int, device: str, overrides: dict, env_overrides: dict,
+                   run_dir: str, env, per_world: int, lam_random: float, lam_greedy: float,
+                   tmp_root: str | None = None) -> list[dict]:
+    """Train every seed of ``method`` together, as one population
+    (:class:`garl_warp.training.population.PopulationTrainer`: each run learns what it
+    would alone), and evaluate each run as :func:`run_one` does. ``wall_s`` of every
+    record is the population's wall time."""
+    from garl_warp.training.population import PopulationTrainer
+
+    cfg = _config(method, seeds[0], map_name, num_worlds, iterations, device, overrides,
+                  env_overrides, run_dir)
+    t0 = time.perf_counter()
+    tr = PopulationTrainer(cfg, seeds)
+    hists = tr.train(progress=False)
+    wall = time.perf_counter() - t0
+    T = tr.env.cfg.episode_slots
+    cfgs = [tr.run_config(r) for r in range(len(seeds))]
+    dirs = list(tr.run_dirs)
+    del tr
+    return [_record(method, s, h, c, d, wall, len(seeds), T, tmp_root, env, per_world,
+                    lam_random, lam_greedy)
+            for s, h, c, d in zip(seeds, hists, cfgs, dirs, strict=True)]
+
+
 def run_learn_bench(methods: tuple[str, ...] = METHODS,
                     seeds: tuple[int, ...] = tuple(range(LEARN_SEEDS)),
                     world_steps: int = LEARN_WORLD_STEPS, num_worlds: int = LEARN_WORLDS,
                     map_name: str = "kaist-like", device: str = "auto",
                     eval_episodes: int = EVAL_EPISODES, overrides: dict | None = None,
                     env_overrides: dict | None = None, out: str | None = None, plot: str | None = None,
-                    run_dir: str | None = None) -> dict:
-    """Run the benchmark (module docstring); returns the JSON-ready dict."""
+                    run_dir: str | None = None, population: bool = True) -> dict:
+    """Run the benchmark (module docstring); returns the JSON-ready dict.
+
+    With ``population`` the seeds of a method that trains together
+    (:attr:`garl_warp.models.registry.Method.trains_together`) are one population in one
+    process (:func:`run_population`); the others, or every method without it, train one
+    seed after the other (:func:`run_one`). Both give each seed the run it would get
+    alone (to float32 rounding, ``tests/test_population.py``)."""
     from garl_warp.training.evaluation import EVAL_SEED, compare, eval_env
 
     if device == "auto":
@@ -177,22 +229,28 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
               "worlds": num_worlds, "world_steps": iterations * num_worlds * T,
               "iterations": iterations, "seeds": list(seeds), "methods": list(methods),
               "overrides": overrides, "env_overrides": env_overrides,
+              "population": population,
               "eval": {"seed": EVAL_SEED,
                                                "episodes": per_world * env.num_worlds,
                                                "random": base["random"], "greedy": base["greedy"]},
               "runs": []}
     with tempfile.TemporaryDirectory() as tmp:
         for method in methods:
-            for seed in seeds:
-                rec = run_one(method, seed, map_name, num_worlds, iterations, device, overrides,
-                              env_overrides, run_dir or tmp, env, per_world, lam_random,
-                              lam_greedy, tmp)
+            shared = (map_name, num_worlds, iterations, device, overrides, env_overrides,
+                      run_dir or tmp, env, per_world, lam_random, lam_greedy, tmp)
+            if population and len(seeds) > 1 and get_method(method).trains_together:
+                recs = run_population(method, tuple(seeds), *shared)
+            else:
+                recs = (run_one(method, seed, *shared) for seed in seeds)
+            for rec in recs:
                 result["runs"].append(rec)
                 f, b = rec["final"], rec["best"]
-                print(f"{method:<13} seed {seed}: λ final {f['efficiency']:.4f} "
+                print(f"{method:<13} seed {rec['seed']}: λ final {f['efficiency']:.4f} "
                       f"(score {f['normalised_score']:.3f}) best {b['efficiency']:.4f} "
                       f"(score {b['normalised_score']:.3f}); swap {rec['swap']}; "
-                      f"{rec['wall_s']:.0f} s", flush=True)
+                      f"{rec['wall_s']:.0f} s" + (f" (a population of {rec['population']})"
+                                                  if rec["population"] > 1 else ""),
+                      flush=True)
                 if out:  # the runs so far, so that a long benchmark cut short keeps them
                     write_json(out, summarise_runs({**result, "methods": list(dict.fromkeys(
                         r["method"] for r in result["runs"]))}))
@@ -211,32 +269,44 @@ def report(result: dict, out: str | None, plot: str | None) -> dict:
 
 
 def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, args: list[str],
-                 out: str | None = None, plot: str | None = None) -> dict:
-    """The benchmark with ``jobs`` (method, seed) runs at a time, each in its own process
-    (``garl-warp bench learn ARGS --methods M --seeds 1 --seed-start S``), joined with
-    :func:`combine` into one result; ``out`` is rewritten after every finished run.
+                 out: str | None = None, plot: str | None = None,
+                 population: bool = True) -> dict:
+    """The benchmark with ``jobs`` trainings at a time, each in its own process
+    (``garl-warp bench learn ARGS --methods M --seeds N --seed-start S``), joined with
+    :func:`combine` into one result; ``out`` is rewritten after every finished process.
+    With ``population`` a method that trains together is one process of all its seeds
+    (a population, :func:`run_population`), any other method one process per seed.
 
     One GPU runs several small training processes at once faster than one after the other
     (each is bound by kernel launches, not by the card). ``args`` are the command-line
     arguments every run shares (map, worlds, budget, --set, --env, --eval-episodes, device).
+    Seeds of one process must be consecutive: ``seeds`` is a range.
     """
     if jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {jobs}")
+    # (method, first seed, seeds) per process.
+    parts = [(m, seeds[0], len(seeds)) if population and len(seeds) > 1
+             and get_method(m).trains_together else None for m in methods]
+    parts = [p for m, p in zip(methods, parts, strict=True) for p in
+             ([p] if p else [(m, s, 1) for s in seeds])]
     pairs = [(m, s) for m in methods for s in seeds]
     # Torch's CPU threads of all runs together should not exceed the machine's cores.
-    threads = str(max(1, (os.cpu_count() or 1) // min(jobs, len(pairs))))
+    threads = str(max(1, (os.cpu_count() or 1) // min(jobs, len(parts))))
     child_env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
+    extra = [] if population else ["--no-population"]
     with tempfile.TemporaryDirectory() as tmp:
-        waiting, running, done, failed = list(pairs), {}, {}, []
+        waiting, running, done, failed = list(parts), {}, {}, []
         while waiting or running:
             while waiting and len(running) < jobs:
-                m, s = waiting.pop(0)
-                part = Path(tmp) / f"{m}__{s}.json"
+                key = waiting.pop(0)
+                m, s, n = key
+                part = Path(tmp) / f"{m}__{s}__{n}.json"
                 log = open(part.with_suffix(".log"), "w")  # noqa: SIM115 - closed below
-                cmd = [sys.executable, "-m", "garl_warp", "bench", "learn", *args,
-                       "--methods", m, "--seeds", "1", "--seed-start", str(s), "--out", str(part)]
-                running[(m, s)] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                                    env=child_env), log, part)
+                cmd = [sys.executable, "-m", "garl_warp", "bench", "learn", *args, *extra,
+                       "--methods", m, "--seeds", str(n), "--seed-start", str(s),
+                       "--out", str(part)]
+                running[key] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                                 env=child_env), log, part)
             time.sleep(1.0)
             for key, (proc, log, part) in list(running.items()):
                 if proc.poll() is None:
@@ -244,20 +314,24 @@ def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, ar
                 log.close()
                 del running[key]
                 text = Path(log.name).read_text().splitlines()
+                m, s, n = key
                 if proc.returncode == 0 and part.is_file():
                     done[key] = str(part)
-                    line = next((t for t in text if t.startswith(key[0] + " ")), "")
-                    print(line or f"{key[0]} seed {key[1]}: done", flush=True)
+                    for line in (t for t in text if t.startswith(m + " ")):
+                        print(line, flush=True)
                     if out:
-                        write_json(out, combine([done[k] for k in pairs if k in done]))
+                        write_json(out, combine([done[k] for k in parts if k in done]))
                 else:
-                    failed.append(key)
-                    print(f"{key[0]} seed {key[1]} failed (exit {proc.returncode}): "
+                    failed += [(m, seed) for seed in range(s, s + n)]
+                    print(f"{m} seeds {s}..{s + n - 1} failed (exit {proc.returncode}): "
                           + " | ".join(text[-3:]), flush=True)
         if not done:
             raise RuntimeError(f"bench learn: every run failed ({failed})")
         # In the order of the pairs, whatever order the runs finished in.
-        result = combine([done[k] for k in pairs if k in done])
+        result = combine([done[k] for k in parts if k in done])
+        order = {p: i for i, p in enumerate(pairs)}
+        result["runs"].sort(key=lambda r: order[(r["method"], r["seed"])])
+        result = summarise_runs(result)
     result["failed_runs"] = [{"method": m, "seed": s} for m, s in failed]
     result["jobs"] = jobs
     return report(result, out, plot)

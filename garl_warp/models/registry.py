@@ -48,6 +48,9 @@ class Method:
         loader: ``"module:function"`` building its evaluation policy, for ``kind="learner"``.
         ugv_actor: ``"module:function"`` building its UGV actor for timing, for
         ``kind="learner"`` (optional).
+        population: whether R runs of it (seeds) train together in one process
+        (:mod:`garl_warp.training.population`); only ``kind="ippo"`` entries can, and not
+        those whose loss couples a whole minibatch across runs' rows.
     """
 
     name: str
@@ -59,6 +62,12 @@ class Method:
     learner: str | None = None
     loader: str | None = None
     ugv_actor: str | None = None
+    population: bool = True
+
+    @property
+    def trains_together(self) -> bool:
+        """Whether its seeds train as one population (``kind="ippo"`` and ``population``)."""
+        return self.kind == "ippo" and self.population
 
     def learner_class(self) -> type:
         """The learner class that trains this method (imported on demand): the shared
@@ -160,7 +169,9 @@ register(Method(
     "loss), decoded by the receivers",
     "E-Comm (and MC-GCN by the plain GCN of garl-no-mc)",
     "Lin et al., NeurIPS 2021; ToruOwO/marl-ae-comm",
-    build=lambda g, u, c: AECommPolicy(g, u, c.hidden, c.mc_layers)))
+    build=lambda g, u, c: AECommPolicy(g, u, c.hidden, c.mc_layers),
+    # Its reconstruction loss is one mean over the whole minibatch (IPPO refuses R > 1).
+    population=False))
 register(Method(
     "dgn", "ippo",
     "plain GCN + 2 multi-head relation kernels over self and the K=3 nearest UGVs",
