@@ -372,6 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="continue a killed sweep in --out, keeping its finished runs")
     xp.add_argument("--dry-run", action="store_true",
                     help="print the plan and its estimated time, run nothing")
+    xp.add_argument("--no-population", dest="population", action="store_false",
+                    help="train every run alone instead of the seeds of one run as one "
+                         "population in one process (the default where the method can)")
     rep = sub.add_parser("report", help="Markdown tables and figures of an experiment folder")
     rep.add_argument("folder", help="the --out folder of garl-warp experiment")
 

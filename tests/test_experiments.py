@@ -160,3 +160,37 @@ def test_interrupted_sweep_resumes_to_the_uninterrupted_one(tmp_path):
         assert r2.returncode == 0, r2.stderr[-2000:]
         assert "done earlier" not in r2.stdout
         assert _rows(out) == _rows(ref)
+
+
+POPULATION_DRIVER = SWEEP_DRIVER.replace(
+    "from garl_warp.training.loop import Trainer", "from garl_warp.training.population "
+    "import PopulationTrainer as Trainer")
+
+
+def test_population_sweep_resumes_to_the_uninterrupted_one(tmp_path):
+    """The seeds of a run train as one population; SIGTERM during its first iteration
+    leaves no result, and --resume ends where the uninterrupted sweep does (and where
+    --no-population does, to float32 rounding)."""
+    import signal
+
+    args = ["experiment", "table3", "--preset", "smoke", "--seeds", "0,1", "--methods",
+            "garl", "--num-worlds", "1", "--budget", "200", "--device", "cpu", "--out"]
+    ref = tmp_path / "ref"
+    r = _cli(*args, str(ref))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "as one population" in r.stdout
+    assert len(list((ref / "populations").glob("*/*/population.json"))) == 1
+    out = tmp_path / "cut"
+    cut = subprocess.run([sys.executable, "-c", POPULATION_DRIVER, str(int(signal.SIGTERM)),
+                          *args, str(out)], capture_output=True, text=True, timeout=900)
+    assert cut.returncode == 128 + signal.SIGTERM, cut.stderr[-2000:]
+    assert not list((out / "runs").glob("*__garl__*/result.json"))
+    r2 = _cli(*args, str(out), "--resume")
+    assert r2.returncode == 0, r2.stderr[-2000:]
+    assert _rows(out) == _rows(ref)
+    lone = tmp_path / "lone"
+    r3 = _cli(*args, str(lone), "--no-population")
+    assert r3.returncode == 0 and not (lone / "populations").exists()
+    for a, b in zip(_rows(ref), _rows(lone), strict=True):
+        assert (a["method"], a["seed"], a["metric"]) == (b["method"], b["seed"], b["metric"])
+        assert a["value"] == pytest.approx(b["value"], rel=1e-3, abs=1e-3)

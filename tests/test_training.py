@@ -126,3 +126,39 @@ def test_max_minutes_keeps_time_for_the_evaluation():
     assert not run.out_of_time(14 * 60 - reserve - 1, 14, reserve)
     assert run.out_of_time(14 * 60 - reserve + 1, 14, reserve)
     assert not run.out_of_time(10**6, None, reserve) and not run.out_of_time(10**6, 0.0)
+
+
+def test_cpu_trainings_share_the_cores(tmp_path, monkeypatch):
+    """Each CPU training takes its share of the cores: with another training alive it
+    takes half (at least one); a file left by a process that died is dropped; a process
+    with OMP_NUM_THREADS set keeps it."""
+    import os
+
+    import torch
+
+    from training import run
+
+    monkeypatch.setattr(run, "CPU_SHARE_DIR", tmp_path)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    cores = len(os.sched_getaffinity(0))
+    before = torch.get_num_threads()
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    try:
+        (tmp_path / str(other.pid)).touch()
+        (tmp_path / str(dead.pid)).touch()
+        with run.CpuShare("cpu") as share:
+            assert run.CpuShare.running() == 2
+            assert share.threads == torch.get_num_threads() == max(1, cores // 2)
+            assert not (tmp_path / str(dead.pid)).exists()
+            other.kill()
+            other.wait()
+            assert share.apply() == cores  # alone again: every core
+        assert not (tmp_path / str(os.getpid())).exists()
+        monkeypatch.setenv("OMP_NUM_THREADS", "1")
+        with run.CpuShare("cpu") as share:
+            assert not share.active and not list(tmp_path.iterdir())
+    finally:
+        other.kill()
+        torch.set_num_threads(before)

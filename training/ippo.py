@@ -287,6 +287,7 @@ class IPPO(Learner):
         # (no run's minibatch is wider), so that a run's sums see the same shapes in any
         # population: the kernels' summation order, and so the bits, are a lone run's.
         width = min(rows, max(size_cfg, math.ceil(rows / cfg.max_minibatches)))
+        sync_free = dev.type == "cuda"
         for epoch in range(cfg.epochs):
             u = rng.uniform(keys, epoch, purpose, (rows,))
             # Valid rows first, in random order: the run's permutation of its own rows.
@@ -295,7 +296,9 @@ class IPPO(Learner):
                 # This minibatch's rows per run: [i size_r, (i + 1) size_r) of its permutation.
                 lens = [max(0, min(s, m - i * s)) if i < c else 0
                         for m, c, s in zip(n_h, count_h, size_h, strict=True)]
-                if int(ddp.sum_tensor(torch.tensor(max(lens), device=dev))) == 0:
+                # Alone, the host knows; across ranks another rank may still have rows.
+                if (max(lens) == 0 if self.world_size == 1 else
+                        int(ddp.sum_tensor(torch.tensor(max(lens), device=dev))) == 0):
                     continue
                 j = torch.arange(width, device=dev)[None, :]
                 lens_t = torch.tensor(lens, device=dev)
@@ -309,7 +312,11 @@ class IPPO(Learner):
                     kl = ddp.sum_tensor(torch.where(weight.any(1), d["kl"].detach(), 0.0))
                     stopped = stopped | (kl / self.world_size > 1.5 * cfg.target_kl)
                 active = ~stopped & nonempty
-                if not bool(active.any()):
+                # On a GPU no host sync per minibatch (it would stall the launches): a run
+                # that stopped or has no rows here takes the step's maths and no step
+                # (StackedAdam steps the active runs only), so it ends exactly as if it
+                # had left the loop; whether all have stopped is read once per epoch.
+                if not sync_free and not bool(active.any()):
                     if bool(stopped.all()):
                         break
                     continue

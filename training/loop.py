@@ -176,9 +176,10 @@ class Trainer:
         boundary, rolled_back = self._snapshot(), None
         try:
             with run.Interrupts() as stop, contextlib.redirect_stdout(
-                    run.AboveBar(stdout) if show else stdout):
+                    run.AboveBar(stdout) if show else stdout), run.CpuShare(self.device) as share:
                 try:
                     while self.iteration < cfg.iterations and not self._agree(stop.signum):
+                        share.apply()
                         row = self._iterate(steps_per_iter)
                         if lead:
                             self._log(writer, row, agents)

@@ -135,9 +135,10 @@ class PopulationTrainer:
         t_start = time.perf_counter()
         boundary = self._snapshot()
         try:
-            with run.Interrupts() as stop:
+            with run.Interrupts() as stop, run.CpuShare(self.device) as share:
                 try:
                     while self.iteration < cfg.iterations and stop.signum is None:
+                        share.apply()
                         rows = self._iterate()
                         for w, row in zip(writers, rows, strict=True):
                             Trainer._log(self, w, row, agents)

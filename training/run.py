@@ -5,6 +5,7 @@
 - A resumed run keeps its own settings; only ``iterations`` and ``max_minutes`` may change.
 - SIGINT and SIGTERM are deferred to the end of the current iteration; a second one
   abandons the iteration and the run saves the state of the last complete one.
+- CPU trainings running at once share the cores (:class:`CpuShare`).
 """
 
 from __future__ import annotations
@@ -14,9 +15,12 @@ import math
 import os
 import signal
 import sys
+import tempfile
 import threading
 from dataclasses import asdict, fields, is_dataclass
 from pathlib import Path
+
+import torch
 
 from .config import TrainConfig
 
@@ -24,6 +28,68 @@ from .config import TrainConfig
 RESUMABLE = ("iterations", "max_minutes")
 LOCATION = ("resume", "run_dir")
 LOCK = "run.lock"
+
+
+# ---------------------------------------------------------------------- CPU threads
+CPU_SHARE_DIR = Path(tempfile.gettempdir()) / "garl-warp-cpu-trainings"
+"""Where each CPU training process leaves a file named by its pid while it trains."""
+
+
+class CpuShare:
+    """Torch's CPU threads of a training on the CPU: the cores this process may use (its
+    affinity) divided evenly among the CPU trainings running on the machine at once, at
+    least one, re-read every iteration (:meth:`apply`).
+
+    Why: torch takes every core by default, and two trainings that each do so spin their
+    threads against each other; on a 2-core machine each then ran ~18x slower than alone
+    (2 threads each), against ~1x of a share of one core each. A process whose
+    ``OMP_NUM_THREADS`` is set keeps what it asked for. Use as a context manager around
+    the training loop; a file of a process that died is ignored (its pid is gone)."""
+
+    def __init__(self, device: str | torch.device):
+        self.active = torch.device(device).type == "cpu" and "OMP_NUM_THREADS" not in os.environ
+        self.path = CPU_SHARE_DIR / str(os.getpid())
+        self.threads = torch.get_num_threads()
+
+    def __enter__(self) -> CpuShare:
+        if self.active:
+            try:
+                CPU_SHARE_DIR.mkdir(exist_ok=True)
+                self.path.touch()
+            except OSError:  # a read-only temp folder: train with torch's default
+                self.active = False
+            self.apply()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.active:
+            self.path.unlink(missing_ok=True)
+
+    @staticmethod
+    def running() -> int:
+        """CPU trainings alive now (this one included, when registered)."""
+        alive = 0
+        for f in CPU_SHARE_DIR.glob("*") if CPU_SHARE_DIR.is_dir() else ():
+            try:
+                os.kill(int(f.name), 0)
+            except ProcessLookupError:
+                f.unlink(missing_ok=True)
+                continue
+            except (ValueError, PermissionError, OSError):
+                pass
+            alive += 1
+        return max(1, alive)
+
+    def apply(self) -> int:
+        """Set torch's thread count to this process's share now; returns it."""
+        if self.active:
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
+                else (os.cpu_count() or 1)
+            want = max(1, cores // self.running())
+            if want != torch.get_num_threads():
+                torch.set_num_threads(want)
+            self.threads = want
+        return self.threads
 
 
 # ---------------------------------------------------------------------- run folders

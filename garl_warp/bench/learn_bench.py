@@ -97,8 +97,9 @@ def _config(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     from garl_warp.training.config import TrainConfig
 
     # max_minutes (a --set field) caps a run's wall time; the run then reports the
-    # world-steps it reached.
-    overrides = {"max_minutes": None, **overrides}
+    # world-steps it reached. Uncapped by default (0): a benchmark's budget is its
+    # world-steps, not the 14 minutes a CPU training gets when none is asked for.
+    overrides = {"max_minutes": 0.0, **overrides}
     return TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                        iterations=iterations, device=device, seed=seed, run_dir=run_dir,
                        checkpoint_every=iterations,

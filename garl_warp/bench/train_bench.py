@@ -88,7 +88,6 @@ def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.population import PopulationTrainer
 
-    torch.set_num_threads(max(1, len(__import__("os").sched_getaffinity(0))))
     cuda = torch.cuda.is_available() and device != "cpu"
     populations = populations or (POPULATIONS if cuda else POPULATIONS_CPU)
     records: list[dict] = []

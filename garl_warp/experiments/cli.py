@@ -51,7 +51,7 @@ def experiment_main(a: argparse.Namespace) -> int:
           f"{plan.world_steps:.3g} training world-steps, {plan.eval_episodes} eval episodes each")
     for exp, keys in plan.members.items():
         print(f"  {exp:<8} {len(keys):>5} runs")
-    sec, how = estimate_seconds(plan, device)
+    sec, how = estimate_seconds(plan, device, a.population)
     print(f"estimated training time: {sec / 60:.1f} min ({how})" if sec is not None
           else f"estimated training time: unknown ({how})")
     if a.dry_run:
@@ -59,7 +59,7 @@ def experiment_main(a: argparse.Namespace) -> int:
             print(f"  {s.key}  iterations={s.iterations}")
         return 0
     try:
-        path = run_plan(plan, a.out, device=device, resume=a.resume)
+        path = run_plan(plan, a.out, device=device, resume=a.resume, population=a.population)
     except SweepInterrupted as e:
         cut = f"run {e.key} checkpointed, not finished" if e.key else "finished runs kept"
         print(f"{signal.Signals(e.signum).name}: sweep stopped ({cut}); continue with the same "

@@ -1,18 +1,21 @@
-"""Estimated wall time of a plan from measured training throughput (the ``train`` records
-of ``garl-warp bench`` JSON files under benchmarks/results/)."""
+"""Estimated wall time of a plan from measured training throughput: the ``train`` and
+``train_population`` records of ``garl-warp bench`` JSON files under benchmarks/results/
+(``bench train``, ``bench train --populations``)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from .plan import Plan
+from .plan import Plan, RunSpec
 
 RESULTS_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 
 
 def measured_throughput(device: str, results_dir: Path = RESULTS_DIR) -> list[dict]:
-    """Train records (world-steps/s at a world count) measured on this kind of device."""
+    """Training records measured on this kind of device, each with ``worlds`` (per run),
+    ``population`` (runs in the process, 1 alone) and ``iteration_s`` (seconds per
+    training iteration of the whole process)."""
     kind = "cuda" if device.startswith("cuda") else "cpu"
     recs = []
     for f in sorted(results_dir.glob("*.json")) if results_dir.is_dir() else []:
@@ -21,27 +24,50 @@ def measured_throughput(device: str, results_dir: Path = RESULTS_DIR) -> list[di
         except (OSError, ValueError):
             continue
         for r in data.get("records", []):
-            if r.get("kind") == "train" and str(r.get("device", "")).startswith(kind):
-                recs.append({**r, "file": f.name})
+            if not str(r.get("device", "")).startswith(kind):
+                continue
+            if r.get("kind") == "train":
+                recs.append({"method": r["method"], "worlds": r["worlds"], "population": 1,
+                             "iteration_s": r["rollout_s"] + r["update_s"], "file": f.name})
+            elif r.get("kind") == "train_population":
+                recs.append({"method": r["method"], "worlds": r["worlds_per_run"],
+                             "population": r["population"],
+                             "iteration_s": r["wall_s_per_iteration"], "file": f.name})
     return recs
 
 
-def estimate_seconds(plan: Plan, device: str) -> tuple[float | None, str]:
+def _iteration_seconds(recs: list[dict], method: str, worlds: int, runs: int) -> float:
+    """Seconds per iteration of ``runs`` runs of ``worlds`` worlds in one process: the
+    record of the method (else GARL's, else any) nearest in total worlds, scaled by the
+    ratio of total worlds where more are asked than measured (below that an iteration is
+    bound by launches and Python, not by the worlds)."""
+    pool = [r for r in recs if r["method"] == method] or [
+        r for r in recs if r["method"] == "garl"] or recs
+    want = worlds * runs
+    best = min(pool, key=lambda r: (abs(r["worlds"] * r["population"] - want),
+                                    abs(r["population"] - runs)))
+    return best["iteration_s"] * max(1.0, want / (best["worlds"] * best["population"]))
+
+
+def estimate_seconds(plan: Plan, device: str, population: bool = True
+                     ) -> tuple[float | None, str]:
     """(seconds, how it was estimated); seconds is None when nothing was measured on this
-    kind of device. Per run: its world-steps over the throughput measured for its method
-    (else GARL's) at the nearest world count; evaluation is not counted."""
+    kind of device. Runs that train as one population (``population``, as
+    :func:`.runner.run_plan` groups them) are timed as one process of all of them; the
+    others one by one. Evaluation is not counted."""
+    from .runner import population_key
+
     recs = measured_throughput(device)
     if not recs:
         return None, (f"no training throughput measured on {device} yet "
                       f"(`garl-warp bench train` writes one)")
-    total = 0.0
+    groups: dict[str, list[RunSpec]] = {}
     for s in plan.trained_runs:
-        pool = [r for r in recs if r["method"] == s.method] or [
-            r for r in recs if r["method"] == "garl"] or recs
-        best = min(pool, key=lambda r: abs(r["worlds"] - s.num_worlds))
-        # Per-world throughput scales with the world count until the device is full; an
-        # estimate from another count is scaled by the ratio, capped at the measured rate.
-        rate = best["world_steps_per_s"] * min(1.0, s.num_worlds / best["worlds"])
-        total += s.world_steps / rate
+        key = (population_key(s) if population else None) or s.key
+        groups.setdefault(key, []).append(s)
+    total = 0.0
+    for specs in groups.values():
+        s = specs[0]
+        total += s.iterations * _iteration_seconds(recs, s.method, s.num_worlds, len(specs))
     src = ", ".join(sorted({r["file"] for r in recs}))
     return total, f"from measured training throughput in {src}"

@@ -105,9 +105,47 @@ def _train(spec: RunSpec, folder: Path, device: str, resume: bool) -> tuple[Path
     return Path(trainer.run_dir), trainer.interrupted
 
 
+def population_key(spec: RunSpec) -> str | None:
+    """The key shared by the runs of ``spec`` that differ only in their seed, where its
+    method trains as a population (:attr:`~garl_warp.models.registry.Method.trains_together`);
+    None for a method that trains alone."""
+    from dataclasses import replace
+
+    from ..models.registry import get_method
+
+    if not spec.trained or not get_method(spec.method).trains_together:
+        return None
+    return replace(spec, seed=0).key.replace("__s0__", "__pop__")
+
+
+def _train_population(specs: list[RunSpec], folder: Path, device: str, resume: bool
+                      ) -> tuple[dict[int, Path], int | None]:
+    """Train the runs ``specs`` (one key but the seed) as one population inside
+    ``folder`` (continuing one there when ``resume``); returns each seed's run folder and
+    the signal that cut the population short (None when it finished)."""
+    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.population import POPULATION_FILE, PopulationTrainer
+
+    existing = sorted(p.parent for p in folder.glob(f"*/{POPULATION_FILE}"))
+    if resume and existing:
+        trainer = PopulationTrainer(TrainConfig(resume=str(existing[-1]), device=device))
+    else:
+        first = specs[0]
+        cfg = first.train_config(device=device, run_dir=str(folder), max_minutes=0.0,
+                                 checkpoint_every=max(1, first.iterations // 10))
+        trainer = PopulationTrainer(cfg, tuple(s.seed for s in specs))
+    trainer.train(progress=False)
+    return dict(zip(trainer.seeds, map(Path, trainer.run_dirs), strict=True)), \
+        trainer.interrupted
+
+
 def run_plan(plan: Plan, out: str | Path, device: str = "auto", resume: bool = False,
-             log: Callable[[str], None] = print) -> Path:
-    """Execute ``plan`` under ``out`` (runs/, fig7/, results.jsonl, summary.json).
+             log: Callable[[str], None] = print, population: bool = True) -> Path:
+    """Execute ``plan`` under ``out`` (runs/, populations/, fig7/, results.jsonl,
+    summary.json). With ``population`` the runs that differ only in their seed train as
+    one population (:func:`population_key`; each run learns what it would alone, to
+    float32 rounding) when the first of them comes up; each is then evaluated as a lone
+    run is.
 
     Returns:
         the path of the results file.
@@ -127,6 +165,13 @@ def run_plan(plan: Plan, out: str | Path, device: str = "auto", resume: bool = F
     commit, dev_name = _commit(), _device_label(device)
     fig7 = set(plan.members.get("fig7", []))
     todo = list(plan.runs.values())
+    groups: dict[str, list[RunSpec]] = {}
+    for spec in todo:
+        key = population_key(spec) if population else None
+        if key is not None:
+            groups.setdefault(key, []).append(spec)
+    groups = {k: v for k, v in groups.items() if len(v) > 1}
+    trained: dict[str, dict[int, Path]] = {}  # population key -> seed -> run folder
     t_start = time.perf_counter()
     for i, spec in enumerate(todo, 1):
         folder = out / "runs" / spec.key
@@ -138,7 +183,20 @@ def run_plan(plan: Plan, out: str | Path, device: str = "auto", resume: bool = F
         t0 = time.perf_counter()
         result = {"spec": spec.to_dict(), "commit": commit, "device": dev_name,
                   "eval_episodes": plan.eval_episodes, "checkpoints": {}}
-        if spec.trained:
+        group = population_key(spec) if population else None
+        if group in groups:
+            if group not in trained:
+                pending = [s for s in groups[group]
+                           if not (resume and (out / "runs" / s.key / "result.json").is_file())]
+                log(f"[{i}/{len(todo)}] {group}: training seeds "
+                    f"{','.join(str(s.seed) for s in pending)} as one population")
+                # The whole group trains (a finished population resumes to its end at once).
+                trained[group], cut = _train_population(groups[group], out / "populations" /
+                                                        group, device, resume)
+                if cut is not None:
+                    raise SweepInterrupted(cut, spec.key)
+            run_dir = trained[group][spec.seed]
+        elif spec.trained:
             run_dir, cut = _train(spec, folder, device, resume)
             if cut is not None:
                 # Checkpointed, not finished: no result, so a resumed sweep continues it.
