@@ -15,13 +15,20 @@ _MAP_COLUMNS = (
 )
 
 
+def _cell(s: dict, key: str | None, fmt: str) -> str:
+    if key is None:
+        return f"{s['width_m']:.0f} x {s['height_m']:.0f}"
+    v = s.get(key)
+    # A row of published figures may lack a column or give a range as text.
+    return "-" if v is None else v if isinstance(v, str) else fmt.format(v)
+
+
 def map_table(summaries: list[dict]) -> str:
     """The stop-graph statistics of maps (``Map.summary()`` dicts), one row per map; edge
     lengths are road metres between neighbouring stops."""
     rows = [[title for title, _, _ in _MAP_COLUMNS]]
     for s in summaries:
-        rows.append([f"{s['width_m']:.0f} x {s['height_m']:.0f}" if key is None else fmt.format(s[key])
-                     for _, key, fmt in _MAP_COLUMNS])
+        rows.append([_cell(s, key, fmt) for _, key, fmt in _MAP_COLUMNS])
     widths = [max(len(r[i]) for r in rows) for i in range(len(_MAP_COLUMNS))]
     return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w)
                                for i, (c, w) in enumerate(zip(r, widths, strict=True)))
@@ -38,7 +45,13 @@ def _maps(a: argparse.Namespace) -> None:
     from .maps import list_builtin, load_map
 
     if a.maps_cmd == "list":
+        from .maps.real import REAL
+
         print(map_table([load_map(name).summary() for name in list_builtin()]))
+        for name, campus in REAL.items():
+            where = "present" if campus.path.exists() else "absent"
+            print(f"real campus {name}: built from {campus.path} ({where}); garl-warp maps show "
+                  f"{name} -o {name}.png prints its statistics beside the authors'")
         return
     opts = {}
     if a.stop_spacing is not None:
@@ -56,7 +69,14 @@ def _maps(a: argparse.Namespace) -> None:
     announce_map(a.source)
     m = load_map(a.source, **opts)
     s = m.summary()
-    print(map_table([s]))
+    authors = m.meta.get("authors")
+    # A real campus is shown beside the authors' world it rebuilds.
+    print(map_table([s, authors] if authors else [s]))
+    start = m.stops.pos[m.start_stop]
+    line = f"start stop {m.start_stop} at ({start[0]:.0f}, {start[1]:.0f})"
+    if authors and authors.get("start"):
+        line += f"; the authors' start ({authors['start'][0]:.0f}, {authors['start'][1]:.0f})"
+    print(line)
     kinds = ", ".join(f"{label} {s[k]}" for k, label in (
         ("buildings", "buildings"), ("mountains", "mountains"), ("lakes", "lakes"),
         ("boundarys", "boundary bands")))
@@ -254,7 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 ("build", "write a map in the native GeoJSON format",
                                  ".geojson or .json")):
         p = msub.add_parser(name, help=helptext, description=helptext, formatter_class=fmt)
-        p.add_argument("source", help="built-in name, .geojson/.json, .osm, or map folder")
+        p.add_argument("source", help="map name (built-in, or the real campus kaist), "
+                                      ".geojson/.json, .osm, or map folder")
         p.add_argument("-o", "--output", required=True, help=f"file to write ({out})")
         p.add_argument("--stop-spacing", type=float,
                        help="longest road distance between stops, metres (map default: "

@@ -10,25 +10,34 @@ import sys
 
 
 def announce_map(source: str) -> None:
-    """A line before a map file is built (real campuses take up to a minute)."""
+    """A line before a map file or real campus is built (they take seconds to a minute)."""
     from pathlib import Path
 
     from .maps.builtin import BUILTIN
+    from .maps.real import REAL
 
-    if source not in BUILTIN and Path(source).exists():
+    if source in REAL or (source not in BUILTIN and Path(source).exists()):
         print(f"building the map of {source} (stops, shortest paths) ...", flush=True)
 
 
 def check_maps(sources: tuple[str, ...] | list[str], flag: str) -> None:
-    """``ValueError`` naming ``flag`` unless every map is a built-in name or an existing
-    file or folder; called before any work or any file is written."""
+    """``ValueError`` naming ``flag`` unless every map is a built-in name, a real campus
+    whose data is present, or an existing file or folder; called before any work or any
+    file is written."""
     from pathlib import Path
 
     from .maps.builtin import BUILTIN
+    from .maps.real import REAL, real_source
 
-    bad = [s for s in sources if s not in BUILTIN and not Path(s).exists()]
+    for s in sources:
+        if s in REAL:
+            try:
+                real_source(s)
+            except ValueError as e:
+                raise ValueError(f"{flag} {e}") from None
+    bad = [s for s in sources if s not in BUILTIN and s not in REAL and not Path(s).exists()]
     if bad:
-        raise ValueError(f"{flag} {','.join(bad)}: not a built-in map ({', '.join(BUILTIN)}) "
+        raise ValueError(f"{flag} {','.join(bad)}: not a map name ({', '.join([*BUILTIN, *REAL])}) "
                          "nor an existing map file or folder")
 
 

@@ -123,9 +123,12 @@ def help_text(text: str) -> str:
 
 def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
              device: str = "auto", seed: int | None = None, deterministic: bool = False,
-             baselines: bool = True, swaps: bool = True, render: str | None = None) -> dict:
+             baselines: bool = True, swaps: bool = True, render: str | None = None,
+             map_name: str | None = None, env_overrides: dict | None = None) -> dict:
     """The evaluation protocol for a checkpoint (``training.evaluation``): ``episodes``
-    held-out episodes of the learned policy, random, greedy and the UGV/UAV swaps."""
+    held-out episodes of the learned policy, random, greedy and the UGV/UAV swaps, on the
+    training map or on ``map_name`` (a campus the policy was not trained on), with the
+    training world's fields or ``env_overrides`` (EnvConfig fields)."""
     import torch
 
     from garl_warp.io import IMAGE_SUFFIXES, check_output_path
@@ -142,18 +145,24 @@ def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None 
         raise ValueError(f"--device {device!r}: CUDA is not available on this machine")
     if render:
         check_output_path(render, "--render", IMAGE_SUFFIXES)
+    if map_name is not None:
+        from garl_warp.console import announce_map, check_maps
+
+        check_maps([map_name], "--map")
+        announce_map(map_name)
     seed = EVAL_SEED if seed is None else seed
     out = evaluate_checkpoint(checkpoint, episodes, worlds, device, seed, deterministic,
-                              baselines, swaps)
+                              baselines, swaps, map_name=map_name, env_overrides=env_overrides)
     if render:
         from garl_warp.render import plot_rollout
         from garl_warp.rollout import rollout
         from garl_warp.training.checkpoint import load_checkpoint
-        from garl_warp.training.evaluation import checkpoint_policy, eval_env
+        from garl_warp.training.evaluation import checkpoint_policy, eval_env, transfer_target
 
         c = load_checkpoint(checkpoint, device)["config"]
-        env, _ = eval_env(c["map"], c["env"], 1, 1, device, seed)
-        make, tc = checkpoint_policy(checkpoint, env, deterministic)
+        the_map, env_cfg, target = transfer_target(c["map"], c["env"], map_name, env_overrides)
+        env, _ = eval_env(the_map, env_cfg, 1, 1, device, seed)
+        make, tc = checkpoint_policy(checkpoint, env, deterministic, target)
         traj = rollout(env, make(env), record_world=0)
         plot_rollout(env.map, traj, render, tc.method)
     return out
@@ -183,14 +192,25 @@ def eval_main(argv: list[str]) -> None:
     ap.add_argument("--json", help="write the results to this file")
     ap.add_argument("--render", help="write one episode's trajectories to this image "
                                      "(.png, .pdf, .svg, .jpg)")
+    ap.add_argument("--map", help="evaluate on this map (built-in name, real campus, file or "
+                                  "folder) instead of the training one: a policy on a campus "
+                                  "it was not trained on (default: the training map)")
+    ap.add_argument("--env", action="append", metavar="FIELD=VALUE",
+                    help="a world (EnvConfig) field instead of the training run's "
+                         "(repeatable), e.g. num_ugvs=8")
     a = ap.parse_args(argv)
     if a.json:
         check_output_path(a.json, "--json", (".json",))
+    from garl_warp.bench.learn_bench import parse_overrides
+
     out = evaluate(a.checkpoint, a.episodes, a.worlds, a.device, a.seed, a.deterministic,
-                   not a.no_baselines, not a.no_swaps, a.render)
+                   not a.no_baselines, not a.no_swaps, a.render, map_name=a.map,
+                   env_overrides=parse_overrides(a.env, env=True))
     mode = "deterministic" if a.deterministic else "stochastic"
-    print(f"{out['method']} on {out['map']}: {out['episodes']} held-out episodes (env seed "
-          f"{out['seed']}), {mode} policy; mean ± 95 % interval")
+    trained = f" ({out['transfer']}; trained on {out['trained_map']})" if "transfer" in out \
+        else ""
+    print(f"{out['method']} on {out['map']}{trained}: {out['episodes']} held-out episodes "
+          f"(env seed {out['seed']}), {mode} policy; mean ± 95 % interval")
     print(format_table(out))
     if a.json:
         print(f"wrote {write_json(a.json, out)}")

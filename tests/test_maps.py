@@ -303,6 +303,99 @@ def test_real_ucla_osm():
     assert abs(s["edge_median_m"] - 100.0) <= 15.0
 
 
+def test_real_kaist_campus():
+    """``kaist``: the real data in the authors' frame, workzone and road spine."""
+    shared_map("kaist")
+    m = load_map("kaist")
+    s = m.summary()
+    assert abs(m.width - 1433.37) < 0.2 and abs(m.height - 1539.63) < 0.2
+    assert abs(s["stops"] - 79) <= 0.15 * 79 and abs(s["edges"] - 84) <= 0.15 * 84
+    assert abs(s["road_km"] - 9.0) <= 0.15 * 9.0 and s["road_km"] <= 9.0
+    assert s["sensors"] == 138 and s["buildings"] == 79 and m.ugv_reward_factor == 3.0
+    assert np.linalg.norm(m.stops.pos[m.start_stop] - [579.0, 722.0]) < 15.0
+    assert m.stops.adjacency.sum(axis=1).min() >= 2  # a spine of loops: no dead end
+    assert abs(np.median(m.stops.edge_length) - 100.0) <= 15.0
+    _walk_paths(m.stops, np.random.default_rng(2).integers(0, m.num_stops, size=(100, 2)))
+    assert m.meta["authors"]["stops"] == 79
+    # Options override the campus's own: all of its roads, as the folder has them.
+    wide = load_map("kaist", road_km=None, drop_dead_ends=False, num_sensors=131)
+    assert wide.summary()["road_km"] > 15 and wide.num_sensors == 131
+
+
+def test_real_campus_without_its_data(tmp_path, monkeypatch):
+    import garl_warp.maps.real as real
+    from garl_warp.console import check_maps
+
+    monkeypatch.setattr(real, "REAL_DATA", tmp_path / "nowhere")
+    with pytest.raises(MapError, match=r"map 'kaist' is built from the real KAIST data") as e:
+        load_map("kaist")
+    assert "\n" not in str(e.value) and str(tmp_path / "nowhere" / "kaist") in str(e.value)
+    with pytest.raises(ValueError, match="--map map 'kaist'"):
+        check_maps(["kaist"], "--map")
+
+
+def test_road_reductions_on_a_small_campus():
+    from garl_warp.maps.roads import campus_roads, join_edge_cuts, reduce_road_net
+
+    # A campus outline (a 20 m band around [100, 900]^2); a ring road on the band that
+    # bulges out above y = 800; a street beyond the outline; inside, a cross, a stub and a
+    # short loop.
+    def strip(x0, y0, x1, y1):
+        return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float)
+
+    band = [strip(90, 90, 910, 110), strip(890, 90, 910, 910), strip(90, 890, 910, 910),
+            strip(90, 90, 110, 910)]
+    ring = np.array([[100, 100], [900, 100], [900, 900], [100, 900], [100, 100]], float)
+    beyond = np.array([[950, 0], [950, 1000]], float)
+    cross = [np.array([[100, 500], [900, 500]], float), np.array([[500, 100], [500, 900]], float)]
+    stub = np.array([[500, 500], [560, 560]], float)
+    loop = np.array([[300, 500], [300, 540], [340, 540], [340, 500]], float)
+    roads = [ring, beyond, *cross, stub, loop]
+    # Roads join at shared vertices, as in OSM data.
+    roads[0] = np.array([[100, 100], [500, 100], [900, 100], [900, 500], [900, 900],
+                         [500, 900], [100, 900], [100, 500], [100, 100]], float)
+    roads[2] = np.array([[100, 500], [300, 500], [340, 500], [500, 500], [900, 500]], float)
+    kept = campus_roads(roads, band)
+    assert not any((r[:, 0] > 920).any() for r in kept)  # the street beyond is dropped
+    assert sum(np.linalg.norm(np.diff(r, axis=0), axis=1).sum() for r in kept) > 5000
+    with pytest.raises(ValueError, match="enclose no area"):
+        campus_roads(roads, band[:3])  # an outline open on one side
+    # The workzone ends at y = 800: the ring and the cross's north arm leave it at x = 100,
+    # 500 and 900 and meet outside; the cuts are joined in order along the edge.
+    links = join_edge_cuts(kept, 1000.0, 800.0)
+    np.testing.assert_allclose(sorted(sorted(ln[:, 0]) for ln in links), [[100, 500], [500, 900]])
+    assert all((ln[:, 1] == 800.0).all() for ln in links)
+    assert join_edge_cuts(kept, 1000.0, 1000.0) == []  # nothing leaves a workzone that holds it
+    clipped = [p for r in kept + links for p in clip_polyline(r, 1000.0, 800.0)]
+    spine = reduce_road_net(clipped, drop_dead_ends=True)
+    length = sum(np.linalg.norm(np.diff(r, axis=0), axis=1).sum() for r in spine)
+    total = sum(np.linalg.norm(np.diff(r, axis=0), axis=1).sum() for r in clipped)
+    stub_len = np.hypot(60, 60)  # the one dead end: the rest lies on loops
+    assert abs(length - (total - stub_len)) < 1.0  # no dead end is left, every loop is
+    thin = reduce_road_net(clipped, drop_dead_ends=True, road_budget=2800.0,
+                           targets=np.array([[200.0, 300.0], [700.0, 300.0]]))
+    def length_of(net):
+        return sum(np.linalg.norm(np.diff(r, axis=0), axis=1).sum() for r in net)
+
+    assert 2000.0 < length_of(thin) <= 2800.0
+    # Still one piece without dead ends: another pass drops nothing.
+    assert abs(length_of(reduce_road_net(thin, drop_dead_ends=True)) - length_of(thin)) < 1e-6
+    assert np.isfinite(build_stop_graph(thin, 100.0).dist).all()
+
+
+def test_road_reduction_options_are_checked():
+    for bad, match in (({"road_km": -1.0}, "road_km"), ({"start": (1.0,)}, "start"),
+                       ({"campus_only": "yes"}, "campus_only")):
+        with pytest.raises(MapError, match=match):
+            load_map("kaist-like", **bad)
+    with pytest.raises(MapError, match="campus_only needs 'boundary' obstacles"):
+        load_map("kaist-like", campus_only=True)
+    m = load_map("kaist-like", start=(0.0, 0.0))
+    d = np.linalg.norm(m.stops.pos - [0.0, 0.0], axis=1)
+    d[~m.stop_free] = np.inf
+    assert m.start_stop == int(np.argmin(d))
+
+
 def test_cli_maps(tmp_path, capsys):
     out = tmp_path / "k.png"
     r = subprocess.run([sys.executable, "-m", "garl_warp", "maps", "show", "kaist-like", "-o",
@@ -317,7 +410,7 @@ def test_cli_maps(tmp_path, capsys):
                            f"{s['edge_p90_m']:.1f}", f"{s['road_km']:.2f}", "85", "138"]
     assert main(["maps", "list"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
-        "map", "kaist-like", "ucla-like"]
+        "map", "kaist-like", "ucla-like", "real"]  # and a line on the real campus kaist
     r = subprocess.run([sys.executable, "-m", "garl_warp", "maps", "build",
                         str(tmp_path / "none.osm"), "-o", str(tmp_path / "x.geojson")],
                        capture_output=True, text=True)

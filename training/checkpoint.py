@@ -141,14 +141,36 @@ def _mismatch(e: BaseException) -> str:
 
 
 @contextlib.contextmanager
-def weights_fit(path: str | Path, method: str) -> Iterator[None]:
+def weights_fit(path: str | Path, method: str, target: str | None = None) -> Iterator[None]:
     """Turn a ``load_state_dict`` failure inside the block (weights of another method, of
     other sizes, of an older version) into a one-line ``ValueError`` naming the checkpoint,
-    the module and the first difference."""
+    the module and the first difference; ``target`` names the world the policy was built
+    for when it is not the checkpoint's own (an evaluation on another map)."""
     try:
         yield
     except (RuntimeError, ValueError, KeyError) as e:
         p = Path(path)
         p = p / CHECKPOINT if p.is_dir() else p
-        raise ValueError(f"{p}: the checkpoint's weights do not fit its {method!r} "
-                         f"configuration ({_mismatch(e)})") from None
+        where = f"its {method!r} configuration" if target is None else \
+            f"a {method!r} policy for {target}: this architecture cannot transfer there"
+        raise ValueError(f"{p}: the checkpoint's weights do not fit {where} "
+                         f"({_mismatch(e)})") from None
+
+
+def load_weights(module: torch.nn.Module, state: dict) -> None:
+    """Load learned weights into ``module``, built for the env it is to act in.
+
+    The module's buffers (its stop graph: positions, distances, adjacency, neighbour
+    lists) describe that env's map and stay as built, so a policy trained on one map acts
+    on another; every parameter must be in ``state`` with the module's shape, as for a
+    strict ``load_state_dict`` (whose error text this raises otherwise).
+    """
+    buffers = {k for k, _ in module.named_buffers()}
+    result = module.load_state_dict({k: v for k, v in state.items() if k not in buffers},
+                                    strict=False)
+    missing = [k for k in result.missing_keys if k not in buffers]
+    for what, keys in (("Missing", missing), ("Unexpected", result.unexpected_keys)):
+        if keys:
+            names = ", ".join(f'"{k}"' for k in keys)
+            raise RuntimeError(f"Error(s) in loading state_dict for {type(module).__name__}:"
+                               f"\n\t{what} key(s) in state_dict: {names}.")

@@ -23,7 +23,7 @@ from garl_warp.models.registry import get_method
 from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
 from garl_warp.rollout import rollout
 
-from .checkpoint import load_checkpoint, weights_fit
+from .checkpoint import load_checkpoint, load_weights, weights_fit
 from .config import TrainConfig
 
 EVAL_SEED = 1_000_000
@@ -165,24 +165,28 @@ def compare(env: BatchedEnvBase, per_world: int, learned: dict[str, Callable],
     return out
 
 
-def load_learned(checkpoint: str, env: BatchedEnvBase):
-    """(ugv, uav, TrainConfig) of a checkpoint, on ``env``'s device, in eval mode."""
+def load_learned(checkpoint: str, env: BatchedEnvBase, target: str | None = None):
+    """(ugv, uav, TrainConfig) of a checkpoint, built for ``env`` (its map may be another
+    than the training one: :func:`~.checkpoint.load_weights`), on its device, in eval
+    mode; ``target`` names that world in the error when the weights cannot fit it."""
     from .ippo import make_policies
 
     state = load_checkpoint(checkpoint, str(env.device))
     tc = train_config_of(state)
-    ugv, uav = make_policies(env, tc)
-    with weights_fit(checkpoint, tc.method):
-        ugv.load_state_dict(state["ugv"])
-        uav.load_state_dict(state["uav"])
+    with weights_fit(checkpoint, tc.method, target):
+        ugv, uav = make_policies(env, tc)
+        load_weights(ugv, state["ugv"])
+        load_weights(uav, state["uav"])
     return ugv.eval(), uav.eval(), tc
 
 
-def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic: bool = False
+def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic: bool = False,
+                      target: str | None = None
                       ) -> tuple[Callable[[BatchedEnvBase], Policy], TrainConfig]:
     """``make(env) -> policy`` of a checkpoint of any method, and its TrainConfig: the
     learned UGV and UAV policies of an IPPO method (:func:`learned_policy`), the registered
-    loader's policy of a method with its own learner."""
+    loader's policy of a method with its own learner; ``target`` as for
+    :func:`load_learned`."""
     state = load_checkpoint(checkpoint, str(env.device))
     tc = train_config_of(state)
     method = get_method(tc.method)
@@ -190,28 +194,55 @@ def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic
         loader = method.policy_loader()
 
         def make(e: BatchedEnvBase) -> Policy:
-            with weights_fit(checkpoint, tc.method):
+            with weights_fit(checkpoint, tc.method, target):
                 return loader(e, state, deterministic)
 
         return make, tc
-    ugv, uav, _ = load_learned(str(checkpoint), env)
+    ugv, uav, _ = load_learned(str(checkpoint), env, target)
     return (lambda e: learned_policy(ugv, uav, e, deterministic)), tc
+
+
+def transfer_target(trained_map: str, trained_env: dict, map_name: str | None,
+                    env_overrides: dict | None) -> tuple[str, dict, str | None]:
+    """The map and world fields of an evaluation, and how it differs from the training
+    world (None when it does not): a checkpoint evaluated on ``map_name`` and/or with
+    ``env_overrides`` (EnvConfig fields) instead of its own."""
+    from .run import map_source
+
+    env_cfg = {**trained_env, **(env_overrides or {})}
+    the_map = trained_map if map_name is None else map_source(map_name)
+    changed = [f"{k}={v}" for k, v in sorted((env_overrides or {}).items())
+               if trained_env.get(k) != v]
+    if the_map == map_source(trained_map) and not changed:
+        return the_map, env_cfg, None
+    return the_map, env_cfg, f"map {the_map}" + (f" with {', '.join(changed)}" if changed else "")
 
 
 def evaluate_checkpoint(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
                         device: str = "cpu", seed: int = EVAL_SEED, deterministic: bool = False,
-                        baselines: bool = True, swaps: bool = True, progress: bool = False) -> dict:
+                        baselines: bool = True, swaps: bool = True, progress: bool = False,
+                        map_name: str | None = None, env_overrides: dict | None = None) -> dict:
     """The protocol for one checkpoint (module docstring). Returns :func:`compare`'s dict
     with ``map``, ``method``, ``seed`` and ``deterministic`` added; ``progress`` shows a
-    bar per policy on a terminal."""
+    bar per policy on a terminal.
+
+    ``map_name`` evaluates the policy on another map than the one it was trained on (the
+    UGV networks read any stop graph, the UAV CNN any crop), ``env_overrides`` with other
+    world fields; ``trained_map`` in the result is the training one. Where the weights
+    cannot fit (another number of UGVs for a method whose layers depend on it, another
+    crop size), a one-line ``ValueError`` says so.
+    """
     state = load_checkpoint(checkpoint, device)
     c = state["config"]
-    env, per_world = eval_env(c["map"], c["env"], episodes, worlds, device, seed)
-    make, tc = checkpoint_policy(checkpoint, env, deterministic)
+    the_map, env_cfg, target = transfer_target(c["map"], c["env"], map_name, env_overrides)
+    env, per_world = eval_env(the_map, env_cfg, episodes, worlds, device, seed)
+    make, tc = checkpoint_policy(checkpoint, env, deterministic, target)
     out = compare(env, per_world, {tc.method: make}, baselines=baselines, swaps=swaps,
                   progress=progress)
-    out.update({"map": env.map.name, "method": tc.method, "seed": seed,
-                "deterministic": deterministic, "checkpoint": str(checkpoint)})
+    out.update({"map": env.map.name, "trained_map": c["map"], "method": tc.method,
+                "seed": seed, "deterministic": deterministic, "checkpoint": str(checkpoint)})
+    if target is not None:
+        out["transfer"] = target
     return out
 
 

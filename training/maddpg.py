@@ -37,6 +37,7 @@ from garl_warp.models.maddpg import (
 )
 from garl_warp.models.uav_encoder import UAVEncoder
 
+from .checkpoint import load_weights
 from .config import TrainConfig
 from .learner import Learner
 from .replay import EpisodeReplay, PrioritizedSampler, semi_mdp_targets
@@ -368,8 +369,9 @@ def load_policy(env, state: dict, deterministic: bool = False) -> MADDPGPolicy:
     c = state["config"]
     cfg = TrainConfig(hidden=int(c["hidden"]), mc_layers=int(c["mc_layers"]), method="maddpg")
     ugv, uav = make_actors(env, cfg)
-    ugv.load_state_dict(state["ugv_actor"])
-    uav.load_state_dict(state["uav_actor"])
+    # The actors' map buffers stay env's, so a policy acts on another map too.
+    load_weights(ugv, state["ugv_actor"])
+    load_weights(uav, state["uav_actor"])
     return MADDPGPolicy(env, ugv.eval(), uav.eval(), deterministic)
 
 

@@ -103,10 +103,10 @@ def _flat(d: dict, prefix: str = "") -> dict:
 
 def map_source(source: str) -> str:
     """A map file or folder as an absolute path (so a run can be evaluated from any
-    folder); a built-in name as it is."""
-    from garl_warp.maps.builtin import BUILTIN
+    folder); a map name (built-in or real campus) as it is."""
+    from garl_warp.maps.loader import is_map_name
 
-    if source in BUILTIN or not Path(source).exists():
+    if is_map_name(source) or not Path(source).exists():
         return source
     return str(Path(source).resolve())
 

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import statistics
 import time
-from pathlib import Path
 
 import torch
 
 from ..env import make_env
 from ..io import write_json
+from ..maps.real import REAL_DATA
 from ..models import METHODS, UAVPolicy, UGVGraph
 from ..models.registry import build_ugv_policy, get_method, method_names
 from ..models.ugv_base import UGVActorCritic
@@ -29,7 +29,8 @@ from .env_bench import (
 PARTS = ("backends", "scaling", "policy", "table4", "train")
 TABLE4_WORLDS = {"cpu": 16, "cuda": 1024}
 """Worlds of the batched Table IV timing, by device type."""
-SHARED = Path(__file__).resolve().parents[3] / "shared" / "maps"
+SHARED = REAL_DATA
+"""The real campus data beside the repository (``garl_warp.maps.real``)."""
 
 
 def _maps(quick: bool) -> list[tuple[str, str, dict]]:

@@ -14,6 +14,7 @@ from .builtin import BUILTIN, builtin_map
 from .geometry import clip_polyline, polyline_length
 from .importers import RawMap, read_folder, read_native, read_osm
 from .model import Map, MapError, MapOptions, assemble_map
+from .real import REAL, real_source
 
 # A metres map smaller than this on every side is taken for mislabelled lon/lat.
 MIN_SPAN_M = 10.0
@@ -42,6 +43,17 @@ def _options(options: dict) -> MapOptions:
             raise MapError(f"{name} must be a finite number >= 0, got {v}")
     if not _finite(opts.min_component_fraction) or not 0 <= opts.min_component_fraction <= 1:
         raise MapError(f"min_component_fraction must be in [0, 1], got {opts.min_component_fraction}")
+    for name in ("campus_only", "join_edge_cuts", "drop_dead_ends"):
+        if not isinstance(getattr(opts, name), bool):
+            raise MapError(f"{name} must be True or False, got {getattr(opts, name)!r}")
+    if opts.road_km is not None and (not _finite(opts.road_km) or opts.road_km <= 0):
+        raise MapError(f"road_km must be a finite number > 0 or None, got {opts.road_km}")
+    if opts.start is not None:
+        ok = isinstance(opts.start, tuple | list) and len(opts.start) == 2 and all(
+            _finite(v) for v in opts.start)
+        if not ok:
+            raise MapError(f"start must be a point (x, y) in metres or None, got {opts.start!r}")
+        opts = replace(opts, start=(float(opts.start[0]), float(opts.start[1])))
     return opts
 
 
@@ -131,29 +143,38 @@ def load_map(source: str | Path | Map, **options) -> Map:
     """Load a campus map.
 
     Args:
-        source: a built-in name (``kaist-like``, ``ucla-like``), a native ``.geojson`` /
-            ``.json`` map file, an OpenStreetMap ``.osm`` file, a folder holding
-            ``roads.graphml`` + ``obstacles.geojson`` (+ ``pois.geojson``), or a ``Map``
-            (returned as is).
+        source: a built-in name (``kaist-like``, ``ucla-like``), a real campus name
+            (``kaist``: the real data in the authors' frame, see ``maps.real``), a native
+            ``.geojson`` / ``.json`` map file, an OpenStreetMap ``.osm`` file, a folder
+            holding ``roads.graphml`` + ``obstacles.geojson`` (+ ``pois.geojson``), or a
+            ``Map`` (returned as is).
         **options: fields of :class:`MapOptions` (``stop_spacing``, ``num_sensors``,
-            ``sensor_seed``, ``drop_highways``, ...), plus ``seed`` for built-in maps.
+            ``sensor_seed``, ``drop_highways``, ...), plus ``seed`` for built-in maps; for
+            a real campus they override its own.
 
     Raises:
         MapError: naming the source and what is wrong with it.
     """
     if isinstance(source, Map):
         return source
-    opts = _options(options)
-    t0 = time.perf_counter()
     name = str(source)
-    if name in BUILTIN:
-        m = builtin_map(name, opts, seed=int(options.get("seed", 0)))
+    t0 = time.perf_counter()
+    if name in REAL:
+        campus = REAL[name]
+        path = real_source(name)
+        opts = _options({**campus.options, **options})
+        raw = read_folder(path) if path.is_dir() else read_osm(path)
+        raw.bounds, raw.name, raw.ugv_reward_factor = campus.bounds, name, campus.ugv_reward_factor
+        m = _from_raw(raw, path, opts)
+        m.meta["authors"] = dict(campus.authors)
+    elif name in BUILTIN:
+        m = builtin_map(name, _options(options), seed=int(options.get("seed", 0)))
     else:
+        opts = _options(options)
         path = Path(source)
         if not path.exists():
-            raise MapError(
-                f"{path}: no such file or folder (and not a built-in map: {sorted(BUILTIN)})"
-            )
+            raise MapError(f"{path}: no such file or folder (and not a map name: "
+                           f"{sorted(BUILTIN) + sorted(REAL)})")
         if path.is_dir():
             m = _from_raw(read_folder(path), path, opts)
         elif path.suffix.lower() == ".osm":
@@ -170,3 +191,8 @@ def load_map(source: str | Path | Map, **options) -> Map:
 def list_builtin() -> list[str]:
     """Names of the built-in campuses."""
     return sorted(BUILTIN)
+
+
+def is_map_name(source: str) -> bool:
+    """Whether ``source`` names a map (built-in or real campus) rather than a path."""
+    return str(source) in BUILTIN or str(source) in REAL

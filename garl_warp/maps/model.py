@@ -44,6 +44,21 @@ class MapOptions:
             links up to this long, metres (0: never; campus OSM data often needs ~250).
         junction_merge: junctions and dead ends joined by a road shorter than this fraction
             of ``stop_spacing`` share one stop (ours: 0.5; 0 keeps one stop per junction).
+        start: the UGVs' start is the obstacle-free stop nearest this point (metres, the
+            workzone frame); None: nearest the workzone centre (paper §V-A).
+        campus_only: keep only the roads inside the outline the map's ``boundary``
+            obstacles enclose, and on them: the streets beyond a campus are not its own
+            (ours; the authors' road nets stay on campus).
+        join_edge_cuts: where a road leaves the workzone and the same part of the net
+            outside comes back in on the same side, join the two points by a straight road
+            along the edge, so a ring road that bulges out stays a ring (ours; the authors'
+            KAIST net closes its ring so).
+        drop_dead_ends: drop dead-end roads, repeatedly, until every road lies on a loop
+            (the authors' road nets have none).
+        road_km: thin the road net to at most this many km: drop, one at a time, the road
+            between two junctions that the fewest shortest routes between junctions use
+            (ties: the shorter), never one that would disconnect the net; None keeps all.
+            The authors' nets: KAIST 9.0 km, UCLA 12.7 km.
     """
 
     stop_spacing: float = 100.0
@@ -55,6 +70,17 @@ class MapOptions:
     min_component_fraction: float = 0.5
     connect_gaps: float = 0.0
     junction_merge: float = 0.5
+    start: tuple[float, float] | None = None
+    campus_only: bool = False
+    join_edge_cuts: bool = False
+    drop_dead_ends: bool = False
+    road_km: float | None = None
+
+    @property
+    def reduces_roads(self) -> bool:
+        """Whether any road-net reduction (``garl_warp.maps.roads``) is asked for."""
+        return self.campus_only or self.join_edge_cuts or self.drop_dead_ends or \
+            self.road_km is not None
 
 
 @dataclass(frozen=True)
@@ -68,8 +94,9 @@ class Map:
         roads: road centre-lines clipped to the workzone, each (N_i, 2).
         sensors: (P, 2) sensor positions.
         stops: the UGV stop graph.
-        start_stop: index of the stop nearest the workzone centre that is not inside an
-            obstacle (all UGVs start there, paper §V-A).
+        start_stop: index of the stop nearest the workzone centre (or
+            ``MapOptions.start``) that is not inside an obstacle (all UGVs start there,
+            paper §V-A).
         stop_free: (B,) bool, stops not inside any obstacle (UAVs can take off there).
         lonlat_origin: (lon, lat) of the projection centre, when the source was lon/lat.
         ugv_reward_factor: f of the authors' UGV reward on this campus (3 KAIST, 0.75 UCLA),
@@ -185,6 +212,23 @@ def place_sensors(
     return out
 
 
+def _campus_roads(roads: list[np.ndarray], obstacles: list[Obstacle]) -> list[np.ndarray]:
+    """``MapOptions.campus_only``: the roads inside the boundary obstacles' outline."""
+    from .roads import campus_roads
+
+    boundaries = [o.ring for o in obstacles if o.kind == "boundary"]
+    if not boundaries:
+        raise MapError("campus_only needs 'boundary' obstacles (the campus outline); the "
+                       "map has none")
+    try:
+        kept = campus_roads(roads, boundaries)
+    except ValueError as e:
+        raise MapError(f"campus_only: {e}") from None
+    if not kept:
+        raise MapError("campus_only: no road lies inside the boundary obstacles' outline")
+    return kept
+
+
 def assemble_map(
     name: str,
     obstacles: list[Obstacle],
@@ -217,17 +261,37 @@ def assemble_map(
     if width <= 0 or height <= 0:
         raise MapError(f"the workzone is empty ({width:.1f} x {height:.1f} m)")
     obstacles = [Obstacle(o.kind, o.ring - lo, o.name) for o in obstacles]
+    roads = [np.asarray(r, float) - lo for r in roads]
+    if options.campus_only:
+        roads = _campus_roads(roads, obstacles)
+    if options.join_edge_cuts:
+        from .roads import join_edge_cuts
+
+        roads = roads + join_edge_cuts(roads, width, height)
     clipped: list[np.ndarray] = []
     for r in roads:
-        clipped.extend(clip_polyline(np.asarray(r, float) - lo, width, height))
+        clipped.extend(clip_polyline(r, width, height))
     if not clipped:
         raise MapError("the map has no roads inside the workzone")
     sensors = sensors - lo
     sensors = sensors[((sensors >= 0) & (sensors <= [width, height])).all(axis=1)]
+    connect_gaps = options.connect_gaps
+    if options.drop_dead_ends or options.road_km is not None:
+        from .roads import reduce_road_net
+
+        clipped = reduce_road_net(
+            clipped, options.drop_dead_ends,
+            None if options.road_km is None else 1000.0 * options.road_km, connect_gaps,
+            targets=sensors if len(sensors) else np.array(
+                [o.ring.mean(axis=0) for o in obstacles if o.kind == "building"]).reshape(-1, 2),
+            keep_on=[o.ring for o in obstacles if o.kind == "boundary"])
+        connect_gaps = 0.0  # joined by the reduction already
+        if not clipped:
+            raise MapError("no road is left after drop_dead_ends / road_km")
     try:
         stops = build_stop_graph(
             clipped, options.stop_spacing, min_component_fraction=options.min_component_fraction,
-            connect_gaps=options.connect_gaps, junction_merge=options.junction_merge,
+            connect_gaps=connect_gaps, junction_merge=options.junction_merge,
         )
     except RoadGraphError as e:
         hint = "" if options.connect_gaps else " (connect_gaps=METRES joins near parts)"
@@ -246,7 +310,7 @@ def assemble_map(
     free = ~tmp.inside_obstacle(stops.pos)
     if not free.any():
         raise MapError("every UGV stop lies inside an obstacle: no obstacle-free start")
-    centre = np.array([width / 2, height / 2])
+    centre = np.array([width / 2, height / 2] if options.start is None else options.start, float)
     d = np.linalg.norm(stops.pos - centre, axis=1)
     d[~free] = np.inf
     start = int(np.argmin(d))

@@ -13,18 +13,36 @@ import torch
 from ..env.base import BatchedEnvBase
 from ..env.torch_env import segments_touch_any
 
+AUTHORS_AXIS_SCALE = 2.0 ** -0.5
+"""``RandomPolicy.axis_scale`` of the authors' move parametrisation: each axis of the
+action times δ_max/√2, then the norm clipped to δ_max, so a uniform action in the square
+moves at most δ_max and never needs the clip."""
+
 
 class RandomPolicy:
     """Uniform random actions; the UGV target uniform among the stops reachable in the slot
     (``info["ugv_target_mask"]``, as the authors' random baseline samples its masked
-    action), and any stop before the first step."""
+    action), and any stop before the first step.
 
-    def __init__(self, env: BatchedEnvBase, seed: int = 0):
+    Args:
+        axis_scale: each axis of the uniform UAV action in [-1, 1)² is multiplied by this
+            before the env clips the move's norm to 1 (δ_max). 1 (ours): the square clipped
+            to the disc, so most moves are long; :data:`AUTHORS_AXIS_SCALE` (1/√2): the
+            authors' parametrisation, shorter moves on average (a random policy's λ
+            depends on it).
+    """
+
+    def __init__(self, env: BatchedEnvBase, seed: int = 0, axis_scale: float = 1.0):
+        if not (isinstance(axis_scale, int | float) and 0 < axis_scale <= 1):
+            raise ValueError(f"RandomPolicy axis_scale must be in (0, 1], got {axis_scale!r}")
         self.env = env
         self.gen = torch.Generator(device=env.device).manual_seed(seed)
+        self.axis_scale = float(axis_scale)
 
     def __call__(self, obs: dict, info: dict | None = None) -> dict:
         a = self.env.random_action(self.gen)
+        if self.axis_scale != 1.0:
+            a["uav_move"] = a["uav_move"] * self.axis_scale
         mask = (info or self.env.info).get("ugv_target_mask")
         if mask is not None:
             # Idle UGVs: uniform among reachable stops; a waiting UGV's target is ignored.

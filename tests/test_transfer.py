@@ -1,0 +1,64 @@
+"""A policy evaluated on a campus it was not trained on (``garl-warp eval --map``), and the
+one-line error where its weights cannot fit the other world."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TINY = ["--num-worlds", "2", "--hidden", "8", "--epochs", "1", "--uav-minibatch-size", "100",
+        "--env.episode-slots", "8", "--iterations", "1", "--best-window", "1", "--seed", "3"]
+
+
+def _garl(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "garl_warp", *args], capture_output=True,
+                          text=True, timeout=600)
+
+
+def _train(run_dir: Path, method: str) -> Path:
+    r = _garl("train", "--run-dir", str(run_dir), "--method", method, "--map", "kaist-like", *TINY)
+    assert r.returncode == 0, r.stderr[-2000:]
+    (run,) = run_dir.iterdir()
+    assert (run / "best.pt").is_file()
+    return run / "best.pt"
+
+
+@pytest.fixture(scope="module")
+def garl_run(tmp_path_factory) -> Path:
+    return _train(tmp_path_factory.mktemp("garl"), "garl")
+
+
+def test_eval_on_another_campus(garl_run, tmp_path):
+    out = tmp_path / "e.json"
+    r = _garl("eval", str(garl_run), "--map", "ucla-like", "--episodes", "1", "--no-swaps",
+              "--json", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "garl on ucla-like (map ucla-like; trained on kaist-like)" in r.stdout
+    res = json.loads(out.read_text())
+    assert res["map"] == "ucla-like" and res["trained_map"] == "kaist-like"
+    assert res["transfer"] == "map ucla-like"
+    assert set(res["policies"]) == {"garl", "random", "greedy"}
+    # GARL's UGV and UAV networks are shared by the agents: other counts act too.
+    r = _garl("eval", str(garl_run), "--env", "num_ugvs=2", "--env", "uavs_per_ugv=3",
+              "--episodes", "1", "--no-swaps", "--no-baselines")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "with num_ugvs=2, uavs_per_ugv=3" in r.stdout
+
+
+def test_eval_where_the_weights_cannot_fit_is_one_line(garl_run, tmp_path):
+    # Another crop size: the UAV CNN's first dense layer has another input size.
+    r = _garl("eval", str(garl_run), "--env", "obs_half_width=40", "--episodes", "1",
+              "--no-swaps", "--no-baselines")
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "cannot transfer" in r.stderr and "UAVPolicy" in r.stderr
+    # AE-Comm's listener reads the messages of the U - 1 other UGVs: U is in its layers.
+    ae = _train(tmp_path / "ae", "ae-comm")
+    r = _garl("eval", str(ae), "--map", "ucla-like", "--env", "num_ugvs=3", "--episodes", "1",
+              "--no-swaps", "--no-baselines")
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "cannot transfer" in r.stderr and "num_ugvs=3" in r.stderr
+    r = _garl("eval", str(ae), "--map", "nowhere.geojson", "--episodes", "1")
+    assert r.returncode == 2 and "--map nowhere.geojson" in r.stderr
+    assert r.stderr.strip().count("\n") == 0
