@@ -62,6 +62,11 @@ def _maps(a: argparse.Namespace) -> None:
         opts["drop_highways"] = tuple(a.drop_highways.split(","))
     if a.connect_gaps is not None:
         opts["connect_gaps"] = a.connect_gaps
+    for name in ("campus_only", "join_edge_cuts", "drop_dead_ends"):
+        if getattr(a, name):
+            opts[name] = True
+    if a.road_km is not None:
+        opts["road_km"] = a.road_km
     if a.maps_cmd == "show":
         check_output_path(a.output, "-o/--output", IMAGE_SUFFIXES)
     else:
@@ -287,6 +292,16 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--connect-gaps", type=float,
                        help="join road parts whose nearest nodes are this close, metres "
                             "(default: 0, never)")
+        p.add_argument("--campus-only", action="store_true",
+                       help="keep only the roads inside the boundary obstacles' outline")
+        p.add_argument("--join-edge-cuts", action="store_true",
+                       help="join where a road leaves the workzone and its net comes back on "
+                            "the same side, along the edge")
+        p.add_argument("--drop-dead-ends", action="store_true",
+                       help="drop dead-end roads until every road lies on a loop")
+        p.add_argument("--road-km", type=float,
+                       help="thin the road net to at most this many km (default: keep all; "
+                            "the real campus kaist: 9)")
 
     rp = sub.add_parser("rollout", help="run a heuristic policy and print the metrics",
                         description="run a heuristic policy for whole episodes and print the "
