@@ -56,9 +56,10 @@ class MapOptions:
         drop_dead_ends: drop dead-end roads, repeatedly, until every road lies on a loop
             (the authors' road nets have none).
         road_km: thin the road net to at most this many km: drop, one at a time, the road
-            between two junctions that the fewest shortest routes between junctions use
-            (ties: the shorter), never one that would disconnect the net; None keeps all.
-            The authors' nets: KAIST 9.0 km, UCLA 12.7 km.
+            between two junctions whose loss lengthens the trips between the sensors (or,
+            without any, the buildings' centres) least, never one that would disconnect
+            the net nor one along the ``boundary`` obstacles (the ring road); None keeps
+            all (ours; the authors' nets: KAIST 9.0 km, UCLA 12.7 km).
     """
 
     stop_spacing: float = 100.0
@@ -75,12 +76,6 @@ class MapOptions:
     join_edge_cuts: bool = False
     drop_dead_ends: bool = False
     road_km: float | None = None
-
-    @property
-    def reduces_roads(self) -> bool:
-        """Whether any road-net reduction (``garl_warp.maps.roads``) is asked for."""
-        return self.campus_only or self.join_edge_cuts or self.drop_dead_ends or \
-            self.road_km is not None
 
 
 @dataclass(frozen=True)

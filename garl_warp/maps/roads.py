@@ -1,8 +1,10 @@
-"""Road-net reductions applied before the stop graph is built (all off by default).
+"""Road-net reductions applied before the stop graph is built (``MapOptions``, all off by
+default).
 
 Real OSM extracts hold every drivable way: campus service roads, parking aisles, the
 streets beyond the campus. The authors' road nets are a simplified spine (KAIST: 9 km,
-no dead end, six loops). These steps reduce a real net the same way, in this order:
+no dead end, six loops: the ring road and a few through roads). These steps reduce a real
+net the same way, in this order:
 
 1. :func:`campus_roads`: keep the roads inside the outline that the map's ``boundary``
    obstacles enclose (and on them).
@@ -10,7 +12,8 @@ no dead end, six loops). These steps reduce a real net the same way, in this ord
    outside comes back in on the same side, join the two points along the edge.
 3. (the roads are clipped to the workzone by the caller)
 4. :func:`reduce_road_net`: keep the largest connected part, optionally drop dead ends
-   and thin the loops to a length budget.
+   and thin the net to a length budget, dropping first the roads that the trips between
+   the sensors need least and never the ring road along the boundary obstacles.
 """
 
 from __future__ import annotations
@@ -181,9 +184,14 @@ def reduce_road_net(roads: list[np.ndarray], drop_dead_ends: bool = False,
         roads: road centre-lines in metres, each (N_i, 2).
         drop_dead_ends: drop dead-end roads, repeatedly, until every road lies on a loop.
         road_budget: thin the net to at most this many metres: drop, one at a time, the
-            road between two junctions that the fewest shortest routes between junctions
-            use (ties: the shorter), never one whose loss would disconnect the net.
+            road between two junctions whose loss lengthens the trips between the
+            ``targets`` least (:func:`_trips`), never one whose loss would disconnect the
+            net nor one running along ``keep_on``.
         connect_gaps: join separate parts first, as :func:`~.graph.build_stop_graph` does.
+        targets: (T, 2) the places whose trips count (the map's sensors); None or empty:
+            the junctions.
+        keep_on: polygons (the boundary obstacles) along which a road is never dropped:
+            the ring road of a campus.
         snap: vertices closer than this are one road node (metres).
 
     Returns the kept net as polylines, one per road between two junctions.
@@ -326,17 +334,18 @@ def _thin(node_pos: np.ndarray, links: set[tuple[int, int]], budget: float,
           drop_dead_ends: bool, targets: np.ndarray | None = None,
           keep_on: list[np.ndarray] = ()) -> set[tuple[int, int]]:
     """Drop chains until the net is at most ``budget`` metres long, each time the one whose
-    loss lengthens the trips between places (:func:`_trips`) least per metre it saves
-    (with ``drop_dead_ends``, a chain goes together with the dead ends its loss leaves)."""
+    loss lengthens the trips between places (:func:`_trips`) least (with
+    ``drop_dead_ends``, a chain goes together with the dead ends its loss leaves). Chains
+    that run along ``keep_on`` for at least half their length stay."""
     n = len(node_pos)
     links = set(links)
     # Each road link's share of length along the boundary (links are short: their ends
     # and middle tell).
-    k = np.array(sorted(links), dtype=np.int64)
-    p, q = node_pos[k[:, 0]], node_pos[k[:, 1]]
-    on = np.zeros(len(k)) if not len(keep_on) else np.mean(
+    lk = np.array(sorted(links), dtype=np.int64)
+    p, q = node_pos[lk[:, 0]], node_pos[lk[:, 1]]
+    on = np.zeros(len(lk)) if not len(keep_on) else np.mean(
         [_near_polygons(x, keep_on) for x in (p, (p + q) / 2, q)], axis=0)
-    link_on = {(int(a), int(b)): float(v) for (a, b), v in zip(k, on, strict=True)}
+    link_on = {(int(a), int(b)): float(v) for (a, b), v in zip(lk, on, strict=True)}
     while links:
         _, chains = _chains(n, links)
         lengths = np.array([polyline_length(node_pos[c]) for c in chains])
