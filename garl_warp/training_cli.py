@@ -86,6 +86,15 @@ def train_main(argv: list[str]) -> int:
     return 0
 
 
+SEEDS_HELP = """
+population (parsed before the options above):
+  --seeds S,S,...  train one run per seed together in one process (a population; every
+                   IPPO method but ae-comm): each run learns what it would alone, in its
+                   own folder under one population folder; --seed is then ignored, and
+                   --resume of the population folder continues every run.
+"""
+
+
 def parse_train_args(argv: list[str]):
     """The ``TrainConfig`` of a ``garl-warp train`` command line (tyro); a parse error is a
     one-line ``ValueError`` naming the flag instead of tyro's box (``--help`` prints as
@@ -106,7 +115,7 @@ def parse_train_args(argv: list[str]):
             return tyro.cli(TrainConfig, args=argv, prog="garl-warp train")
     except SystemExit as e:
         if e.code in (0, None):
-            print(help_text(out.getvalue()), end="")
+            print(help_text(out.getvalue()) + SEEDS_HELP, end="")
             raise
         raise ValueError(f"{tyro_error_line(err.getvalue())} (see garl-warp train --help)"
                          ) from None
