@@ -33,3 +33,17 @@ def test_collect_reads_a_cut_short_part_from_its_log(tmp_path):
                               "peak_mib": 356.9}]
     assert rec["parts"][0]["rc"] == 1 and rec["notes"]
     assert "| garl | 1.459 |" in markdown(rec)
+
+
+def test_docs_population_tables_are_generated_from_their_records():
+    """Every population table in the docs is what ``population_table`` renders from the
+    JSON record its marker names."""
+    from garl_warp.bench.train_bench import population_table
+
+    text = (ROOT / "docs" / "benchmarks.md").read_text()
+    blocks = re.findall(r"<!-- population-record (\S+) .*?-->\n(.*?)<!-- /population-record -->",
+                        text, re.S)
+    assert blocks, "docs/benchmarks.md has no generated population table"
+    for path, body in blocks:
+        rec = json.loads((ROOT / path).read_text())
+        assert body == population_table(rec["records"]), f"table of {path} is stale"

@@ -138,6 +138,22 @@ def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
     return records
 
 
+def population_table(records: list[dict]) -> str:
+    """The ``train_population`` records as the markdown table docs/benchmarks.md shows
+    (``python -m garl_warp.bench.train_bench --population-table FILE`` prints it)."""
+    lines = ["| runner | R | worlds per run | wall s / iteration | world-steps/s in all | "
+             "per run | wall / one run alone | rollout share | threads |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in records:
+        if r.get("kind") != "train_population":
+            continue
+        lines.append(f"| {r['runner']} | {r['population']} | {r['worlds_per_run']} | "
+                     f"{r['wall_s_per_iteration']:.2f} | {r['aggregate_world_steps_per_s']:.4g} | "
+                     f"{r['per_run_world_steps_per_s']:.4g} | {r['wall_ratio_vs_one']:.2f} | "
+                     f"{r['rollout_share']:.0%} | {r.get('threads', '–')} |")
+    return "\n".join(lines) + "\n"
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--methods", default=",".join(METHODS))
@@ -147,6 +163,15 @@ if __name__ == "__main__":
     ap.add_argument("--device", default="auto")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="bench_train.json")
+    ap.add_argument("--population-table", metavar="FILE",
+                    help="print the population table of a bench train --populations JSON")
     a = ap.parse_args()
+    if a.population_table:
+        import json
+        from pathlib import Path
+
+        print(population_table(json.loads(Path(a.population_table).read_text())["records"]),
+              end="")
+        raise SystemExit(0)
     run_train_bench(tuple(a.methods.split(",")), a.map, a.worlds, a.iterations, a.device,
                     seed=a.seed, out=a.out)
