@@ -80,6 +80,45 @@ def test_population_resumes_exactly(tmp_path):
         torch.testing.assert_close(_params(lone.state())[k], v, rtol=0, atol=BOUND, msg=k)
 
 
+def test_sweep_population_equals_runs_one_by_one(tmp_path):
+    """A hyperparameter sweep in one population (one seed at two step sizes and entropy
+    weights, another seed at the first): each run ends where a lone run with its settings
+    ends (to float32 rounding), its folder says its variant, its config has it (so its
+    ``--resume`` and ``eval`` are a lone run's), and a resume of the sweep keeps them."""
+    # Smaller steps than the default: Adam's rounding differences scale with the step size
+    # (at 3e-3 they reach 1.6e-5 after one iteration).
+    sweep = {"lr_ugv": 3e-4, "lr_uav": 5e-4, "ent_coef": 0.0}
+    variants = [sweep, {}, sweep]
+    seeds = (0, 0, 1)
+    pop = PopulationTrainer(tiny(tmp_path / "pop", iterations=1), seeds, variants=variants)
+    pop.train(progress=False)
+    name = "ent_coef-0__lr_uav-0.0005__lr_ugv-0.0003__seed-"
+    assert [d.name for d in pop.run_dirs] == [name + "0", "seed-0", name + "1"]
+    assert pop.run_config(0).lr_ugv == 3e-4 and pop.run_config(1).lr_ugv == TINY.get(
+        "lr_ugv", TrainConfig.lr_ugv)
+    resumed = PopulationTrainer(tiny(tmp_path / "pop", iterations=2, resume=str(pop.pop_dir)))
+    assert resumed.variants == variants
+    resumed.train(progress=False)
+    for r, (s, v) in enumerate(zip(seeds, variants, strict=True)):
+        lone = make_trainer(tiny(tmp_path / f"lone{r}", seed=s, **v))
+        lone.train(progress=False)
+        for k, want in _params(lone.state()).items():
+            torch.testing.assert_close(_params(resumed.run_state(r))[k], want, rtol=0,
+                                       atol=BOUND, msg=f"run {r} {k}")
+        assert resumed.run_state(r)["opt_ugv"]["param_groups"][0]["lr"] == \
+            lone.state()["opt_ugv"]["param_groups"][0]["lr"]
+    # The settings do change the update: otherwise the test could not fail.
+    gap = (_params(resumed.run_state(0))["ugv.readout.weight"] -
+           _params(resumed.run_state(1))["ugv.readout.weight"]).abs().max()
+    assert gap > 100 * BOUND
+    with pytest.raises(ValueError, match="distinct"):
+        PopulationTrainer(tiny(tmp_path / "dup"), (0, 0), variants=[{"ent_coef": 0.1}] * 2)
+    with pytest.raises(ValueError, match="not 'gamma'"):
+        PopulationTrainer(tiny(tmp_path / "bad"), (0,), variants=[{"gamma": 0.5}])
+    with pytest.raises(ValueError, match="lr_ugv"):
+        PopulationTrainer(tiny(tmp_path / "neg"), (0,), variants=[{"lr_ugv": -1.0}])
+
+
 def test_population_refuses_other_learners(tmp_path):
     with pytest.raises(ValueError, match="own learner"):
         PopulationTrainer(tiny(tmp_path, method="maddpg"), SEEDS)

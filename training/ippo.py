@@ -42,6 +42,33 @@ from .ppo import flight_ends, masked_gae, normalise_advantages_per_run, ppo_loss
 from .stacked import StackedAdam, StackedModule, clip_grad_norm
 from .value_norm import RunNormalisers
 
+PER_RUN_FIELDS = ("lr_ugv", "lr_uav", "ent_coef")
+"""Settings the runs of one population may differ in (a hyperparameter sweep in one
+process): they change only the arithmetic of an update (Adam's step size, the entropy
+weight), never the shapes the runs share (env, networks, minibatches)."""
+
+
+def check_variants(variants: Sequence[dict] | None, runs: int) -> list[dict]:
+    """``variants`` (one dict per run, keys of :data:`PER_RUN_FIELDS`) as a list of
+    ``runs`` dicts (empty ones by default); ``ValueError`` naming a wrong key, value or
+    count."""
+    from .config import RANGES
+
+    out = [{} for _ in range(runs)] if variants is None else [dict(v) for v in variants]
+    if len(out) != runs:
+        raise ValueError(f"{len(out)} variants for {runs} runs")
+    for v in out:
+        for k, x in v.items():
+            if k not in PER_RUN_FIELDS:
+                raise ValueError(f"a population's runs may differ only in {PER_RUN_FIELDS}, "
+                                 f"not {k!r}")
+            lo, _, lo_open, _ = RANGES[k]
+            if not isinstance(x, int | float) or isinstance(x, bool) or not math.isfinite(x) \
+                    or (x <= lo if lo_open else x < lo):
+                raise ValueError(f"variant {k}={x!r}: must be a finite number "
+                                 f"{'>' if lo_open else '>='} {lo}")
+    return out
+
 
 def make_policies(env, cfg: TrainConfig) -> tuple[UGVActorCritic, UAVPolicy]:
     """The UGV policy of ``cfg.method`` (from the method registry) and the UAV policy for
@@ -60,13 +87,18 @@ class IPPO(Learner):
     Args:
         seeds: the population's run seeds (default: ``cfg.seed`` alone); each run has
             ``cfg.num_worlds`` worlds.
+        variants: per run, its values of :data:`PER_RUN_FIELDS` where they differ from
+            ``cfg``'s (default: none); a seed may repeat where its variants differ.
     """
 
     def __init__(self, cfg: TrainConfig, rank: int = 0, world_size: int = 1,
-                 seeds: Sequence[int] | None = None):
+                 seeds: Sequence[int] | None = None,
+                 variants: Sequence[dict] | None = None):
         super().__init__(cfg, rank, world_size)
         self.seeds = tuple(int(s) for s in (seeds if seeds is not None else (cfg.seed,)))
         self.runs = R = len(self.seeds)
+        self.variants = check_variants(variants, R)
+        hyper = [{k: v.get(k, getattr(cfg, k)) for k in PER_RUN_FIELDS} for v in self.variants]
         env_kw = {k: v for k, v in asdict(cfg.env).items()}
         the_map = load_map(cfg.map)
         per_run = TrainConfig(**{**cfg.__dict__, "num_worlds": cfg.num_worlds * R})
@@ -96,10 +128,13 @@ class IPPO(Learner):
             raise ValueError(f"IPPO: method {cfg.method!r} has an auxiliary loss over whole "
                              "minibatches, which a population cannot keep per run; train its "
                              "seeds one by one")
-        self.opt_ugv = StackedAdam(self.ugv_net.params, lr=cfg.lr_ugv, eps=1e-5,
-                                   weight_decay=cfg.weight_decay)
-        self.opt_uav = StackedAdam(self.uav_net.params, lr=cfg.lr_uav, eps=1e-5,
-                                   weight_decay=cfg.weight_decay)
+        self.opt_ugv = StackedAdam(self.ugv_net.params, lr=[h["lr_ugv"] for h in hyper],
+                                   eps=1e-5, weight_decay=cfg.weight_decay)
+        self.opt_uav = StackedAdam(self.uav_net.params, lr=[h["lr_uav"] for h in hyper],
+                                   eps=1e-5, weight_decay=cfg.weight_decay)
+        # Each run's c_2 in the loss's dtype (a lone run's python float is cast alike).
+        self.ent_coef = torch.tensor([h["ent_coef"] for h in hyper], dtype=torch.float32,
+                                     device=self.device)
         self.ugv_norm = RunNormalisers(R, cfg.value_norm_decay, self.device)
         self.uav_norm = RunNormalisers(R, cfg.value_norm_decay, self.device)
         self.seed_t = torch.tensor(self.seeds, dtype=torch.int64, device=self.device)
@@ -386,7 +421,7 @@ class IPPO(Learner):
             logp, ent = log_prob_entropy(raw, actions)
             w = mb["ugv_acted"].float() * weight.unsqueeze(-1).float()
             d = ppo_loss(logp, mb["ugv_logp"], mb["adv"], raw["value"], mb["old_value"],
-                         mb["ret"], ent, w, cfg, per_run=True)
+                         mb["ret"], ent, w, cfg, per_run=True, ent_coef=self.ent_coef)
             # A method's own auxiliary loss (AE-Comm's reconstruction; zero for the others).
             d["aux"] = raw["aux"]
             d["loss"] = d["loss"] + d["aux"]
@@ -397,7 +432,8 @@ class IPPO(Learner):
                 par, value = self.uav_net.call("heads", mb["uav_crop"], mb["uav_vec"])
             logp, ent = self.uav.log_prob_entropy(par.float(), mb["uav_move"])
             return ppo_loss(logp, mb["uav_logp"], mb["adv"], value.float(), mb["old_value"],
-                            mb["ret"], ent, weight.float(), cfg, per_run=True)
+                            mb["ret"], ent, weight.float(), cfg, per_run=True,
+                            ent_coef=self.ent_coef)
 
         logs: dict[str, torch.Tensor] = {}
         ugv_rows = acted_u.any(dim=2)

@@ -1,11 +1,13 @@
-"""A population: R runs of one IPPO method with different seeds, trained in one process.
+"""A population: R runs of one IPPO method with different seeds (and, for a sweep,
+settings of :data:`.ippo.PER_RUN_FIELDS`), trained in one process.
 
 Each run owns its slice of the env's worlds, its parameters, Adam state, return
 normalisers and random streams (:class:`.ippo.IPPO` with ``seeds``), and its own run
 folder (``checkpoint.pt``, ``best.pt``, ``history.json``, ``config.json``, tensorboard
 events) in a lone run's format: ``garl-warp eval`` reads it and ``--resume`` continues it
 alone, exactly as the population would have. The runs' folders sit in one population
-folder ``{run_dir}/{map}__{method}__pop-{seeds}__{time}/seed-{s}/`` with
+folder ``{run_dir}/{map}__{method}__pop-{seeds}__{time}/seed-{s}/`` (a run of a sweep:
+``{variant}__seed-{s}/``, :func:`run_name`) with
 ``population.json``; ``--resume`` of that folder continues every run.
 """
 
@@ -25,10 +27,16 @@ from garl_warp.models.registry import get_method
 from . import run
 from .checkpoint import BEST_CHECKPOINT, load_checkpoint, save_checkpoint
 from .config import TrainConfig, jsonable
-from .ippo import IPPO
+from .ippo import IPPO, PER_RUN_FIELDS, check_variants
 from .loop import Trainer, _clone
 
 POPULATION_FILE = "population.json"
+
+
+def run_name(seed: int, variant: dict) -> str:
+    """A run's folder in its population: ``seed-S``, led by its variant where it has one
+    (``ent_coef-0.003__lr_ugv-0.0003__seed-1``)."""
+    return "__".join([*(f"{k}-{v:g}" for k, v in sorted(variant.items())), f"seed-{seed}"])
 
 
 class PopulationTrainer:
@@ -38,7 +46,10 @@ class PopulationTrainer:
         cfg: the runs' configuration (``num_worlds`` per run; ``seed`` ignored), or with
             ``cfg.resume`` a population folder to continue (only ``iterations`` and
             ``max_minutes`` may change).
-        seeds: the runs' seeds, distinct (ignored on resume).
+        seeds: the runs' seeds (ignored on resume).
+        variants: per run, the values of :data:`.ippo.PER_RUN_FIELDS` it trains with
+            where they differ from ``cfg``'s (a hyperparameter sweep in one process;
+            default none); every (seed, variant) pair distinct.
 
     Attributes:
         learner: the population's :class:`.ippo.IPPO`. run_dirs: one folder per run.
@@ -46,7 +57,7 @@ class PopulationTrainer:
     """
 
     def __init__(self, cfg: TrainConfig, seeds: list[int] | tuple[int, ...] = (0,),
-                 explicit: set[str] | None = None):
+                 explicit: set[str] | None = None, variants: list[dict] | None = None):
         states = None
         if cfg.resume:
             pop = Path(cfg.resume)
@@ -54,13 +65,19 @@ class PopulationTrainer:
                 raise ValueError(f"{cfg.resume}: not a population folder (no {POPULATION_FILE})")
             meta = json.loads((pop / POPULATION_FILE).read_text())
             seeds = meta["seeds"]
+            variants = meta.get("variants")
             dirs = [pop / d for d in meta["runs"]]
             states = [load_checkpoint(d, "cpu") for d in dirs]
             cfg = run.resume_config(states[0]["config"], cfg, explicit)
+            # Run 0's config holds its own variant; the others' are relative to the base.
+            cfg = TrainConfig(**{**cfg.__dict__, **meta.get("base", {})})
         seeds = tuple(int(s) for s in seeds)
-        if not seeds or len(set(seeds)) != len(seeds):
-            raise ValueError(f"PopulationTrainer: seeds must be distinct and at least one, "
-                             f"got {list(seeds)}")
+        variants = check_variants(variants, len(seeds))
+        keys = [(s, tuple(sorted(v.items()))) for s, v in zip(seeds, variants, strict=True)]
+        if not seeds or len(set(keys)) != len(keys):
+            raise ValueError(f"PopulationTrainer: the runs (seed, variant) must be distinct "
+                             f"and at least one, got seeds {list(seeds)}"
+                             + (f" with variants {variants}" if any(variants) else ""))
         method = get_method(cfg.method)
         if method.kind != "ippo":
             raise ValueError(f"PopulationTrainer: method {cfg.method!r} has its own learner; "
@@ -71,8 +88,8 @@ class PopulationTrainer:
                              "seeds one by one")
         cfg = TrainConfig(**{**cfg.__dict__, "seed": seeds[0]}).resolved()
         cfg.map = run.map_source(cfg.map)
-        self.cfg, self.seeds = cfg, seeds
-        self.learner = IPPO(cfg, seeds=seeds)
+        self.cfg, self.seeds, self.variants = cfg, seeds, variants
+        self.learner = IPPO(cfg, seeds=seeds, variants=variants)
         self.env, self.device = self.learner.env, self.learner.device
         R = len(seeds)
         self.iteration = 0
@@ -88,12 +105,18 @@ class PopulationTrainer:
             self.run_dirs = dirs
         else:
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            name = f"{Path(str(cfg.map)).name}__{cfg.method}__pop-{'-'.join(map(str, seeds))}" \
-                   f"__{stamp}"
+            tag = "-".join(map(str, dict.fromkeys(seeds)))
+            settings = len({tuple(sorted(v.items())) for v in variants})
+            if settings > 1:
+                tag += f"-x{settings}-settings"
+            name = f"{Path(str(cfg.map)).name}__{cfg.method}__pop-{tag}__{stamp}"
             pop = run.create_run_dir(cfg.run_dir, name)
-            self.run_dirs = [run.create_run_dir(pop, f"seed-{s}") for s in seeds]
-            write_json(pop / POPULATION_FILE, {"seeds": list(seeds),
-                                               "runs": [d.name for d in self.run_dirs]})
+            self.run_dirs = [run.create_run_dir(pop, run_name(s, v))
+                             for s, v in zip(seeds, variants, strict=True)]
+            write_json(pop / POPULATION_FILE, {
+                "seeds": list(seeds), "variants": variants,
+                "base": {k: getattr(cfg, k) for k in PER_RUN_FIELDS},
+                "runs": [d.name for d in self.run_dirs]})
         self.pop_dir = pop
         self._locks = [run.RunLock(d) for d in self.run_dirs]
         for d in self.run_dirs:
@@ -101,8 +124,9 @@ class PopulationTrainer:
         self._saved_at = self.iteration if states is not None else None
 
     def run_config(self, r: int) -> TrainConfig:
-        """Run r's configuration, as a lone run of its seed would have it."""
-        return TrainConfig(**{**self.cfg.__dict__, "seed": self.seeds[r], "resume": None})
+        """Run r's configuration, as a lone run of its seed (and variant) would have it."""
+        return TrainConfig(**{**self.cfg.__dict__, "seed": self.seeds[r], **self.variants[r],
+                              "resume": None})
 
     def run_state(self, r: int) -> dict:
         """Run r's checkpoint, in a lone run's format."""

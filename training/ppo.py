@@ -59,14 +59,15 @@ def flight_ends(acted: torch.Tensor) -> torch.Tensor:
 def ppo_loss(logp: torch.Tensor, old_logp: torch.Tensor, adv: torch.Tensor,
              value: torch.Tensor, old_value: torch.Tensor, ret: torch.Tensor,
              entropy: torch.Tensor, weight: torch.Tensor, cfg: TrainConfig,
-             per_run: bool = False) -> dict:
+             per_run: bool = False, ent_coef: torch.Tensor | None = None) -> dict:
     """Eq. 2 with the clipped ratio (eq. 15) and clipped value loss (eq. 16), averaged over
     the entries where ``weight`` is 1. ``value``, ``old_value`` and ``ret`` are in the
     same (normalised) units; ``adv`` is already normalised.
 
     Shapes: every tensor (M, ...) alike -> {"loss", "policy", "value", "entropy", "kl",
     "clipfrac", "explained_var"}, each a scalar tensor; with ``per_run`` dim 0 is the run
-    and each is (R,), every run averaged over its own entries."""
+    and each is (R,), every run averaged over its own entries; ``ent_coef`` (R,) float32
+    is then each run's c_2 (default ``cfg.ent_coef`` for all)."""
     dims = tuple(range(1, weight.dim())) if per_run else tuple(range(weight.dim()))
 
     def total(x):
@@ -90,7 +91,8 @@ def ppo_loss(logp: torch.Tensor, old_logp: torch.Tensor, adv: torch.Tensor,
             else ret - mean_ret
         var = total(centred ** 2 * weight) / n
         explained = 1 - total((ret - value) ** 2 * weight) / n / var.clamp(min=1e-8)
-    return {"loss": pol + cfg.vf_coef * val - cfg.ent_coef * ent, "policy": pol, "value": val,
+    c2 = cfg.ent_coef if ent_coef is None else ent_coef
+    return {"loss": pol + cfg.vf_coef * val - c2 * ent, "policy": pol, "value": val,
             "entropy": ent, "kl": kl, "clipfrac": clipfrac, "explained_var": explained}
 
 

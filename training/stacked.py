@@ -8,6 +8,8 @@ so both follow one code path.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from torch import nn
 from torch.func import functional_call, vmap
@@ -131,14 +133,23 @@ class StackedAdam:
     parameters, with a step count per run, stepping only the runs asked to.
 
     Args:
-        params: name -> (R, ...) tensors. lr, eps, weight_decay, betas: Adam's.
+        params: name -> (R, ...) tensors. lr: the step size, one for all runs or one per
+            run (R values). eps, weight_decay, betas: Adam's.
     """
 
-    def __init__(self, params: dict[str, torch.Tensor], lr: float, eps: float = 1e-8,
-                 weight_decay: float = 0.0, betas: tuple[float, float] = (0.9, 0.999)):
+    def __init__(self, params: dict[str, torch.Tensor], lr: float | Sequence[float],
+                 eps: float = 1e-8, weight_decay: float = 0.0,
+                 betas: tuple[float, float] = (0.9, 0.999)):
         self.params = params
-        self.lr, self.eps, self.weight_decay, self.betas = lr, eps, weight_decay, betas
         first = next(iter(params.values()))
+        R = first.shape[0]
+        lrs = [float(lr)] * R if isinstance(lr, int | float) else [float(x) for x in lr]
+        if len(lrs) != R:
+            raise ValueError(f"StackedAdam: {len(lrs)} step sizes for {R} runs")
+        # float64 as the bias corrections are: lr / bc1 has a lone run's bits either way.
+        self.lrs = lrs
+        self.lr = torch.tensor(lrs, dtype=torch.float64, device=first.device)
+        self.eps, self.weight_decay, self.betas = eps, weight_decay, betas
         self.steps = torch.zeros(first.shape[0], dtype=torch.float64, device=first.device)
         self.exp_avg = {n: torch.zeros_like(p) for n, p in params.items()}
         self.exp_avg_sq = {n: torch.zeros_like(p) for n, p in params.items()}
@@ -174,7 +185,7 @@ class StackedAdam:
             i: {"step": torch.tensor(float(self.steps[r])), "exp_avg": self.exp_avg[n][r].clone(),
                 "exp_avg_sq": self.exp_avg_sq[n][r].clone()}
             for i, n in enumerate(self.params)}
-        group = {"lr": self.lr, "betas": self.betas, "eps": self.eps,
+        group = {"lr": self.lrs[r], "betas": self.betas, "eps": self.eps,
                  "weight_decay": self.weight_decay, "amsgrad": False, "maximize": False,
                  "foreach": None, "capturable": False, "differentiable": False,
                  "fused": None, "params": list(range(len(self.params)))}
