@@ -153,6 +153,18 @@ def _int_list(flag: str, text: str) -> tuple[int, ...]:
     return out
 
 
+def _float_list(flag: str, text: str | None, default: tuple[float, ...]) -> tuple[float, ...]:
+    if text is None:
+        return default
+    try:
+        out = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"{flag} must be comma-separated numbers, got {text!r}") from None
+    if not out or any(not (v > 0 and v < float("inf")) for v in out):
+        raise ValueError(f"{flag} must be finite numbers > 0, got {text!r}")
+    return out
+
+
 def _bench(a: argparse.Namespace) -> None:
     from .bench.env_bench import DEFAULT_WORLDS, QUICK_WORLDS, run_env_bench
     from .bench.suite import PARTS
@@ -178,7 +190,12 @@ def _bench(a: argparse.Namespace) -> None:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
     check_output_path(a.out, "--out", (".json",))
     check_maps([a.map], "--map")
-    if a.what in ("learn", "train"):
+    if a.seeds is None:
+        from .bench.learn_bench import LEARN_SEEDS
+        from .bench.tune import TUNE_SEEDS
+
+        a.seeds = TUNE_SEEDS if a.what == "tune" else LEARN_SEEDS
+    if a.what in ("learn", "train", "tune"):
         # Before any work: learn evaluates random and greedy for minutes first.
         check_methods(tuple(x for x in a.methods.split(",") if x), "--methods")
     if a.what == "soak":
@@ -207,12 +224,25 @@ def _bench(a: argparse.Namespace) -> None:
                       "--learn-worlds", str(a.learn_worlds), "--device", a.device,
                       "--eval-episodes", str(a.eval_episodes)]
             shared += [f"--set={x}" for x in a.set or ()] + [f"--env={x}" for x in a.env or ()]
-            run_parallel(methods, seeds, a.jobs, shared, a.out, a.plot, a.population)
+            run_parallel(methods, seeds, a.jobs, shared, a.out, a.plot, a.population, a.tuned)
             return
         run_learn_bench(methods, seeds, int(a.world_steps or LEARN_WORLD_STEPS),
                         a.learn_worlds, a.map, a.device, a.eval_episodes,
                         parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot,
-                        population=a.population)
+                        population=a.population, tuned=a.tuned)
+    elif a.what == "tune":
+        from .bench.learn_bench import LEARN_WORLD_STEPS, parse_overrides
+        from .bench.tune import TUNE_ENT, TUNE_LR, TUNE_NOISE, run_tune
+
+        if a.seeds < 1 or a.seed_start < 0:
+            raise ValueError(f"--seeds must be >= 1 and --seed-start >= 0, got {a.seeds}, "
+                             f"{a.seed_start}")
+        run_tune(tuple(a.methods.split(",")), tuple(range(a.seed_start, a.seed_start + a.seeds)),
+                 _float_list("--lr", a.lr, TUNE_LR), _float_list("--ent", a.ent, TUNE_ENT),
+                 _float_list("--noise", a.noise, TUNE_NOISE),
+                 int(a.world_steps or LEARN_WORLD_STEPS), a.learn_worlds, a.map, a.device,
+                 a.eval_episodes, parse_overrides(a.set), parse_overrides(a.env, env=True),
+                 a.out, a.population)
     elif a.what == "train":
         from .bench.train_bench import run_train_bench
 
@@ -242,6 +272,10 @@ def _methods(a: argparse.Namespace) -> None:
               f"{'':<22} source: {m.source}")
 
 
+def _floats(xs: tuple[float, ...]) -> str:
+    return ",".join(f"{x:g}" for x in xs)
+
+
 def _counts(xs: tuple[int, ...]) -> str:
     return ",".join(map(str, xs))
 
@@ -257,6 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .bench.learn_bench import LEARN_SEEDS, LEARN_WORLD_STEPS, LEARN_WORLDS
     from .bench.soak import SOAK_WORLD_STEPS, SOAK_WORLDS
     from .bench.train_bench import TRAIN_ITERATIONS, TRAIN_WORLDS, TRAIN_WORLDS_CPU
+    from .bench.tune import TUNE_ENT, TUNE_LR, TUNE_NOISE, TUNE_SEEDS
     from .console import DefaultsFormatter, OneLineParser
     from .env import BACKENDS, EnvConfig
     from .env.config import SEMANTICS
@@ -328,11 +363,13 @@ def build_parser() -> argparse.ArgumentParser:
     bp = sub.add_parser("bench", help="benchmarks (tables + JSON)", formatter_class=fmt,
                         description="throughput benchmarks and the soak test; each prints a "
                                     "table and writes JSON to --out")
-    bp.add_argument("what", nargs="?", choices=("all", "env", "train", "learn", "soak"),
+    bp.add_argument("what", nargs="?", choices=("all", "env", "train", "learn", "tune", "soak"),
                     default="all",
                     help="all: every throughput part in one run; env: env throughput only; "
                          "train: training iterations only; learn: methods x seeds trained "
-                         "to a world-step budget and evaluated on held-out episodes; soak: a "
+                         "to a world-step budget and evaluated on held-out episodes; tune: "
+                         "every method through one grid of step sizes x exploration weights "
+                         "at learn's budget, the best setting per method; soak: a "
                          "long random-action run checking NaN/inf, metric invariants and "
                          "memory drift")
     bp.add_argument("--quick", action="store_true", help="a < 1 minute run on the CPU")
@@ -368,8 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--device", default="auto",
                     help="learn, train: training (and learn's evaluation) device")
     lg = bp.add_argument_group("learn")
-    lg.add_argument("--seeds", type=int, default=LEARN_SEEDS, help="runs per method (seeds "
-                    "seed-start ... seed-start + N - 1)")
+    lg.add_argument("--seeds", type=int, default=None, help="runs per method (learn, default "
+                    f"{LEARN_SEEDS}) or per setting (tune, default {TUNE_SEEDS}): seeds "
+                    "seed-start ... seed-start + N - 1")
     lg.add_argument("--seed-start", type=int, default=0)
     lg.add_argument("--learn-worlds", type=int, default=LEARN_WORLDS, help="worlds per training run")
     lg.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES)
@@ -383,6 +421,16 @@ def build_parser() -> argparse.ArgumentParser:
                     help="trainings at a time, each its own process: a method's population, "
                          "or one seed of a method that cannot train as one (a GPU runs "
                          "several small trainings at once faster than in turn)")
+    lg.add_argument("--tuned", action="store_true",
+                    help="learn: train each method with the setting its tuning sweep chose "
+                         "(garl-warp methods lists them; --set wins; methods without one "
+                         "keep the defaults)")
+    tg = bp.add_argument_group("tune")
+    tg.add_argument("--lr", help=f"step sizes (default {_floats(TUNE_LR)}): lr_ugv = lr_uav, "
+                    "or MADDPG's lr_actor = lr_critic")
+    tg.add_argument("--ent", help=f"IPPO entropy weights ent_coef (default {_floats(TUNE_ENT)})")
+    tg.add_argument("--noise", help="MADDPG's UAV exploration noise maddpg.uav_noise (default "
+                    f"{_floats(TUNE_NOISE)})")
     lg.add_argument("--no-population", dest="population", action="store_false",
                     help="train every seed alone, one after the other, instead of the seeds "
                          "of a method as one population in one process (the default where "

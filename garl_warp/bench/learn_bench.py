@@ -199,8 +199,13 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
                     map_name: str = "kaist-like", device: str = "auto",
                     eval_episodes: int = EVAL_EPISODES, overrides: dict | None = None,
                     env_overrides: dict | None = None, out: str | None = None, plot: str | None = None,
-                    run_dir: str | None = None, population: bool = True) -> dict:
+                    run_dir: str | None = None, population: bool = True,
+                    tuned: bool = False) -> dict:
     """Run the benchmark (module docstring); returns the JSON-ready dict.
+
+    With ``tuned`` each method trains with the setting its tuning sweep chose
+    (:attr:`garl_warp.models.registry.Method.tuned`; ``overrides`` win), recorded in
+    each run's ``config``.
 
     With ``population`` the seeds of a method that trains together
     (:attr:`garl_warp.models.registry.Method.trains_together`) are one population in one
@@ -230,14 +235,15 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
               "worlds": num_worlds, "world_steps": iterations * num_worlds * T,
               "iterations": iterations, "seeds": list(seeds), "methods": list(methods),
               "overrides": overrides, "env_overrides": env_overrides,
-              "population": population,
+              "population": population, "tuned": tuned,
               "eval": {"seed": EVAL_SEED,
                                                "episodes": per_world * env.num_worlds,
                                                "random": base["random"], "greedy": base["greedy"]},
               "runs": []}
     with tempfile.TemporaryDirectory() as tmp:
         for method in methods:
-            shared = (map_name, num_worlds, iterations, device, overrides, env_overrides,
+            shared = (map_name, num_worlds, iterations, device,
+                      method_overrides(method, overrides, tuned), env_overrides,
                       run_dir or tmp, env, per_world, lam_random, lam_greedy, tmp)
             if population and len(seeds) > 1 and get_method(method).trains_together:
                 recs = run_population(method, tuple(seeds), *shared)
@@ -258,6 +264,17 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
     return report(summarise_runs(result), out, plot)
 
 
+def method_overrides(method: str, overrides: dict, tuned: bool) -> dict:
+    """``overrides`` on top of ``method``'s tuned setting where ``tuned`` (and it has
+    one)."""
+    setting = get_method(method).tuned if tuned else None
+    if not setting:
+        return dict(overrides)
+    from .tune import as_overrides
+
+    return {**as_overrides(setting), **overrides}
+
+
 def report(result: dict, out: str | None, plot: str | None) -> dict:
     """Print the summary table, write the JSON and the plot where asked; returns
     ``result``."""
@@ -271,7 +288,7 @@ def report(result: dict, out: str | None, plot: str | None) -> dict:
 
 def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, args: list[str],
                  out: str | None = None, plot: str | None = None,
-                 population: bool = True) -> dict:
+                 population: bool = True, tuned: bool = False) -> dict:
     """The benchmark with ``jobs`` trainings at a time, each in its own process
     (``garl-warp bench learn ARGS --methods M --seeds N --seed-start S``), joined with
     :func:`combine` into one result; ``out`` is rewritten after every finished process.
@@ -294,7 +311,7 @@ def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, ar
     # Torch's CPU threads of all runs together should not exceed the machine's cores.
     threads = str(max(1, (os.cpu_count() or 1) // min(jobs, len(parts))))
     child_env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
-    extra = [] if population else ["--no-population"]
+    extra = ([] if population else ["--no-population"]) + (["--tuned"] if tuned else [])
     with tempfile.TemporaryDirectory() as tmp:
         waiting, running, done, failed = list(parts), {}, {}, []
         while waiting or running:
@@ -377,10 +394,11 @@ def combine(paths: list[str]) -> dict:
     parts = [json.loads(Path(p).read_text()) for p in paths]
     first = parts[0]
     for p, other in zip(paths[1:], parts[1:], strict=True):
-        for key in ("map", "worlds", "world_steps", "overrides", "env_overrides", "device"):
-            if other[key] != first[key]:
-                raise ValueError(f"{p}: {key} {other[key]!r} differs from {paths[0]}'s "
-                                 f"{first[key]!r}")
+        for key in ("map", "worlds", "world_steps", "overrides", "env_overrides", "device",
+                    "tuned"):
+            if other.get(key) != first.get(key):
+                raise ValueError(f"{p}: {key} {other.get(key)!r} differs from {paths[0]}'s "
+                                 f"{first.get(key)!r}")
         # Same episodes, same greedy λ; on CUDA float atomics may move the last digits.
         a, b = (x["eval"]["greedy"]["efficiency"]["mean"] for x in (other, first))
         if not math.isclose(a, b, rel_tol=1e-5):

@@ -31,6 +31,14 @@ from .baselines import (
 from .ugv_base import UGVActorCritic
 from .ugv_policy import UGVGraph, UGVPolicy
 
+TUNED: dict[str, tuple[dict, str]] = {}
+"""method -> (the setting ``garl-warp bench tune`` chose: TrainConfig fields,
+``maddpg.FIELD`` for MADDPG's own -> value; the sweep's JSON under
+``benchmarks/results/``). ``bench learn --tuned`` trains each method with its setting
+(methods without one keep the defaults); ``tests/test_tune.py`` checks every entry
+against its JSON. Printed for a sweep by ``python -m garl_warp.bench.tune --registry
+FILE``."""
+
 IPPO_LEARNER = "garl_warp.training.ippo:IPPO"
 """The learner of every ``kind="ippo"`` method."""
 
@@ -51,6 +59,8 @@ class Method:
         population: whether R runs of it (seeds) train together in one process
         (:mod:`garl_warp.training.population`); only ``kind="ippo"`` entries can, and not
         those whose loss couples a whole minibatch across runs' rows.
+        tuned, tuned_by: the setting a tuning sweep chose for it and the sweep's JSON
+        (:data:`TUNED`).
     """
 
     name: str
@@ -63,6 +73,16 @@ class Method:
     loader: str | None = None
     ugv_actor: str | None = None
     population: bool = True
+
+    @property
+    def tuned(self) -> dict | None:
+        """The setting ``bench tune`` chose for it (:data:`TUNED`), or None."""
+        return TUNED[self.name][0] if self.name in TUNED else None
+
+    @property
+    def tuned_by(self) -> str | None:
+        """The sweep's JSON that chose :attr:`tuned`, or None."""
+        return TUNED[self.name][1] if self.name in TUNED else None
 
     @property
     def trains_together(self) -> bool:
