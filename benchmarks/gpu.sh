@@ -10,6 +10,8 @@
 #   population  one run alone vs populations of POPULATIONS runs in one process        -> population.json
 #   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
+#   tune     every method through the tuning grid at the train.sh budget, one process per
+#            method (per step size for methods that train run by run)                 -> tune.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
 # Expects garl_warp and warp-lang importable (an installed .venv, or PYTHONPATH set to a
 # source checkout); GARL_WARP_COMMIT names the commit that runs (`git rev-parse --short HEAD`
@@ -121,6 +123,26 @@ if has learn; then
             --out "$out/learn-${m%:*}.json" --plot "$out/learn-${m%:*}.png" 2>&1 | grep -v "^Module " | tee "$out/learn-${m%:*}.log"
         stamp "learn-${m%:*}" "${PIPESTATUS[0]}" $((SECONDS - t0))
     done
+fi
+if has tune; then
+    t0=$SECONDS
+    mkdir -p "$out/tune"
+    common=(--device cuda --map "${TUNE_MAP:-kaist-like}" --world-steps "${TUNE_WORLD_STEPS:-192000}"
+            --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${TUNE_SEEDS:-2}"
+            --eval-episodes "${TUNE_EVAL_EPISODES:-50}" ${TUNE_SET:---set hidden=32 --set epochs=4})
+    for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
+        timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
+            --out "$out/tune/$m.json" > "$out/tune/$m.log" 2>&1 &
+    done
+    for m in ${TUNE_LONE:-ae-comm maddpg}; do
+        for lr in 3e-4 1e-3 3e-3; do
+            timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
+                --lr "$lr" --out "$out/tune/$m-$lr.json" > "$out/tune/$m-$lr.log" 2>&1 &
+        done
+    done
+    wait
+    "$py" -m garl_warp.bench.tune "$out/tune.json" "$out"/tune/*.json 2>&1 | tee "$out/tune.log"
+    stamp tune "${PIPESTATUS[0]}" $((SECONDS - t0))
 fi
 if has soak; then
     t0=$SECONDS

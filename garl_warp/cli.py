@@ -114,6 +114,8 @@ def _rollout(a: argparse.Namespace) -> None:
     if a.json:
         check_output_path(a.json, "--json", (".json",))
     check_maps([a.map], "--map")
+    if getattr(a, "transfer_maps", None):
+        check_maps([x for x in a.transfer_maps.split(",") if x], "--transfer-maps")
     announce_map(a.map)
     opts = {"semantics": a.semantics}
     if a.num_sensors is not None:
@@ -190,6 +192,8 @@ def _bench(a: argparse.Namespace) -> None:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
     check_output_path(a.out, "--out", (".json",))
     check_maps([a.map], "--map")
+    if getattr(a, "transfer_maps", None):
+        check_maps([x for x in a.transfer_maps.split(",") if x], "--transfer-maps")
     if a.seeds is None:
         from .bench.learn_bench import LEARN_SEEDS
         from .bench.tune import TUNE_SEEDS
@@ -224,12 +228,14 @@ def _bench(a: argparse.Namespace) -> None:
                       "--learn-worlds", str(a.learn_worlds), "--device", a.device,
                       "--eval-episodes", str(a.eval_episodes)]
             shared += [f"--set={x}" for x in a.set or ()] + [f"--env={x}" for x in a.env or ()]
+            shared += ["--transfer-maps", a.transfer_maps] if a.transfer_maps else []
             run_parallel(methods, seeds, a.jobs, shared, a.out, a.plot, a.population, a.tuned)
             return
         run_learn_bench(methods, seeds, int(a.world_steps or LEARN_WORLD_STEPS),
                         a.learn_worlds, a.map, a.device, a.eval_episodes,
                         parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot,
-                        population=a.population, tuned=a.tuned)
+                        population=a.population, tuned=a.tuned,
+                        transfer_maps=tuple(x for x in (a.transfer_maps or "").split(",") if x))
     elif a.what == "tune":
         from .bench.learn_bench import LEARN_WORLD_STEPS, parse_overrides
         from .bench.tune import TUNE_ENT, TUNE_LR, TUNE_NOISE, run_tune
@@ -268,8 +274,10 @@ def _methods(a: argparse.Namespace) -> None:
 
     for name in method_names():
         m = get_method(name)
+        tuned = (", ".join(f"{k}={v:g}" for k, v in m.tuned.items()) + f" ({m.tuned_by})"
+                 if m.tuned else "none (no sweep yet: the defaults)")
         print(f"{name:<13} {m.kind:<8} replaces: {m.replaces}\n{'':<22} {m.description}\n"
-              f"{'':<22} source: {m.source}")
+              f"{'':<22} source: {m.source}\n{'':<22} tuned: {tuned}")
 
 
 def _floats(xs: tuple[float, ...]) -> str:
@@ -425,6 +433,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="learn: train each method with the setting its tuning sweep chose "
                          "(garl-warp methods lists them; --set wins; methods without one "
                          "keep the defaults)")
+    lg.add_argument("--transfer-maps", metavar="MAP,MAP,...",
+                    help="learn: also evaluate each run's best.pt on these campuses' held-out "
+                         "episodes (python -m garl_warp.bench.learn_bench --transfer sets "
+                         "them beside runs trained there)")
     tg = bp.add_argument_group("tune")
     tg.add_argument("--lr", help=f"step sizes (default {_floats(TUNE_LR)}): lr_ugv = lr_uav, "
                     "or MADDPG's lr_actor = lr_critic")

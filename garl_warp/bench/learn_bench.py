@@ -20,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -108,9 +108,10 @@ def _config(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
 
 def _record(method: str, seed: int, hist: list[dict], cfg, run_dir: Path, wall: float,
             population: int, T: int, tmp_root: str | None, env, per_world: int,
-            lam_random: float, lam_greedy: float) -> dict:
+            lam_random: float, lam_greedy: float, transfer: dict | None = None) -> dict:
     """One trained run's record: its curve and both its checkpoints evaluated on the
-    held-out episodes (module docstring)."""
+    held-out episodes (module docstring); with ``transfer`` (map -> :class:`Held`) its
+    ``best.pt`` on each of those campuses' held-out episodes too."""
     from garl_warp.training.checkpoint import BEST_CHECKPOINT
     from garl_warp.training.config import jsonable
     from garl_warp.training.evaluation import checkpoint_policy, compare, normalised_score
@@ -146,13 +147,46 @@ def _record(method: str, seed: int, hist: list[dict], cfg, run_dir: Path, wall: 
                                                           lam_random, lam_greedy)
         if which == "final":
             rec["swap"] = {n: pol[n]["efficiency"]["mean"] for n in pol if n != "learned"}
+    best = ckpts["best"] if ckpts["best"].is_file() else ckpts["final"]
+    rec["transfer"] = {}
+    for name, held in (transfer or {}).items():
+        make, _ = checkpoint_policy(best, held.env, target=f"map {name}")
+        pol = compare(held.env, held.per_world, {"learned": make}, baselines=False,
+                      swaps=False)["policies"]["learned"]
+        rec["transfer"][name] = {m: pol[m]["mean"] for m in METRICS}
+        rec["transfer"][name]["normalised_score"] = normalised_score(
+            pol["efficiency"]["mean"], held.lam_random, held.lam_greedy)
     return rec
+
+
+@dataclass
+class Held:
+    """The held-out episodes of one campus: its evaluation env, episodes per world, and
+    the random and greedy λ on them."""
+
+    env: object
+    per_world: int
+    lam_random: float
+    lam_greedy: float
+    baselines: dict
+
+
+def held_out(map_name: str, env_overrides: dict, episodes: int, device: str) -> Held:
+    """The held-out episodes of ``map_name`` (``training.evaluation``'s seed) with random
+    and greedy run on them."""
+    from garl_warp.training.evaluation import EVAL_SEED, compare, eval_env
+
+    env, per_world = eval_env(map_name, env_overrides, episodes, None, device, EVAL_SEED)
+    base = compare(env, per_world, {}, baselines=True, swaps=False)["policies"]
+    return Held(env, per_world, base["random"]["efficiency"]["mean"],
+                base["greedy"]["efficiency"]["mean"],
+                {"random": base["random"], "greedy": base["greedy"]})
 
 
 def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: int,
             device: str, overrides: dict, env_overrides: dict, run_dir: str, env,
             per_world: int, lam_random: float, lam_greedy: float,
-            tmp_root: str | None = None) -> dict:
+            tmp_root: str | None = None, transfer: dict | None = None) -> dict:
     """Train one (method, seed) alone and evaluate it; see the module docstring."""
     from garl_warp.training import make_trainer
 
@@ -165,13 +199,13 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     T, cfg, folder = tr.env.cfg.episode_slots, tr.cfg, tr.run_dir
     del tr
     return _record(method, seed, hist, cfg, folder, wall, 1, T, tmp_root, env, per_world,
-                   lam_random, lam_greedy)
+                   lam_random, lam_greedy, transfer)
 
 
 def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_worlds: int,
                    iterations: int, device: str, overrides: dict, env_overrides: dict,
                    run_dir: str, env, per_world: int, lam_random: float, lam_greedy: float,
-                   tmp_root: str | None = None) -> list[dict]:
+                   tmp_root: str | None = None, transfer: dict | None = None) -> list[dict]:
     """Train every seed of ``method`` together, as one population
     (:class:`garl_warp.training.population.PopulationTrainer`: each run learns what it
     would alone), and evaluate each run as :func:`run_one` does. ``wall_s`` of every
@@ -189,7 +223,7 @@ def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_world
     dirs = list(tr.run_dirs)
     del tr
     return [_record(method, s, h, c, d, wall, len(seeds), T, tmp_root, env, per_world,
-                    lam_random, lam_greedy)
+                    lam_random, lam_greedy, transfer)
             for s, h, c, d in zip(seeds, hists, cfgs, dirs, strict=True)]
 
 
@@ -200,7 +234,7 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
                     eval_episodes: int = EVAL_EPISODES, overrides: dict | None = None,
                     env_overrides: dict | None = None, out: str | None = None, plot: str | None = None,
                     run_dir: str | None = None, population: bool = True,
-                    tuned: bool = False) -> dict:
+                    tuned: bool = False, transfer_maps: tuple[str, ...] = ()) -> dict:
     """Run the benchmark (module docstring); returns the JSON-ready dict.
 
     With ``tuned`` each method trains with the setting its tuning sweep chose
@@ -231,11 +265,17 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
     print(f"held-out episodes: {per_world * env.num_worlds}; random λ {lam_random:.4f}, "
           f"greedy λ {lam_greedy:.4f}; {iterations} iterations x {num_worlds} worlds x {T} "
           f"slots per run", flush=True)
+    transfer = {m: held_out(m, env_overrides, eval_episodes, device) for m in transfer_maps}
+    for m, h in transfer.items():
+        print(f"transfer to {m}: random λ {h.lam_random:.4f}, greedy λ {h.lam_greedy:.4f}",
+              flush=True)
     result = {"machine": machine_info(), "device": device, "map": map_name,
               "worlds": num_worlds, "world_steps": iterations * num_worlds * T,
               "iterations": iterations, "seeds": list(seeds), "methods": list(methods),
               "overrides": overrides, "env_overrides": env_overrides,
               "population": population, "tuned": tuned,
+              "transfer_maps": list(transfer_maps),
+              "transfer": {m: h.baselines for m, h in transfer.items()},
               "eval": {"seed": EVAL_SEED,
                                                "episodes": per_world * env.num_worlds,
                                                "random": base["random"], "greedy": base["greedy"]},
@@ -246,9 +286,9 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
                       method_overrides(method, overrides, tuned), env_overrides,
                       run_dir or tmp, env, per_world, lam_random, lam_greedy, tmp)
             if population and len(seeds) > 1 and get_method(method).trains_together:
-                recs = run_population(method, tuple(seeds), *shared)
+                recs = run_population(method, tuple(seeds), *shared, transfer=transfer)
             else:
-                recs = (run_one(method, seed, *shared) for seed in seeds)
+                recs = (run_one(method, seed, *shared, transfer=transfer) for seed in seeds)
             for rec in recs:
                 result["runs"].append(rec)
                 f, b = rec["final"], rec["best"]
@@ -370,6 +410,9 @@ def summarise_runs(result: dict) -> dict:
         s["wall_s"] = _interval_dict([r["wall_s"] for r in rs])
         for name in rs[0]["swap"]:
             s[f"swap_{name}"] = _interval_dict([r["swap"][name] for r in rs])
+        for name in rs[0].get("transfer", {}):
+            for k in ("efficiency", "normalised_score"):
+                s[f"transfer_{name}_{k}"] = _interval_dict([r["transfer"][name][k] for r in rs])
         for key in ("world_steps_to_random", "world_steps_to_greedy"):
             hit = [r[key] for r in rs if r[key] is not None]
             s[key] = {"median": float(np.median(hit)) if hit else None, "reached": len(hit),
@@ -395,7 +438,7 @@ def combine(paths: list[str]) -> dict:
     first = parts[0]
     for p, other in zip(paths[1:], parts[1:], strict=True):
         for key in ("map", "worlds", "world_steps", "overrides", "env_overrides", "device",
-                    "tuned"):
+                    "tuned", "transfer_maps"):
             if other.get(key) != first.get(key):
                 raise ValueError(f"{p}: {key} {other.get(key)!r} differs from {paths[0]}'s "
                                  f"{first.get(key)!r}")
@@ -441,6 +484,11 @@ def format_summary(result: dict) -> str:
                  f"episodes; {len(result['seeds'])} seeds, {result['world_steps']:.3g} "
                  f"world-steps per run ({result['iterations']} iterations x "
                  f"{result['worlds']} worlds).")
+    for method, s in result["summary"].items():
+        for name in result.get("transfer_maps", []):
+            e, n = s[f"transfer_{name}_efficiency"], s[f"transfer_{name}_normalised_score"]
+            lines.append(f"{method} best.pt on {name}: λ {e['mean']:.3f} ± {e['ci95']:.3f}, "
+                         f"score {n['mean']:.3f} ± {n['ci95']:.3f}")
     for pair, d in result["paired_final_lambda"].items():
         if d["n"]:
             lines.append(f"paired by seed, final λ {pair}: {d['mean']:+.4f} ± {d['ci95']:.4f} "
@@ -448,16 +496,92 @@ def format_summary(result: dict) -> str:
     return "\n".join(lines)
 
 
+def transfer_table(source: dict, others: list[dict]) -> dict:
+    """Policies trained on ``source``'s campus and evaluated on its ``transfer_maps``, beside
+    policies of the same method trained on that campus (a result among ``others``, on the
+    same held-out episodes): per (method, campus) the λ of each, the transfer score
+    (λ transferred / λ trained there, of the means, and paired by seed where both ran it)
+    and the normalised scores. ``best.pt`` of every run on both sides."""
+    from garl_warp.training.evaluation import interval
+
+    rows = []
+    for target in source.get("transfer_maps", []):
+        there = [o for o in others if o["map"] == target]
+        if not there:
+            continue
+        (o,) = there[:1]
+        a = source["transfer"][target]["greedy"]["efficiency"]["mean"]
+        b = o["eval"]["greedy"]["efficiency"]["mean"]
+        if not math.isclose(a, b, rel_tol=1e-5) or \
+                source["eval"]["episodes"] != o["eval"]["episodes"]:
+            raise ValueError(f"{target}: the transfer and the result trained there were "
+                             f"evaluated on other held-out episodes (greedy λ {a} vs {b})")
+        for method in source["methods"]:
+            src = [r for r in source["runs"] if r["method"] == method]
+            dst = [r for r in o["runs"] if r["method"] == method]
+            if not src or not dst:
+                continue
+            lt = [r["transfer"][target]["efficiency"] for r in src]
+            lh = [r["best"]["efficiency"] for r in dst]
+            by_seed = {r["seed"]: r["best"]["efficiency"] for r in dst}
+            paired = [r["transfer"][target]["efficiency"] / by_seed[r["seed"]] for r in src
+                      if by_seed.get(r["seed"])]
+            row = {"method": method, "trained_on": source["map"], "evaluated_on": target,
+                   "lambda_transferred": _interval_dict(lt), "lambda_trained_there":
+                   _interval_dict(lh),
+                   "score_transferred": _interval_dict([r["transfer"][target]["normalised_score"]
+                                                        for r in src]),
+                   "score_trained_there": _interval_dict([r["best"]["normalised_score"]
+                                                          for r in dst]),
+                   "transfer_score": float(np.mean(lt) / np.mean(lh)) if np.mean(lh) else None,
+                   "transfer_score_paired": _interval_dict(paired)}
+            if paired:
+                row["transfer_score_paired"]["mean"], row["transfer_score_paired"]["ci95"] = \
+                    interval(paired)
+            rows.append(row)
+    return {"source": {"map": source["map"], "world_steps": source["world_steps"],
+                       "seeds": source["seeds"]},
+            "trained_there": {o["map"]: {"world_steps": o["world_steps"], "seeds": o["seeds"]}
+                              for o in others}, "rows": rows}
+
+
+def format_transfer(table: dict) -> str:
+    """A markdown table of :func:`transfer_table`'s rows."""
+    def cell(d):
+        return f"{d['mean']:.3f} ± {d['ci95']:.3f}" if d["n"] else "–"
+
+    lines = ["| method | trained on | evaluated on | λ transferred | λ trained there | "
+             "transfer score | paired by seed | score transferred | score trained there |",
+             "|---" * 9 + "|"]
+    for r in table["rows"]:
+        ts = "–" if r["transfer_score"] is None else f"{r['transfer_score']:.3f}"
+        lines.append(f"| {r['method']} | {r['trained_on']} | {r['evaluated_on']} | "
+                     f"{cell(r['lambda_transferred'])} | {cell(r['lambda_trained_there'])} | "
+                     f"{ts} | {cell(r['transfer_score_paired'])} | "
+                     f"{cell(r['score_transferred'])} | {cell(r['score_trained_there'])} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     """``python -m garl_warp.bench.learn_bench OUT.json IN.json [IN.json ...] [--plot P]``:
-    combine runs of one benchmark made in pieces."""
+    combine runs of one benchmark made in pieces. With ``--transfer``: OUT.json SOURCE.json
+    THERE.json ...: the transfer table (:func:`transfer_table`) of a result trained with
+    ``--transfer-maps`` beside results trained on those campuses."""
     import argparse
+    import json
 
-    ap = argparse.ArgumentParser(description=combine.__doc__)
+    ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("out")
     ap.add_argument("inputs", nargs="+")
     ap.add_argument("--plot")
+    ap.add_argument("--transfer", action="store_true")
     a = ap.parse_args(argv)
+    if a.transfer:
+        src, *others = (json.loads(Path(p).read_text()) for p in a.inputs)
+        table = transfer_table(src, others)
+        print(format_transfer(table))
+        print(f"wrote {write_json(a.out, table)}")
+        return
     report(combine(a.inputs), a.out, a.plot)
 
 

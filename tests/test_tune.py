@@ -1,0 +1,109 @@
+"""The tuning sweep (``garl-warp bench tune``) and the settings it leaves in the registry."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from garl_warp.bench import tune
+from garl_warp.cli import main
+from garl_warp.models import registry
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ("--world-steps", "120", "--learn-worlds", "2", "--eval-episodes", "2", "--device", "cpu",
+        "--set", "hidden=8", "--set", "mc_layers=1", "--set", "e_layers=1",
+        "--env", "episode_slots=30")
+
+
+def _tune(tmp_path, name, *args) -> dict:
+    out = tmp_path / name
+    assert main(["bench", "tune", *TINY, "--seeds", "1", "--out", str(out), *args]) == 0
+    return json.loads(out.read_text())
+
+
+def test_tune_sweeps_every_method_through_one_grid(tmp_path):
+    """An IPPO method's grid trains as one population whose runs keep their settings; a
+    method with its own learner (MADDPG) sweeps its own fields over a grid of the same
+    size; each method's choice is one of its settings, by the best mean score."""
+    res = _tune(tmp_path, "t.json", "--methods", "garl-no-mc-e,maddpg", "--lr", "1e-3,3e-3",
+                "--ent", "0.01", "--noise", "0.2")
+    garl, mad = res["methods"]["garl-no-mc-e"], res["methods"]["maddpg"]
+    assert [s["setting"] for s in garl["settings"]] == [
+        {"lr_ugv": 1e-3, "lr_uav": 1e-3, "ent_coef": 0.01},
+        {"lr_ugv": 3e-3, "lr_uav": 3e-3, "ent_coef": 0.01}]
+    assert [r["population"] for r in garl["runs"]] == [2, 2]
+    for r in garl["runs"]:
+        assert r["config"]["lr_ugv"] == r["setting"]["lr_ugv"]
+    assert len(mad["settings"]) == 2 and [r["population"] for r in mad["runs"]] == [1, 1]
+    for r in mad["runs"]:
+        assert r["config"]["maddpg"]["lr_actor"] == r["setting"]["maddpg.lr_actor"]
+        assert r["config"]["maddpg"]["uav_noise"] == 0.2
+    for rec in (garl, mad):
+        scores = [s["best_normalised_score"]["mean"] for s in rec["settings"]]
+        assert rec["chosen"] == rec["settings"][scores.index(max(scores))]["setting"]
+    # Pieces run apart (one per method) combine into the same sweep.
+    parts = []
+    for m in res["methods"]:
+        part = {**res, "methods": {m: res["methods"][m]}}
+        parts.append(tmp_path / f"{m}.json")
+        parts[-1].write_text(json.dumps(part))
+    tune.main([str(tmp_path / "all.json"), *map(str, parts)])
+    both = json.loads((tmp_path / "all.json").read_text())
+    assert {m: r["chosen"] for m, r in both["methods"].items()} == \
+        {m: r["chosen"] for m, r in res["methods"].items()}
+    with pytest.raises(ValueError, match="sweeps"):
+        tune.run_tune(("garl",), overrides={"ent_coef": 0.1})
+
+
+def test_choice_prefers_the_default_on_a_tie():
+    default = tune.default_setting("garl")
+    sets = [{"setting": s, "best_normalised_score": {"mean": 0.5}} for s in tune.grid("garl")]
+    assert sets[tune.choose(sets, default)]["setting"] == default
+    sets[0]["best_normalised_score"]["mean"] = 0.6
+    assert tune.choose(sets, default) == 0
+
+
+def test_learn_tuned_trains_with_the_registry_setting(tmp_path, monkeypatch):
+    """``bench learn --tuned`` trains a method with its registry setting; --set wins."""
+    monkeypatch.setitem(registry.TUNED, "garl-no-mc-e",
+                        ({"lr_ugv": 3e-3, "lr_uav": 2e-3, "ent_coef": 0.0}, "x.json"))
+    out = tmp_path / "l.json"
+    assert main(["bench", "learn", *TINY, "--seeds", "1", "--methods", "garl-no-mc-e",
+                 "--tuned", "--set", "lr_uav=5e-4", "--out", str(out)]) == 0
+    (run,) = json.loads(out.read_text())["runs"]
+    assert (run["config"]["lr_ugv"], run["config"]["lr_uav"], run["config"]["ent_coef"]) == \
+        (3e-3, 5e-4, 0.0)
+
+
+def test_registry_settings_are_their_sweeps_choices():
+    """Every tuned setting in the registry is what its sweep's JSON chose."""
+    for method, (setting, path) in registry.TUNED.items():
+        rec = json.loads((ROOT / path).read_text())["methods"][method]
+        assert rec["chosen"] == setting, method
+        assert registry.get_method(method).tuned == setting
+
+
+def test_learn_transfer_maps_and_the_transfer_table(tmp_path):
+    """``bench learn --transfer-maps`` evaluates each run's best.pt on the other campus's
+    held-out episodes; the transfer table sets it beside runs trained there (a policy
+    trained there against itself scores 1)."""
+    from garl_warp.bench import learn_bench
+
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    common = ["bench", "learn", *TINY, "--seeds", "1", "--methods", "garl-no-mc-e"]
+    assert main([*common, "--map", "kaist-like", "--transfer-maps", "ucla-like",
+                 "--out", str(a)]) == 0
+    assert main([*common, "--map", "ucla-like", "--transfer-maps", "ucla-like",
+                 "--out", str(b)]) == 0
+    src, there = (json.loads(p.read_text()) for p in (a, b))
+    (run,) = src["runs"]
+    assert set(run["transfer"]["ucla-like"]) >= {"efficiency", "normalised_score"}
+    assert "transfer_ucla-like_efficiency" in src["summary"]["garl-no-mc-e"]
+    learn_bench.main(["--transfer", str(tmp_path / "t.json"), str(a), str(b)])
+    (row,) = json.loads((tmp_path / "t.json").read_text())["rows"]
+    assert row["evaluated_on"] == "ucla-like" and row["trained_on"] == "kaist-like"
+    assert row["lambda_transferred"]["mean"] == run["transfer"]["ucla-like"]["efficiency"]
+    # Trained on ucla-like and "transferred" to it: the same best.pt on the same episodes.
+    (self_row,) = learn_bench.transfer_table(there, [there])["rows"]
+    assert self_row["transfer_score"] == pytest.approx(1.0, abs=1e-6)
+    assert main([*common, "--transfer-maps", "no-such-campus", "--out", str(a)]) != 0
