@@ -39,6 +39,23 @@ class MADDPGConfig:
     uav_noise: float = 0.1
     """Std of the Gaussian exploration noise on the UAV move, in units of the move's
     [-1, 1] range (ours)."""
+    uav_noise_final: float | None = None
+    """Where set, the UAV noise falls linearly from ``uav_noise`` (the first iteration)
+    to this (the last); None = constant (ours; the MADDPG reference code keeps it
+    constant)."""
+    gumbel_tau_final: float | None = None
+    """Where set, the Gumbel-softmax temperature falls linearly from ``gumbel_tau`` to
+    this over the run, likewise; None = constant."""
+    reward_norm: bool = False
+    """Critics learn returns in running standard units: each agent type's rewards are
+    divided by the running standard deviation of its stored semi-MDP returns (updated
+    with every episode, decay ``TrainConfig.value_norm_decay``), as the IPPO critics'
+    targets are; False = raw rewards (the MADDPG reference code)."""
+    warmup_iterations: int = 0
+    """Iterations at the start whose actions are uniform (a UGV's over its allowed
+    choices, a UAV's move over the disc) and that take no gradient step, so the replay
+    holds varied experience before the first update (0 = none, the reference code
+    learns from its first batch)."""
     alpha: float = 0.6
     """Priority exponent of proportional prioritised replay (Schaul et al.)."""
     beta0: float = 0.4
@@ -64,6 +81,15 @@ class MADDPGConfig:
         for name in ("lr_actor", "lr_critic", "gumbel_tau", "priority_eps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"MADDPGConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if not isinstance(self.warmup_iterations, int) or self.warmup_iterations < 0:
+            raise ValueError(f"MADDPGConfig.warmup_iterations must be an integer >= 0, got "
+                             f"{self.warmup_iterations!r}")
+        if self.gumbel_tau_final is not None and not self.gumbel_tau_final > 0:
+            raise ValueError(f"MADDPGConfig.gumbel_tau_final must be > 0, got "
+                             f"{self.gumbel_tau_final!r}")
+        if self.uav_noise_final is not None and not self.uav_noise_final >= 0:
+            raise ValueError(f"MADDPGConfig.uav_noise_final must be >= 0, got "
+                             f"{self.uav_noise_final!r}")
         for name in ("reg", "uav_noise"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"MADDPGConfig.{name} must be >= 0, got {getattr(self, name)!r}")

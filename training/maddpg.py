@@ -29,6 +29,7 @@ from torch import nn
 from garl_warp.env import make_env
 from garl_warp.models import UGVGraph
 from garl_warp.models.maddpg import (
+    NEG,
     MADDPGCritic,
     MADDPGUAVActor,
     MADDPGUGVActor,
@@ -41,6 +42,7 @@ from .checkpoint import load_weights
 from .config import TrainConfig
 from .learner import Learner
 from .replay import EpisodeReplay, PrioritizedSampler, semi_mdp_targets
+from .value_norm import ReturnNormaliser
 
 
 def make_actors(env, cfg: TrainConfig) -> tuple[MADDPGUGVActor, MADDPGUAVActor]:
@@ -124,7 +126,27 @@ class MADDPG(Learner):
         lr = {"ugv_actor": m.lr_actor, "uav_actor": m.lr_actor, "ugv_critic": m.lr_critic,
               "uav_critic": m.lr_critic}
         self.opts = {k: torch.optim.Adam(v.parameters(), lr=lr[k]) for k, v in self.nets.items()}
+        self._tau = m.gumbel_tau  # the actor loss's temperature, set per iteration
+        # Per agent type: the scale of its returns (MADDPGConfig.reward_norm).
+        self.ret_norm = {k: ReturnNormaliser(cfg.value_norm_decay).to(self.device)
+                         for k in ("ugv", "uav")}
         self._alloc(state_dim)
+
+    def schedule(self, iteration: int) -> tuple[float, float]:
+        """(Gumbel temperature, UAV noise std) at ``iteration`` (from 0): each falls
+        linearly to its ``_final`` value at the last iteration where one is set."""
+        m = self.cfg.maddpg
+        frac = min(1.0, iteration / max(1, self.cfg.iterations - 1))
+
+        def lerp(a, b):
+            return a if b is None else a + (b - a) * frac
+
+        return lerp(m.gumbel_tau, m.gumbel_tau_final), lerp(m.uav_noise, m.uav_noise_final)
+
+    def warming_up(self, iteration: int) -> bool:
+        """Whether ``iteration`` acts uniformly and learns nothing
+        (``MADDPGConfig.warmup_iterations``)."""
+        return iteration < self.cfg.maddpg.warmup_iterations
 
     def _alloc(self, state_dim: int) -> None:
         env, m = self.env, self.cfg.maddpg
@@ -159,6 +181,8 @@ class MADDPG(Learner):
         f = self.replay.frames
         rows = self.replay.claim(W)
         obs = env.reset(episode=iteration)
+        tau, noise = self.schedule(iteration)
+        uniform = self.warming_up(iteration)
         for t in range(T):
             can_release = env.info["ugv_can_release"]
             f["state"][rows, t] = joint_state(env)
@@ -169,9 +193,18 @@ class MADDPG(Learner):
             f["uav_vec"][rows, t] = obs["uav_vec"].float()
             logits, _ = self.ugv_actor(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
                                        can_release.flatten())
-            choice = ugv_choice(logits, m.gumbel_tau).argmax(-1).view(W, U)
+            if uniform:
+                # Every allowed choice alike (masked logits stay masked); moves uniform
+                # over the unit disc.
+                logits = torch.where(logits > NEG / 2, 0.0, NEG)
+            choice = ugv_choice(logits, tau).argmax(-1).view(W, U)
             pre = self.uav_actor(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1))
-            move = (torch.tanh(pre) + m.uav_noise * torch.randn_like(pre)).clamp(-1, 1).view(W, N, 2)
+            if uniform:
+                r = torch.rand_like(pre[:, :1]).sqrt()
+                a = 2 * math.pi * torch.rand_like(pre[:, :1])
+                move = torch.cat([r * a.cos(), r * a.sin()], -1).view(W, N, 2)
+            else:
+                move = (torch.tanh(pre) + noise * torch.randn_like(pre)).clamp(-1, 1).view(W, N, 2)
             f["ugv_action"][rows, t] = choice.int()
             f["uav_move"][rows, t] = move
             obs, rew, _, _, info = env.step({**ugv_env_action(choice, obs["ugv_stop"], B),
@@ -183,6 +216,8 @@ class MADDPG(Learner):
         for kind, agents in (("ugv", U), ("uav", N)):
             acted = f[f"{kind}_acted"][rows]
             ret, nxt, disc = semi_mdp_targets(f[f"{kind}_reward"][rows], acted, m.gamma)
+            if m.reward_norm:
+                self.ret_norm[kind].update(ret[acted])
             f[f"{kind}_ret"][rows], f[f"{kind}_next"][rows], f[f"{kind}_disc"][rows] = (
                 ret, nxt.int(), disc)
             self.samplers[kind].insert(self.replay.item_index(rows, agents).flatten(), acted.flatten())
@@ -244,6 +279,10 @@ class MADDPG(Learner):
         rows, t, a = self.replay.decode(idx, agents)
         nxt = f[f"{kind}_next"][rows, t, a].long().clamp(max=T - 1)
         ret, disc = f[f"{kind}_ret"][rows, t, a], f[f"{kind}_disc"][rows, t, a]
+        if m.reward_norm:
+            # Returns in the type's running scale: the critic's targets stay O(1) whatever
+            # the reward's units (a scale only, so the bootstrap sum stays consistent).
+            ret = ret / self.ret_norm[kind].std
         onehot = F.one_hot(a, agents).float()
         s = f["state"][rows, t]
         ja_ugv, ja_uav = self._joint(rows, t)
@@ -262,7 +301,7 @@ class MADDPG(Learner):
         if kind == "ugv":
             logits, mask = self.ugv_actor(f["ugv_memory"][rows, t, a], f["ugv_stop"][rows, t, a],
                                           f["ugv_can_release"][rows, t, a])
-            own = ugv_choice(logits, m.gumbel_tau)
+            own = ugv_choice(logits, self._tau)
             ja_ugv = ja_ugv * (1 - sel) + own.unsqueeze(1) * sel
             reg = logits.masked_fill(~mask, 0.0).pow(2).sum() / mask.sum()
         else:
@@ -299,7 +338,9 @@ class MADDPG(Learner):
         loop seeds per iteration; ``gen`` is not needed. One host sync: whether each agent
         type has any transition yet."""
         env, m = self.env, self.cfg.maddpg
-        kinds = tuple(k for k in ("ugv", "uav") if float(self.samplers[k].count) > 0)
+        self._tau = self.schedule(iteration)[0]
+        kinds = () if self.warming_up(iteration) else tuple(
+            k for k in ("ugv", "uav") if float(self.samplers[k].count) > 0)
         steps = math.ceil(env.num_worlds * env.cfg.episode_slots / m.update_every)
         beta = self.beta(iteration)
         logs: dict[str, list[torch.Tensor]] = {}
@@ -309,6 +350,10 @@ class MADDPG(Learner):
                     logs.setdefault(k, []).append(v)
         out = {k: torch.stack(v).mean() for k, v in logs.items()}
         out["beta"] = torch.tensor(beta)
+        out["gumbel_tau"], out["uav_noise"] = (torch.tensor(x) for x in self.schedule(iteration))
+        if m.reward_norm:
+            out["ugv_return_std"] = self.ret_norm["ugv"].std.detach().clone()
+            out["uav_return_std"] = self.ret_norm["uav"].std.detach().clone()
         out["ugv_samples"] = self.samplers["ugv"].count.float()
         out["uav_samples"] = self.samplers["uav"].count.float()
         return out
@@ -320,7 +365,8 @@ class MADDPG(Learner):
         trees (exact resume; without them a resumed run starts with an empty buffer)."""
         out = {**{k: v.state_dict() for k, v in self.nets.items()},
                "targets": {k: v.state_dict() for k, v in self.targets.items()},
-               "opts": {k: v.state_dict() for k, v in self.opts.items()}}
+               "opts": {k: v.state_dict() for k, v in self.opts.items()},
+               "ret_norm": {k: v.state_dict() for k, v in self.ret_norm.items()}}
         if self.cfg.maddpg.checkpoint_replay:
             out["replay"] = self.replay.state_dict()
             out["samplers"] = {k: v.state_dict() for k, v in self.samplers.items()}
@@ -331,6 +377,8 @@ class MADDPG(Learner):
             net.load_state_dict(state[k])
             self.targets[k].load_state_dict(state["targets"][k])
             self.opts[k].load_state_dict(state["opts"][k])
+        for k, v in state.get("ret_norm", {}).items():  # absent in older checkpoints
+            self.ret_norm[k].load_state_dict(v)
         if "replay" in state:
             self.replay.load_state_dict(state["replay"])
             for k, v in self.samplers.items():
