@@ -40,6 +40,7 @@ def _train_population(cfg, seeds: tuple[int, ...], explicit: set[str]) -> int:
         print(f"stopped after iteration {trainer.iteration}, checkpoints saved; continue with: "
               f"garl-warp train --resume {trainer.pop_dir}")
         return run.exit_code(trainer.interrupted)
+    trainer.evaluate_kept()
     return 0
 
 

@@ -146,3 +146,17 @@ def test_population_refuses_coupled_losses(tmp_path):
     with pytest.raises(ValueError, match="cannot train as a population"):
         PopulationTrainer(tiny(tmp_path / "x", method="ae-comm"), SEEDS)
     assert not (tmp_path / "x").exists()
+
+
+def test_population_evaluates_each_kept_model(tmp_path):
+    """With ``eval_episodes`` every run's kept model gets a lone run's ``eval.json``."""
+    import json
+
+    pop = PopulationTrainer(tiny(tmp_path, iterations=1, eval_episodes=2), SEEDS[:2])
+    pop.train(progress=False)
+    outs = pop.evaluate_kept()
+    for d, out in zip(pop.run_dirs, outs, strict=True):
+        saved = json.loads((d / "eval.json").read_text())
+        assert saved["episodes"] == out["episodes"] >= 2
+        assert {"garl", "random", "greedy"} <= set(saved["policies"])
+    assert outs[0]["policies"]["greedy"] == outs[1]["policies"]["greedy"]  # same episodes

@@ -193,6 +193,28 @@ class PopulationTrainer:
                 lock.release()
         return self.histories
 
+    def evaluate_kept(self) -> list[dict] | None:
+        """Each run's kept model evaluated as a lone run's is
+        (:meth:`.loop.Trainer.evaluate_kept`: ``cfg.eval_episodes`` held-out episodes of
+        ``best.pt``, else the last checkpoint, with random, greedy and the swaps on the same
+        episodes), written to its folder as ``eval.json``; None where ``eval_episodes`` is
+        0."""
+        from .checkpoint import CHECKPOINT
+        from .evaluation import evaluate_checkpoint, format_table
+
+        if not self.cfg.eval_episodes:
+            return None
+        outs = []
+        for d in self.run_dirs:
+            path = d / BEST_CHECKPOINT if (d / BEST_CHECKPOINT).is_file() else d / CHECKPOINT
+            print(f"{d.name}: evaluating {path.name} on {self.cfg.eval_episodes} held-out "
+                  "episodes with random, greedy and the swaps ...", flush=True)
+            out = evaluate_checkpoint(str(path), self.cfg.eval_episodes, device=self.cfg.device)
+            print(format_table(out))
+            print(f"wrote {write_json(d / 'eval.json', out)}")
+            outs.append(out)
+        return outs
+
     def _iterate(self) -> list[dict]:
         """One iteration of every run; appends and returns the runs' history rows."""
         it, R = self.iteration, len(self.seeds)
