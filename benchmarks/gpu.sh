@@ -10,6 +10,8 @@
 #   population  one run alone vs populations of POPULATIONS runs in one process        -> population.json
 #   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
+#   maddpg   MADDPG's fixes for its collapse, each measured: the reference behaviour, all
+#            fixes, and all but one, MADDPG_SEEDS seeds each at the train.sh budget     -> maddpg.json
 #   tune     every method through the tuning grid at the train.sh budget, one process per
 #            method (per step size for methods that train run by run)                 -> tune.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
@@ -123,6 +125,41 @@ if has learn; then
             --out "$out/learn-${m%:*}.json" --plot "$out/learn-${m%:*}.png" 2>&1 | grep -v "^Module " | tee "$out/learn-${m%:*}.log"
         stamp "learn-${m%:*}" "${PIPESTATUS[0]}" $((SECONDS - t0))
     done
+fi
+if has maddpg; then
+    t0=$SECONDS
+    mkdir -p "$out/maddpg"
+    common=(--device cuda --map "${TUNE_MAP:-kaist-like}" --world-steps "${TUNE_WORLD_STEPS:-192000}"
+            --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${MADDPG_SEEDS:-2}" --methods maddpg
+            --eval-episodes "${TUNE_EVAL_EPISODES:-50}" --set hidden=32)
+    all=(--set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
+         --set maddpg.uav_noise=0.3 --set maddpg.uav_noise_final=0.05 --set maddpg.update_every=25)
+    declare -A variants=(
+        [reference]=""
+        [all]="${all[*]}"
+        [no-reward-norm]="${all[*]/maddpg.reward_norm=true/maddpg.reward_norm=false}"
+        [no-warmup]="${all[*]/maddpg.warmup_iterations=5/maddpg.warmup_iterations=0}"
+        [no-noise-schedule]="$(echo "${all[*]}" | sed 's/maddpg.uav_noise=0.3/maddpg.uav_noise=0.1/; s/--set maddpg.uav_noise_final=0.05//')"
+        [update-every-100]="${all[*]/maddpg.update_every=25/maddpg.update_every=100}")
+    for v in "${!variants[@]}"; do
+        timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench learn "${common[@]}" ${variants[$v]} \
+            --out "$out/maddpg/$v.json" > "$out/maddpg/$v.log" 2>&1 &
+    done
+    wait
+    "$py" - "$out/maddpg" "$out/maddpg.json" <<'PY' 2>&1 | tee "$out/maddpg.log"
+import json, pathlib, sys
+rows = {}
+for p in sorted(pathlib.Path(sys.argv[1]).glob("*.json")):
+    r = json.loads(p.read_text())
+    s = r["summary"]["maddpg"]
+    rows[p.stem] = {"overrides": r["overrides"], "summary": s,
+                    "random": r["eval"]["random"]["efficiency"]["mean"]}
+    b, f = s["best_efficiency"], s["final_efficiency"]
+    print(f"{p.stem:<20} λ best {b['mean']:.3f} ± {b['ci95']:.3f}  final {f['mean']:.3f} ± "
+          f"{f['ci95']:.3f}  (random {rows[p.stem]['random']:.3f})")
+json.dump(rows, open(sys.argv[2], "w"), indent=1)
+PY
+    stamp maddpg 0 $((SECONDS - t0))
 fi
 if has tune; then
     t0=$SECONDS

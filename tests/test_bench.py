@@ -139,10 +139,13 @@ def test_bench_learn_runs_maddpg(tmp_path):
     out = tmp_path / "learn.json"
     _run("learn", "--methods", "maddpg", "--seeds", "1", "--world-steps", "32", "--learn-worlds",
          "2", "--eval-episodes", "2", "--device", "cpu", "--set", "hidden=8", "--set",
-         "mc_layers=1", "--env", "episode_slots=8", "--out", str(out))
+         "mc_layers=1", "--env", "episode_slots=8", "--set", "maddpg.reward_norm=true",
+         "--set", "maddpg.warmup_iterations=1", "--out", str(out))
     (run,) = json.loads(out.read_text())["runs"]
     assert run["method"] == "maddpg" and run["iterations"] == 2
     assert run["config"]["maddpg"]["buffer_episodes"] == 64  # the CPU default, resolved
+    assert run["config"]["maddpg"]["reward_norm"] is True  # a --set maddpg.FIELD
+    assert run["config"]["maddpg"]["warmup_iterations"] == 1
     assert set(run["swap"]) == {"learned_ugv+greedy_uav", "greedy_ugv+learned_uav"}
 
 

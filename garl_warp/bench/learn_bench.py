@@ -46,18 +46,21 @@ LEARN_SEEDS = 5
 
 def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
     """``["key=value", ...]`` -> TrainConfig (or, with ``env``, EnvConfig) overrides, typed
-    by the field's annotation."""
+    by the field's annotation; ``maddpg.FIELD=VALUE`` sets a MADDPGConfig field (kept as
+    that dotted key; :func:`train_kwargs` nests them)."""
     from garl_warp.env.config import EnvConfig
-    from garl_warp.training.config import TrainConfig
+    from garl_warp.training.config import MADDPGConfig, TrainConfig
 
     known = {f.name: f for f in fields(EnvConfig if env else TrainConfig)}
+    if not env:
+        known.update({f"maddpg.{f.name}": f for f in fields(MADDPGConfig)})
     flag = "--env" if env else "--set"
     out = {}
     for item in items or ():
         key, sep, raw = item.partition("=")
-        if not sep or key not in known or key == "env":
+        if not sep or key not in known or key in ("env", "maddpg"):
             raise ValueError(f"{flag} {item!r}: expected FIELD=VALUE with FIELD one of "
-                             f"{sorted(k for k in known if k != 'env')}")
+                             f"{sorted(k for k in known if k not in ('env', 'maddpg'))}")
         # The annotation names the type (fields may default to None); bool before int.
         kind = str(known[key].type)
         if "bool" in kind:
@@ -71,6 +74,21 @@ def parse_overrides(items: list[str] | None, env: bool = False) -> dict:
                 raise ValueError(f"{flag} {item!r}: {key} takes a number") from None
         else:
             out[key] = raw
+    return out
+
+
+def train_kwargs(overrides: dict) -> dict:
+    """Overrides as ``TrainConfig`` keyword arguments: ``maddpg.FIELD`` entries become one
+    ``maddpg`` config (on top of a ``maddpg`` config already there)."""
+    from dataclasses import asdict
+
+    from garl_warp.training.config import MADDPGConfig
+
+    nested = {k[len("maddpg."):]: v for k, v in overrides.items() if k.startswith("maddpg.")}
+    out = {k: v for k, v in overrides.items() if not k.startswith("maddpg.")}
+    if nested:
+        base = out.get("maddpg") or MADDPGConfig()
+        out["maddpg"] = MADDPGConfig(**{**asdict(base), **nested})
     return out
 
 
@@ -99,7 +117,7 @@ def _config(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     # max_minutes (a --set field) caps a run's wall time; the run then reports the
     # world-steps it reached. Uncapped by default (0): a benchmark's budget is its
     # world-steps, not the 14 minutes a CPU training gets when none is asked for.
-    overrides = {"max_minutes": 0.0, **overrides}
+    overrides = {"max_minutes": 0.0, **train_kwargs(overrides)}
     return TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                        iterations=iterations, device=device, seed=seed, run_dir=run_dir,
                        checkpoint_every=iterations,
@@ -308,11 +326,7 @@ def method_overrides(method: str, overrides: dict, tuned: bool) -> dict:
     """``overrides`` on top of ``method``'s tuned setting where ``tuned`` (and it has
     one)."""
     setting = get_method(method).tuned if tuned else None
-    if not setting:
-        return dict(overrides)
-    from .tune import as_overrides
-
-    return {**as_overrides(setting), **overrides}
+    return {**(setting or {}), **overrides}
 
 
 def report(result: dict, out: str | None, plot: str | None) -> dict:

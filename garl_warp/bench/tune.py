@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import tempfile
 import time
-from dataclasses import asdict
 
 import torch
 
@@ -58,20 +57,6 @@ def default_setting(method: str) -> dict:
     cfg = TrainConfig(method=method)
     return {k: getattr(cfg.maddpg, k[len("maddpg."):]) if k.startswith("maddpg.")
             else getattr(cfg, k) for k in grid(method)[0]}
-
-
-def as_overrides(setting: dict, base: dict | None = None) -> dict:
-    """A setting as ``TrainConfig`` keyword arguments (``maddpg.FIELD`` entries become
-    one ``maddpg`` config), on top of ``base`` overrides."""
-    from garl_warp.training.config import MADDPGConfig
-
-    out = dict(base or {})
-    nested = {k[len("maddpg."):]: v for k, v in setting.items() if k.startswith("maddpg.")}
-    out.update({k: v for k, v in setting.items() if not k.startswith("maddpg.")})
-    if nested:
-        out["maddpg"] = MADDPGConfig(**{**asdict(out.get("maddpg") or MADDPGConfig()),
-                                        **nested})
-    return out
 
 
 def choose(settings: list[dict], default: dict) -> int:
@@ -125,7 +110,7 @@ def tune_method(method: str, settings: list[dict], seeds: tuple[int, ...], map_n
             for v in settings:
                 for s in seeds:
                     cfg = _config(method, s, map_name, num_worlds, iterations, device,
-                                  as_overrides(v, overrides), env_overrides, tmp)
+                                  {**overrides, **v}, env_overrides, tmp)
                     t0 = time.perf_counter()
                     tr = make_trainer(cfg)
                     hist = tr.train(progress=False)
@@ -151,7 +136,8 @@ def run_tune(methods: tuple[str, ...], seeds: tuple[int, ...] = tuple(range(TUNE
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
     overrides, env_overrides = dict(overrides or {}), dict(env_overrides or {})
-    bad = [k for k in overrides if k in ("lr_ugv", "lr_uav", "ent_coef", "maddpg")]
+    swept = {k for m in methods for k in grid(m, lrs, ents, noises)[0]}
+    bad = sorted(k for k in overrides if k in swept)
     if bad:
         raise ValueError(f"bench tune sweeps {bad} itself: leave them out of --set")
     if not methods or not seeds or not (lrs and ents and noises):
