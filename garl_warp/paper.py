@@ -15,6 +15,12 @@ METRICS = PAPER_KEYS
 AUTHORS_BUDGET = 2_000_000
 """World-steps of one of the authors' training runs (1e4 iterations x 2 envs x 100 slots)."""
 
+AUTHORS_MODEL = {"kaist": {"garl": (0.71, 0.08, 50)}}
+"""The authors' released GARL model run in their own simulator on their KAIST data with
+their metric code: (λ mean, 95 % half-width, episodes). Measured once beside this
+project's world (0.7-0.9 depending on the obstacle raster rebuilt for their simulator);
+the paper prints 0.997 for the same method and campus (:data:`TABLE3`)."""
+
 # Table III (U = 4, V' = 2): method -> (λ, ψ, ξ, ζ, β).
 TABLE3 = {
     "kaist": {

@@ -559,6 +559,50 @@ def transfer_table(source: dict, others: list[dict]) -> dict:
                               for o in others}, "rows": rows}
 
 
+def _e(x: float) -> str:
+    """1.9e5 rather than 1.9e+05."""
+    m, _, e = f"{x:.2g}".partition("e")
+    return f"{m}e{int(e)}" if e else m
+
+
+def format_paper_table(result: dict, campus: str, method: str = "garl") -> str:
+    """A markdown table of ``method`` in ``result`` (its ``best.pt`` and last checkpoint
+    over seeds, with random and greedy on the same held-out episodes) beside the paper's
+    Table III row and the authors' released model in their own simulator on ``campus``
+    (``kaist`` / ``ucla``), each with its sample budget."""
+    from ..paper import AUTHORS_BUDGET, AUTHORS_MODEL, TABLE3
+
+    keys = ("efficiency", "collection_ratio", "fairness", "cooperation", "energy_ratio")
+    s, ev = result["summary"][method], result["eval"]
+    n = len([r for r in result["runs"] if r["method"] == method])
+
+    def ours(which):
+        cells = [f"{s[f'{which}_{k}']['mean']:.3f}" for k in keys]
+        cells[0] = f"{s[f'{which}_efficiency']['mean']:.3f} ± {s[f'{which}_efficiency']['ci95']:.3f}"
+        return cells
+
+    lines = ["| | world-steps per run | reward | λ | ψ | ξ | ζ | β |", "|---" * 8 + "|"]
+    for which, label in (("best", "best.pt"), ("final", "last checkpoint")):
+        lines.append(f"| ours: `{method}` on `{result['map']}`, {label}, {n} seeds, "
+                     f"{ev['episodes']} held-out episodes | {_e(result['world_steps'])} | "
+                     "the world's (release and energy costs, ours) | " +
+                     " | ".join(ours(which)) + " |")
+    for name in ("greedy", "random"):
+        e = ev[name]
+        lines.append(f"| ours: {name} on the same episodes | – | – | " +
+                     " | ".join(f"{e[k]['mean']:.3f}" for k in keys) + " |")
+    paper = TABLE3.get(campus, {}).get(method)
+    if paper:
+        lines.append(f"| paper Table III, `{method}`, {campus.upper()} | {_e(AUTHORS_BUDGET)} | "
+                     "the authors' | " + " | ".join(f"{v:.3f}" for v in paper) + " |")
+    model = AUTHORS_MODEL.get(campus, {}).get(method)
+    if model:
+        lines.append(f"| the authors' released model in their simulator, {model[2]} episodes "
+                     f"| {_e(AUTHORS_BUDGET)} | the authors' | {model[0]:.2f} ± {model[1]:.2f} "
+                     "| | | | |")
+    return "\n".join(lines)
+
+
 def format_transfer(table: dict) -> str:
     """A markdown table of :func:`transfer_table`'s rows."""
     def cell(d):
@@ -589,7 +633,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("inputs", nargs="+")
     ap.add_argument("--plot")
     ap.add_argument("--transfer", action="store_true")
+    ap.add_argument("--paper-table", metavar="CAMPUS",
+                    help="print IN.json's garl beside the paper's Table III on CAMPUS "
+                         "(kaist or ucla) and the authors' released model; OUT is not written")
     a = ap.parse_args(argv)
+    if a.paper_table:
+        import json as _json
+
+        print(format_paper_table(_json.loads(Path(a.inputs[0]).read_text()), a.paper_table))
+        return
     if a.transfer:
         src, *others = (json.loads(Path(p).read_text()) for p in a.inputs)
         table = transfer_table(src, others)
