@@ -223,17 +223,19 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
 def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_worlds: int,
                    iterations: int, device: str, overrides: dict, env_overrides: dict,
                    run_dir: str, env, per_world: int, lam_random: float, lam_greedy: float,
-                   tmp_root: str | None = None, transfer: dict | None = None) -> list[dict]:
+                   tmp_root: str | None = None, transfer: dict | None = None,
+                   variants: list[dict] | None = None) -> list[dict]:
     """Train every seed of ``method`` together, as one population
     (:class:`garl_warp.training.population.PopulationTrainer`: each run learns what it
     would alone), and evaluate each run as :func:`run_one` does. ``wall_s`` of every
-    record is the population's wall time."""
+    record is the population's wall time. ``variants``: per run, its settings of a sweep
+    (``seeds`` may then repeat)."""
     from garl_warp.training.population import PopulationTrainer
 
     cfg = _config(method, seeds[0], map_name, num_worlds, iterations, device, overrides,
                   env_overrides, run_dir)
     t0 = time.perf_counter()
-    tr = PopulationTrainer(cfg, seeds)
+    tr = PopulationTrainer(cfg, seeds, variants=variants)
     hists = tr.train(progress=False)
     wall = time.perf_counter() - t0
     T = tr.env.cfg.episode_slots

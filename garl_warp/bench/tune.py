@@ -29,7 +29,7 @@ import torch
 from ..io import write_json
 from ..models.registry import get_method
 from .env_bench import machine_info
-from .learn_bench import LEARN_WORLD_STEPS, LEARN_WORLDS, _config, _interval_dict, _record
+from .learn_bench import LEARN_WORLD_STEPS, LEARN_WORLDS, _interval_dict, run_one, run_population
 
 TUNE_LR = (3e-4, 1e-3, 3e-3)
 """Step sizes of the sweep (the default 1e-3 in the middle)."""
@@ -87,38 +87,18 @@ def tune_method(method: str, settings: list[dict], seeds: tuple[int, ...], map_n
                 lam_greedy: float, population: bool = True) -> list[dict]:
     """Train and evaluate every (setting, seed) of one method; returns the run records
     (:func:`.learn_bench._record`'s, with ``setting``)."""
-    from garl_warp.training import make_trainer
-    from garl_warp.training.population import PopulationTrainer
-
-    runs = []
     with tempfile.TemporaryDirectory() as tmp:
+        shared = (map_name, num_worlds, iterations, device)
+        evals = (env, per_world, lam_random, lam_greedy, tmp)
         if population and get_method(method).trains_together:
             pairs = [(s, v) for v in settings for s in seeds]
-            cfg = _config(method, seeds[0], map_name, num_worlds, iterations, device,
-                          overrides, env_overrides, tmp)
-            t0 = time.perf_counter()
-            tr = PopulationTrainer(cfg, [s for s, _ in pairs], variants=[v for _, v in pairs])
-            hists = tr.train(progress=False)
-            wall = time.perf_counter() - t0
-            T = tr.env.cfg.episode_slots
-            cfgs, dirs = [tr.run_config(r) for r in range(len(pairs))], list(tr.run_dirs)
-            del tr
-            for (s, v), h, c, d in zip(pairs, hists, cfgs, dirs, strict=True):
-                runs.append({**_record(method, s, h, c, d, wall, len(pairs), T, tmp, env,
-                                       per_world, lam_random, lam_greedy), "setting": v})
+            recs = run_population(method, tuple(s for s, _ in pairs), *shared, overrides,
+                                  env_overrides, tmp, *evals,
+                                  variants=[v for _, v in pairs])
+            runs = [{**r, "setting": v} for r, (_, v) in zip(recs, pairs, strict=True)]
         else:
-            for v in settings:
-                for s in seeds:
-                    cfg = _config(method, s, map_name, num_worlds, iterations, device,
-                                  {**overrides, **v}, env_overrides, tmp)
-                    t0 = time.perf_counter()
-                    tr = make_trainer(cfg)
-                    hist = tr.train(progress=False)
-                    wall = time.perf_counter() - t0
-                    T, cfg, folder = tr.env.cfg.episode_slots, tr.cfg, tr.run_dir
-                    del tr
-                    runs.append({**_record(method, s, hist, cfg, folder, wall, 1, T, tmp, env,
-                                           per_world, lam_random, lam_greedy), "setting": v})
+            runs = [{**run_one(method, s, *shared, {**overrides, **v}, env_overrides, tmp,
+                               *evals), "setting": v} for v in settings for s in seeds]
     return runs
 
 
