@@ -32,3 +32,17 @@ def test_readme_parameter_counts_are_the_models(map_name, col):
     for method, cells in _readme_methods_table().items():
         stated = cells[4].split("/")[col].strip().replace(",", "")
         assert stated == str(ugv_parameter_count(method, env)), (method, map_name, cells[4])
+
+
+def test_readme_kaist_tables_are_the_results():
+    """README's GARL-on-kaist and transfer tables are what their JSON files print."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_paper_table, format_transfer
+
+    readme = (ROOT / "README.md").read_text()
+    res = ROOT / "benchmarks" / "results"
+    learn = json.loads((res / "learn-cpu-trainsh-kaist.json").read_text())
+    assert format_paper_table(learn, "kaist") in readme
+    assert format_transfer(json.loads((res / "transfer-cpu-trainsh-kaist.json").read_text())) \
+        in readme

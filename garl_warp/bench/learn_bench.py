@@ -626,24 +626,28 @@ def main(argv: list[str] | None = None) -> None:
     """``python -m garl_warp.bench.learn_bench OUT.json IN.json [IN.json ...] [--plot P]``:
     combine runs of one benchmark made in pieces. With ``--transfer``: OUT.json SOURCE.json
     THERE.json ...: the transfer table (:func:`transfer_table`) of a result trained with
-    ``--transfer-maps`` beside results trained on those campuses."""
+    ``--transfer-maps`` beside results trained on those campuses. ``--paper-table CAMPUS
+    RESULT.json``: :func:`format_paper_table` of a result."""
     import argparse
     import json
 
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("out")
-    ap.add_argument("inputs", nargs="+")
+    ap.add_argument("inputs", nargs="*")
     ap.add_argument("--plot")
     ap.add_argument("--transfer", action="store_true")
     ap.add_argument("--paper-table", metavar="CAMPUS",
-                    help="print IN.json's garl beside the paper's Table III on CAMPUS "
-                         "(kaist or ucla) and the authors' released model; OUT is not written")
+                    help="print the garl runs of the one file given (a bench learn result) "
+                         "beside the paper's Table III on CAMPUS (kaist or ucla) and the "
+                         "authors' released model")
     a = ap.parse_args(argv)
     if a.paper_table:
-        import json as _json
-
-        print(format_paper_table(_json.loads(Path(a.inputs[0]).read_text()), a.paper_table))
+        if a.inputs:
+            ap.error("--paper-table takes one bench learn result")
+        print(format_paper_table(json.loads(Path(a.out).read_text()), a.paper_table))
         return
+    if not a.inputs:
+        ap.error("give the output file and at least one input")
     if a.transfer:
         src, *others = (json.loads(Path(p).read_text()) for p in a.inputs)
         table = transfer_table(src, others)
