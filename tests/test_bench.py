@@ -121,6 +121,7 @@ def test_command_line_defaults_are_the_functions():
     from garl_warp.bench.learn_bench import LEARN_SEEDS, run_learn_bench
     from garl_warp.bench.soak import run_soak
     from garl_warp.bench.train_bench import run_train_bench
+    from garl_warp.bench.tune import TUNE_SEEDS, run_tune
     from garl_warp.cli import build_parser
 
     a = build_parser().parse_args(["bench"])
@@ -131,7 +132,12 @@ def test_command_line_defaults_are_the_functions():
     assert a.learn_worlds == default(run_learn_bench, "num_worlds")
     assert a.eval_episodes == default(run_learn_bench, "eval_episodes")
     assert tuple(a.methods.split(",")) == default(run_learn_bench, "methods")
-    assert tuple(range(a.seeds)) == default(run_learn_bench, "seeds") == tuple(range(LEARN_SEEDS))
+    # --seeds is resolved per command: learn's LEARN_SEEDS, tune's TUNE_SEEDS.
+    assert a.seeds is None
+    assert default(run_learn_bench, "seeds") == tuple(range(LEARN_SEEDS))
+    assert default(run_tune, "seeds") == tuple(range(TUNE_SEEDS))
+    assert a.eval_episodes == default(run_tune, "eval_episodes")
+    assert a.learn_worlds == default(run_tune, "num_worlds")
     assert a.soak_worlds == default(run_soak, "num_worlds")
     assert a.train_worlds == default(run_train_bench, "num_worlds")
     assert a.train_iterations == default(run_train_bench, "iterations")

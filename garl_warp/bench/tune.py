@@ -26,6 +26,8 @@ import time
 
 import torch
 
+from garl_warp.training.evaluation import EVAL_EPISODES
+
 from ..io import write_json
 from ..models.registry import get_method
 from .env_bench import machine_info
@@ -105,7 +107,8 @@ def tune_method(method: str, settings: list[dict], seeds: tuple[int, ...], map_n
 def run_tune(methods: tuple[str, ...], seeds: tuple[int, ...] = tuple(range(TUNE_SEEDS)),
              lrs=TUNE_LR, ents=TUNE_ENT, noises=TUNE_NOISE,
              world_steps: int = LEARN_WORLD_STEPS, num_worlds: int = LEARN_WORLDS,
-             map_name: str = "kaist-like", device: str = "auto", eval_episodes: int = 50,
+             map_name: str = "kaist-like", device: str = "auto",
+             eval_episodes: int = EVAL_EPISODES,
              overrides: dict | None = None, env_overrides: dict | None = None,
              out: str | None = None, population: bool = True) -> dict:
     """The sweep of every method (module docstring); returns (and writes to ``out``
