@@ -114,8 +114,6 @@ def _rollout(a: argparse.Namespace) -> None:
     if a.json:
         check_output_path(a.json, "--json", (".json",))
     check_maps([a.map], "--map")
-    if getattr(a, "transfer_maps", None):
-        check_maps([x for x in a.transfer_maps.split(",") if x], "--transfer-maps")
     announce_map(a.map)
     opts = {"semantics": a.semantics}
     if a.num_sensors is not None:
@@ -192,7 +190,7 @@ def _bench(a: argparse.Namespace) -> None:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
     check_output_path(a.out, "--out", (".json",))
     check_maps([a.map], "--map")
-    if getattr(a, "transfer_maps", None):
+    if a.transfer_maps:
         check_maps([x for x in a.transfer_maps.split(",") if x], "--transfer-maps")
     if a.seeds is None:
         from .bench.learn_bench import LEARN_SEEDS

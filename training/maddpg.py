@@ -338,7 +338,7 @@ class MADDPG(Learner):
         loop seeds per iteration; ``gen`` is not needed. One host sync: whether each agent
         type has any transition yet."""
         env, m = self.env, self.cfg.maddpg
-        self._tau = self.schedule(iteration)[0]
+        self._tau, noise = self.schedule(iteration)
         kinds = () if self.warming_up(iteration) else tuple(
             k for k in ("ugv", "uav") if float(self.samplers[k].count) > 0)
         steps = math.ceil(env.num_worlds * env.cfg.episode_slots / m.update_every)
@@ -350,7 +350,7 @@ class MADDPG(Learner):
                     logs.setdefault(k, []).append(v)
         out = {k: torch.stack(v).mean() for k, v in logs.items()}
         out["beta"] = torch.tensor(beta)
-        out["gumbel_tau"], out["uav_noise"] = (torch.tensor(x) for x in self.schedule(iteration))
+        out["gumbel_tau"], out["uav_noise"] = torch.tensor(self._tau), torch.tensor(noise)
         if m.reward_norm:
             out["ugv_return_std"] = self.ret_norm["ugv"].std.detach().clone()
             out["uav_return_std"] = self.ret_norm["uav"].std.detach().clone()

@@ -189,6 +189,17 @@ class Held:
     baselines: dict
 
 
+def budget(map_name: str, env_overrides: dict, world_steps: int, num_worlds: int
+           ) -> tuple[int, int]:
+    """(slots per episode, iterations per run) of a ``world_steps`` budget at
+    ``num_worlds`` worlds per run."""
+    from garl_warp.env import make_env
+
+    T = make_env(map_name, num_worlds=1, device="cpu", validate=False,
+                 **env_overrides).cfg.episode_slots
+    return T, max(1, math.ceil(world_steps / (num_worlds * T)))
+
+
 def held_out(map_name: str, env_overrides: dict, episodes: int, device: str) -> Held:
     """The held-out episodes of ``map_name`` (``training.evaluation``'s seed) with random
     and greedy run on them."""
@@ -266,7 +277,7 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
     process (:func:`run_population`); the others, or every method without it, train one
     seed after the other (:func:`run_one`). Both give each seed the run it would get
     alone (to float32 rounding, ``tests/test_population.py``)."""
-    from garl_warp.training.evaluation import EVAL_SEED, compare, eval_env
+    from garl_warp.training.evaluation import EVAL_SEED
 
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -274,14 +285,11 @@ def run_learn_bench(methods: tuple[str, ...] = METHODS,
     if world_steps < 1 or num_worlds < 1 or not seeds or not methods:
         raise ValueError("bench learn needs world_steps >= 1, worlds >= 1, and at least one "
                          "seed and method")
-    from garl_warp.env import make_env
-
-    T = make_env(map_name, num_worlds=1, device="cpu", validate=False,
-                 **env_overrides).cfg.episode_slots
-    iterations = max(1, math.ceil(world_steps / (num_worlds * T)))
-    env, per_world = eval_env(map_name, env_overrides, eval_episodes, None, device, EVAL_SEED)
-    base = compare(env, per_world, {}, baselines=True, swaps=False)["policies"]
-    lam_random, lam_greedy = base["random"]["efficiency"]["mean"], base["greedy"]["efficiency"]["mean"]
+    T, iterations = budget(map_name, env_overrides, world_steps, num_worlds)
+    held = held_out(map_name, env_overrides, eval_episodes, device)
+    env, per_world, lam_random, lam_greedy = (held.env, held.per_world, held.lam_random,
+                                              held.lam_greedy)
+    base = held.baselines
     print(f"held-out episodes: {per_world * env.num_worlds}; random λ {lam_random:.4f}, "
           f"greedy λ {lam_greedy:.4f}; {iterations} iterations x {num_worlds} worlds x {T} "
           f"slots per run", flush=True)
@@ -445,16 +453,15 @@ def summarise_runs(result: dict) -> dict:
     return result
 
 
-def combine(paths: list[str]) -> dict:
-    """One result from several runs of the same benchmark (same map, worlds, budget,
-    overrides and held-out episodes) over different seeds or methods."""
-    import json
-
-    parts = [json.loads(Path(p).read_text()) for p in paths]
+def check_same_benchmark(paths: list[str], parts: list[dict], extra: tuple[str, ...] = ()
+                         ) -> None:
+    """``ValueError`` naming the file unless every result of ``parts`` (read from
+    ``paths``) has the first's map, worlds, budget, overrides, device and ``extra`` keys and
+    its held-out episodes (the same greedy λ)."""
     first = parts[0]
     for p, other in zip(paths[1:], parts[1:], strict=True):
         for key in ("map", "worlds", "world_steps", "overrides", "env_overrides", "device",
-                    "tuned", "transfer_maps"):
+                    *extra):
             if other.get(key) != first.get(key):
                 raise ValueError(f"{p}: {key} {other.get(key)!r} differs from {paths[0]}'s "
                                  f"{first.get(key)!r}")
@@ -462,6 +469,16 @@ def combine(paths: list[str]) -> dict:
         a, b = (x["eval"]["greedy"]["efficiency"]["mean"] for x in (other, first))
         if not math.isclose(a, b, rel_tol=1e-5):
             raise ValueError(f"{p}: its held-out greedy λ {a} differs from {paths[0]}'s {b}")
+
+
+def combine(paths: list[str]) -> dict:
+    """One result from several runs of the same benchmark (same map, worlds, budget,
+    overrides and held-out episodes) over different seeds or methods."""
+    import json
+
+    parts = [json.loads(Path(p).read_text()) for p in paths]
+    first = parts[0]
+    check_same_benchmark(paths, parts, ("tuned", "transfer_maps"))
     out = {k: v for k, v in first.items() if k not in ("summary", "paired_final_lambda")}
     out["runs"] = [r for p in parts for r in p["runs"]]
     keys = [(r["method"], r["seed"]) for r in out["runs"]]
@@ -518,8 +535,6 @@ def transfer_table(source: dict, others: list[dict]) -> dict:
     same held-out episodes): per (method, campus) the λ of each, the transfer score
     (λ transferred / λ trained there, of the means, and paired by seed where both ran it)
     and the normalised scores. ``best.pt`` of every run on both sides."""
-    from garl_warp.training.evaluation import interval
-
     rows = []
     for target in source.get("transfer_maps", []):
         there = [o for o in others if o["map"] == target]
@@ -551,9 +566,6 @@ def transfer_table(source: dict, others: list[dict]) -> dict:
                                                           for r in dst]),
                    "transfer_score": float(np.mean(lt) / np.mean(lh)) if np.mean(lh) else None,
                    "transfer_score_paired": _interval_dict(paired)}
-            if paired:
-                row["transfer_score_paired"]["mean"], row["transfer_score_paired"]["ci95"] = \
-                    interval(paired)
             rows.append(row)
     return {"source": {"map": source["map"], "world_steps": source["world_steps"],
                        "seeds": source["seeds"]},

@@ -31,7 +31,16 @@ from garl_warp.training.evaluation import EVAL_EPISODES
 from ..io import write_json
 from ..models.registry import get_method
 from .env_bench import machine_info
-from .learn_bench import LEARN_WORLD_STEPS, LEARN_WORLDS, _interval_dict, run_one, run_population
+from .learn_bench import (
+    LEARN_WORLD_STEPS,
+    LEARN_WORLDS,
+    _interval_dict,
+    budget,
+    check_same_benchmark,
+    held_out,
+    run_one,
+    run_population,
+)
 
 TUNE_LR = (3e-4, 1e-3, 3e-3)
 """Step sizes of the sweep (the default 1e-3 in the middle)."""
@@ -113,8 +122,7 @@ def run_tune(methods: tuple[str, ...], seeds: tuple[int, ...] = tuple(range(TUNE
              out: str | None = None, population: bool = True) -> dict:
     """The sweep of every method (module docstring); returns (and writes to ``out``
     after each method) the JSON-ready dict."""
-    from garl_warp.env import make_env
-    from garl_warp.training.evaluation import EVAL_SEED, compare, eval_env
+    from garl_warp.training.evaluation import EVAL_SEED
 
     if device == "auto":
         device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -125,12 +133,11 @@ def run_tune(methods: tuple[str, ...], seeds: tuple[int, ...] = tuple(range(TUNE
         raise ValueError(f"bench tune sweeps {bad} itself: leave them out of --set")
     if not methods or not seeds or not (lrs and ents and noises):
         raise ValueError("bench tune needs at least one method, seed and value per axis")
-    T = make_env(map_name, num_worlds=1, device="cpu", validate=False,
-                 **env_overrides).cfg.episode_slots
-    iterations = max(1, math.ceil(world_steps / (num_worlds * T)))
-    env, per_world = eval_env(map_name, env_overrides, eval_episodes, None, device, EVAL_SEED)
-    base = compare(env, per_world, {}, baselines=True, swaps=False)["policies"]
-    lam_random, lam_greedy = (base[p]["efficiency"]["mean"] for p in ("random", "greedy"))
+    T, iterations = budget(map_name, env_overrides, world_steps, num_worlds)
+    held = held_out(map_name, env_overrides, eval_episodes, device)
+    env, per_world, lam_random, lam_greedy = (held.env, held.per_world, held.lam_random,
+                                              held.lam_greedy)
+    base = held.baselines
     print(f"held-out episodes: {per_world * env.num_worlds}; random λ {lam_random:.4f}, "
           f"greedy λ {lam_greedy:.4f}; {iterations} iterations x {num_worlds} worlds x {T} "
           f"slots per run", flush=True)
@@ -185,14 +192,7 @@ def combine(paths: list[str]) -> dict:
 
     parts = [json.loads(Path(p).read_text()) for p in paths]
     first = parts[0]
-    for p, other in zip(paths[1:], parts[1:], strict=True):
-        for key in ("map", "worlds", "world_steps", "overrides", "env_overrides", "device"):
-            if other[key] != first[key]:
-                raise ValueError(f"{p}: {key} {other[key]!r} differs from {paths[0]}'s "
-                                 f"{first[key]!r}")
-        a, b = (x["eval"]["greedy"]["efficiency"]["mean"] for x in (other, first))
-        if not math.isclose(a, b, rel_tol=1e-5):
-            raise ValueError(f"{p}: its held-out greedy λ {a} differs from {paths[0]}'s {b}")
+    check_same_benchmark(paths, parts)
     out = {k: v for k, v in first.items() if k != "methods"}
     out["machine"] = [p["machine"] for p in parts]
     runs: dict[str, list[dict]] = {}
