@@ -133,14 +133,16 @@ if has maddpg; then
             --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${MADDPG_SEEDS:-2}" --methods maddpg
             --eval-episodes "${TUNE_EVAL_EPISODES:-50}" --set hidden=32)
     all=(--set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
-         --set maddpg.uav_noise=0.3 --set maddpg.uav_noise_final=0.05 --set maddpg.update_every=25)
+         --set maddpg.uav_noise=0.3 --set maddpg.uav_noise_final=0.05 --set maddpg.update_every=25
+         --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05)
     declare -A variants=(
         [reference]=""
         [all]="${all[*]}"
         [no-reward-norm]="${all[*]/maddpg.reward_norm=true/maddpg.reward_norm=false}"
         [no-warmup]="${all[*]/maddpg.warmup_iterations=5/maddpg.warmup_iterations=0}"
         [no-noise-schedule]="$(echo "${all[*]}" | sed 's/maddpg.uav_noise=0.3/maddpg.uav_noise=0.1/; s/--set maddpg.uav_noise_final=0.05//')"
-        [update-every-100]="${all[*]/maddpg.update_every=25/maddpg.update_every=100}")
+        [update-every-100]="${all[*]/maddpg.update_every=25/maddpg.update_every=100}"
+        [no-epsilon]="$(echo "${all[*]}" | sed 's/--set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05//')")
     for v in "${!variants[@]}"; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench learn "${common[@]}" ${variants[$v]} \
             --out "$out/maddpg/$v.json" > "$out/maddpg/$v.log" 2>&1 &

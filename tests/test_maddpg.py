@@ -202,3 +202,46 @@ def test_ippo_and_maddpg_train_on_the_world_reward(tmp_path):
             assert torch.equal(r[k], rew[k])
             differ += int((r[k] != r0[k]).sum())
     assert differ > 0
+
+
+@pytest.mark.parametrize("mode", ["actor", "epsilon", "warmup"])
+def test_release_exploration_does_not_fade_with_the_logits(tmp_path, mode):
+    """An actor that all but never releases (release logit -50): its own Gumbel draws never
+    release; ε = 1 or a warm-up iteration still release where allowed (about half)."""
+    m = MADDPGConfig(buffer_episodes=4, batch_size=16, ugv_epsilon=1.0 if mode == "epsilon" else 0.0,
+                     warmup_iterations=1 if mode == "warmup" else 0)
+    tr = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path), **{
+        **TINY, "maddpg": m, "env": EnvConfig(episode_slots=40)})).learner
+    actor = tr.ugv_actor
+    forward = actor.forward
+
+    def never_release(*args):
+        logits, mask = forward(*args)
+        logits = logits.clone()
+        logits[:, -1] = torch.where(mask[:, -1], -50.0, logits[:, -1])
+        return logits, mask
+
+    actor.forward = never_release
+    torch.manual_seed(0)
+    tr.rollout(0)
+    f, B = tr.replay.frames, tr.env.num_stops
+    decided = f["ugv_acted"][:2] & f["ugv_can_release"][:2]
+    released = (f["ugv_action"][:2] == B) & decided
+    assert int(decided.sum()) >= 4
+    if mode == "actor":
+        assert int(released.sum()) == 0
+    else:
+        assert 0 < int(released.sum()) < int(decided.sum())
+
+
+def test_exploration_schedules_fall_linearly(tmp_path):
+    m = MADDPGConfig(buffer_episodes=4, batch_size=16, ugv_epsilon=0.5, ugv_epsilon_final=0.1,
+                     uav_noise=0.3, uav_noise_final=0.1)
+    tr = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path),
+                                  **{**TINY, "iterations": 5, "maddpg": m})).learner
+    assert tr.schedule(0) == (1.0, 0.3, 0.5)
+    tau, noise, eps = tr.schedule(4)
+    assert tau == 1.0 and noise == pytest.approx(0.1) and eps == pytest.approx(0.1)
+    assert tr.schedule(2)[2] == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="ugv_epsilon"):
+        MADDPGConfig(ugv_epsilon=1.5).validate()

@@ -46,6 +46,15 @@ class MADDPGConfig:
     gumbel_tau_final: float | None = None
     """Where set, the Gumbel-softmax temperature falls linearly from ``gumbel_tau`` to
     this over the run, likewise; None = constant."""
+    ugv_epsilon: float = 0.0
+    """Probability that a UGV's decision in the rollout ignores its actor and is drawn
+    as in the warm-up (release with probability 1/2 where allowed, a reachable target
+    uniformly): exploration of the discrete decision that does not fade as the logits
+    grow, so UGVs keep releasing while the UAV actors are still poor (ours; 0 = none,
+    the reference code explores through the Gumbel draw only)."""
+    ugv_epsilon_final: float | None = None
+    """Where set, ``ugv_epsilon`` falls linearly to this at the last iteration; None =
+    constant."""
     reward_norm: bool = False
     """Critics learn returns in running standard units: each agent type's rewards are
     divided by the running standard deviation of its stored semi-MDP returns (updated
@@ -84,6 +93,10 @@ class MADDPGConfig:
         if not isinstance(self.warmup_iterations, int) or self.warmup_iterations < 0:
             raise ValueError(f"MADDPGConfig.warmup_iterations must be an integer >= 0, got "
                              f"{self.warmup_iterations!r}")
+        for name in ("ugv_epsilon", "ugv_epsilon_final"):
+            v = getattr(self, name)
+            if v is not None and not 0.0 <= v <= 1.0:
+                raise ValueError(f"MADDPGConfig.{name} must lie in [0, 1], got {v!r}")
         if self.gumbel_tau_final is not None and not self.gumbel_tau_final > 0:
             raise ValueError(f"MADDPGConfig.gumbel_tau_final must be > 0, got "
                              f"{self.gumbel_tau_final!r}")

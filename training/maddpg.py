@@ -132,16 +132,18 @@ class MADDPG(Learner):
                          for k in ("ugv", "uav")}
         self._alloc(state_dim)
 
-    def schedule(self, iteration: int) -> tuple[float, float]:
-        """(Gumbel temperature, UAV noise std) at ``iteration`` (from 0): each falls
-        linearly to its ``_final`` value at the last iteration where one is set."""
+    def schedule(self, iteration: int) -> tuple[float, float, float]:
+        """(Gumbel temperature, UAV noise std, UGV epsilon) at ``iteration`` (from 0):
+        each falls linearly to its ``_final`` value at the last iteration where one is
+        set."""
         m = self.cfg.maddpg
         frac = min(1.0, iteration / max(1, self.cfg.iterations - 1))
 
         def lerp(a, b):
             return a if b is None else a + (b - a) * frac
 
-        return lerp(m.gumbel_tau, m.gumbel_tau_final), lerp(m.uav_noise, m.uav_noise_final)
+        return (lerp(m.gumbel_tau, m.gumbel_tau_final), lerp(m.uav_noise, m.uav_noise_final),
+                lerp(m.ugv_epsilon, m.ugv_epsilon_final))
 
     def warming_up(self, iteration: int) -> bool:
         """Whether ``iteration`` acts uniformly and learns nothing
@@ -181,7 +183,7 @@ class MADDPG(Learner):
         f = self.replay.frames
         rows = self.replay.claim(W)
         obs = env.reset(episode=iteration)
-        tau, noise = self.schedule(iteration)
+        tau, noise, eps = self.schedule(iteration)
         uniform = self.warming_up(iteration)
         for t in range(T):
             can_release = env.info["ugv_can_release"]
@@ -193,10 +195,15 @@ class MADDPG(Learner):
             f["uav_vec"][rows, t] = obs["uav_vec"].float()
             logits, _ = self.ugv_actor(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
                                        can_release.flatten())
+            flat = torch.where(logits > NEG / 2, 0.0, NEG)
             if uniform:
                 # Every allowed choice alike (masked logits stay masked); moves uniform
                 # over the unit disc.
-                logits = torch.where(logits > NEG / 2, 0.0, NEG)
+                logits = flat
+            elif eps > 0:
+                # ε-exploration: these UGVs decide as in the warm-up this slot.
+                explore = torch.rand_like(logits[:, :1]) < eps
+                logits = torch.where(explore, flat, logits)
             choice = ugv_choice(logits, tau).argmax(-1).view(W, U)
             pre = self.uav_actor(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1))
             if uniform:
@@ -338,7 +345,7 @@ class MADDPG(Learner):
         loop seeds per iteration; ``gen`` is not needed. One host sync: whether each agent
         type has any transition yet."""
         env, m = self.env, self.cfg.maddpg
-        self._tau, noise = self.schedule(iteration)
+        self._tau, noise, eps = self.schedule(iteration)
         kinds = () if self.warming_up(iteration) else tuple(
             k for k in ("ugv", "uav") if float(self.samplers[k].count) > 0)
         steps = math.ceil(env.num_worlds * env.cfg.episode_slots / m.update_every)
@@ -351,6 +358,7 @@ class MADDPG(Learner):
         out = {k: torch.stack(v).mean() for k, v in logs.items()}
         out["beta"] = torch.tensor(beta)
         out["gumbel_tau"], out["uav_noise"] = torch.tensor(self._tau), torch.tensor(noise)
+        out["ugv_epsilon"] = torch.tensor(eps)
         if m.reward_norm:
             out["ugv_return_std"] = self.ret_norm["ugv"].std.detach().clone()
             out["uav_return_std"] = self.ret_norm["uav"].std.detach().clone()
