@@ -108,11 +108,8 @@ def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
 
     hist, tr = timed(make_trainer)
     one_wall = steady(hist, "rollout_s") + steady(hist, "update_s")
-    rows = [("alone", 1, hist, tr)]
-    for R in populations:
-        hists, ptr = timed(lambda cfg, R=R: PopulationTrainer(cfg, tuple(range(R))))
-        rows.append(("population", R, hists[0], ptr))
-    for kind, R, h, t in rows:
+
+    def record(kind: str, R: int, h: list[dict], t) -> None:
         rollout, update = steady(h, "rollout_s"), steady(h, "update_s")
         wall = rollout + update
         steps = num_worlds * t.env.cfg.episode_slots * R
@@ -133,8 +130,13 @@ def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
               f"update {rec['update_share']:.0%}"
               + (f"  peak {rec['peak_mem_bytes'] / 2**30:.1f} GiB" if "peak_mem_bytes" in rec
                  else ""), flush=True)
-    if out:
-        write_json(out, {"machine": machine_info(), "records": records})
+        if out:  # after every row: a run cut short keeps what it measured
+            write_json(out, {"machine": machine_info(), "records": records})
+
+    record("alone", 1, hist, tr)
+    for R in populations:
+        hists, ptr = timed(lambda cfg, R=R: PopulationTrainer(cfg, tuple(range(R))))
+        record("population", R, hists[0], ptr)
     return records
 
 
