@@ -78,8 +78,7 @@ def test_learn_tuned_trains_with_the_registry_setting(tmp_path, monkeypatch):
 def test_registry_settings_are_their_sweeps_choices():
     """Every tuned setting in the registry is what its sweep's JSON chose."""
     for method, (setting, path) in registry.TUNED.items():
-        rec = json.loads((ROOT / path).read_text())["methods"][method]
-        assert rec["chosen"] == setting, method
+        assert tune.tuned_setting(method, json.loads((ROOT / path).read_text())) == setting, method
         assert registry.get_method(method).tuned == setting
 
 
@@ -107,3 +106,17 @@ def test_learn_transfer_maps_and_the_transfer_table(tmp_path):
     (self_row,) = learn_bench.transfer_table(there, [there])["rows"]
     assert self_row["transfer_score"] == pytest.approx(1.0, abs=1e-6)
     assert main([*common, "--transfer-maps", "no-such-campus", "--out", str(a)]) != 0
+
+
+def test_maddpg_registry_setting_keeps_the_fixes_its_sweep_ran_with():
+    """MADDPG's registry entry is its chosen setting plus the sweep's maddpg.* fields; an
+    IPPO method's is its chosen setting only."""
+    result = {"overrides": {"hidden": 32, "maddpg.reward_norm": True, "maddpg.ugv_epsilon": 0.3},
+              "methods": {"maddpg": {"chosen": {"maddpg.lr_actor": 3e-4, "maddpg.uav_noise": 0.3}},
+                          "garl": {"chosen": {"lr_ugv": 1e-3, "ent_coef": 0.01}}}}
+    assert tune.tuned_setting("maddpg", result) == {
+        "maddpg.reward_norm": True, "maddpg.ugv_epsilon": 0.3, "maddpg.lr_actor": 3e-4,
+        "maddpg.uav_noise": 0.3}
+    assert tune.tuned_setting("garl", result) == {"lr_ugv": 1e-3, "ent_coef": 0.01}
+    lines = tune.registry_lines(result, "benchmarks/results/tune.json")
+    assert "'maddpg.reward_norm': True" in lines and lines.startswith("TUNED = {")

@@ -212,11 +212,21 @@ def combine(paths: list[str]) -> dict:
     return out
 
 
+def tuned_setting(method: str, result: dict) -> dict:
+    """What ``bench learn --tuned`` should train ``method`` with after the sweep
+    ``result``: its chosen setting, and for MADDPG also the ``maddpg.*`` fields the whole
+    sweep ran with (its fixes against the collapse: they were part of what was tuned; the
+    IPPO methods ignore them)."""
+    fixed = {k: v for k, v in result.get("overrides", {}).items()
+             if method == "maddpg" and k.startswith("maddpg.")}
+    return {**fixed, **result["methods"][method]["chosen"]}
+
+
 def registry_lines(result: dict, path: str) -> str:
     """The :data:`garl_warp.models.registry.TUNED` entries a sweep's result gives."""
     lines = ["TUNED = {"]
-    for m, rec in result["methods"].items():
-        lines.append(f"    {m!r}: ({rec['chosen']!r},\n{' ' * 10}{path!r}),")
+    for m in result["methods"]:
+        lines.append(f"    {m!r}: ({tuned_setting(m, result)!r},\n{' ' * 10}{path!r}),")
     return "\n".join(lines + ["}"])
 
 

@@ -33,7 +33,8 @@ from .ugv_policy import UGVGraph, UGVPolicy
 
 TUNED: dict[str, tuple[dict, str]] = {}
 """method -> (the setting ``garl-warp bench tune`` chose: TrainConfig fields,
-``maddpg.FIELD`` for MADDPG's own -> value; the sweep's JSON under
+``maddpg.FIELD`` for MADDPG's own -> value, for MADDPG with the ``maddpg.*`` fields the
+sweep ran with, :func:`garl_warp.bench.tune.tuned_setting`; the sweep's JSON under
 ``benchmarks/results/``). ``bench learn --tuned`` trains each method with its setting
 (methods without one keep the defaults); ``tests/test_tune.py`` checks every entry
 against its JSON. Printed for a sweep by ``python -m garl_warp.bench.tune --registry
