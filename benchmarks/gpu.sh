@@ -11,7 +11,8 @@
 #   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
 #   maddpg   MADDPG's fixes for its collapse, each measured: the reference behaviour, all
-#            fixes, and all but one, MADDPG_SEEDS seeds each at the train.sh budget     -> maddpg.json
+#            fixes, all but one, and all with 4x the replay ratio, MADDPG_SEEDS seeds
+#            each at the train.sh budget                                                -> maddpg.json
 #   tune     every method through the tuning grid at the train.sh budget, one process per
 #            method (per step size for methods that train run by run)                 -> tune.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
@@ -131,9 +132,9 @@ if has maddpg; then
     mkdir -p "$out/maddpg"
     common=(--device cuda --map "${TUNE_MAP:-kaist-like}" --world-steps "${TUNE_WORLD_STEPS:-192000}"
             --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${MADDPG_SEEDS:-2}" --methods maddpg
-            --eval-episodes "${TUNE_EVAL_EPISODES:-50}" --set hidden=32)
+            --eval-episodes "${TUNE_EVAL_EPISODES:-50}" --set hidden=32 --jobs "${MADDPG_SEEDS:-2}")
     all=(--set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
-         --set maddpg.uav_noise=0.3 --set maddpg.uav_noise_final=0.05 --set maddpg.update_every=25
+         --set maddpg.uav_noise=0.3 --set maddpg.uav_noise_final=0.05
          --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05)
     declare -A variants=(
         [reference]=""
@@ -141,7 +142,7 @@ if has maddpg; then
         [no-reward-norm]="${all[*]/maddpg.reward_norm=true/maddpg.reward_norm=false}"
         [no-warmup]="${all[*]/maddpg.warmup_iterations=5/maddpg.warmup_iterations=0}"
         [no-noise-schedule]="$(echo "${all[*]}" | sed 's/maddpg.uav_noise=0.3/maddpg.uav_noise=0.1/; s/--set maddpg.uav_noise_final=0.05//')"
-        [update-every-100]="${all[*]/maddpg.update_every=25/maddpg.update_every=100}"
+        [update-every-25]="${all[*]} --set maddpg.update_every=25"
         [no-epsilon]="$(echo "${all[*]}" | sed 's/--set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05//')")
     for v in "${!variants[@]}"; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench learn "${common[@]}" ${variants[$v]} \
@@ -173,16 +174,20 @@ if has tune; then
             # measures each; the IPPO methods ignore maddpg.* fields, and every piece
             # carries the same fields so that the pieces combine into one sweep).
             ${TUNE_MADDPG_SET:---set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
-            --set maddpg.update_every=25 --set maddpg.uav_noise_final=0.05
+            --set maddpg.uav_noise_final=0.05
             --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05})
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
             --out "$out/tune/$m.json" > "$out/tune/$m.log" 2>&1 &
     done
+    # Methods that train run by run: one process per setting (its seeds one after the other).
     for m in ${TUNE_LONE:-ae-comm maddpg}; do
-        for lr in 3e-4 1e-3 3e-3; do
-            timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
-                --lr "$lr" --out "$out/tune/$m-$lr.json" > "$out/tune/$m-$lr.log" 2>&1 &
+        if [[ "$m" == maddpg ]]; then second=(--noise "${TUNE_NOISES:-0.1 0.3}"); else second=(--ent "${TUNE_ENTS:-0.003 0.01}"); fi
+        for lr in ${TUNE_LRS:-3e-4 1e-3 3e-3}; do
+            for x in ${second[1]}; do
+                timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
+                    --lr "$lr" "${second[0]}" "$x" --out "$out/tune/$m-$lr-$x.json" > "$out/tune/$m-$lr-$x.log" 2>&1 &
+            done
         done
     done
     wait
