@@ -3,6 +3,7 @@
 import pytest
 import torch
 
+from garl_warp.maps import load_map
 from garl_warp.training import make_trainer
 from garl_warp.training.config import TrainConfig
 from garl_warp.training.population import PopulationTrainer
@@ -160,3 +161,66 @@ def test_population_evaluates_each_kept_model(tmp_path):
         assert saved["episodes"] == out["episodes"] >= 2
         assert {"garl", "random", "greedy"} <= set(saved["policies"])
     assert outs[0]["policies"]["greedy"] == outs[1]["policies"]["greedy"]  # same episodes
+
+
+# Several layouts of a procedural campus (TrainConfig.map_seeds).
+def test_iterations_cycle_the_layouts_and_return_to_layout_0(tmp_path):
+    """Iteration i rolls out on layout i mod map_seeds (another stop count than layout 0);
+    the learner is back on layout 0 after each update, so checkpoints keep its graph; the
+    first iteration is the one-layout run's bit for bit and the second is not."""
+    b0, b1 = load_map("kaist-like", seed=0).num_stops, load_map("kaist-like", seed=1).num_stops
+    assert b0 != b1
+    many = make_trainer(tiny(tmp_path / "many", map_seeds=2))
+    learner = many.learner
+    base0, rollout, seen = learner.ugv, learner.rollout, []
+
+    def spy(iteration):
+        out = rollout(iteration)
+        seen.append((learner.env.num_stops, learner.buf["ugv_memory"].shape[-1]))
+        return out
+
+    learner.rollout = spy
+    assert len(many.train(progress=False)) == 2
+    assert seen == [(b0, b0), (b1, b1)]
+    assert learner.env.num_stops == b0 and learner.ugv is base0 and learner.ugv_net.base is base0
+    # The checkpoint's stop graph (the UGV network's buffers) is layout 0's.
+    params = dict(base0.named_parameters())
+    saved = {k: v.shape for k, v in many.state()["ugv"].items() if k not in params}
+    assert saved and saved == {k: v.shape for k, v in base0.state_dict().items()
+                               if k not in params}
+    one = make_trainer(tiny(tmp_path / "one", iterations=1))
+    one.train(progress=False)
+    cut = make_trainer(tiny(tmp_path / "cut", map_seeds=2, iterations=1))
+    cut.train(progress=False)
+    for k, v in _params(one.state()).items():
+        torch.testing.assert_close(_params(cut.state())[k], v, rtol=0, atol=0, msg=k)
+    two = make_trainer(tiny(tmp_path / "two"))
+    two.train(progress=False)
+    assert any(not torch.equal(v, _params(two.state())[k])
+               for k, v in _params(many.state()).items())
+
+
+def test_population_on_several_layouts_resumes_exactly(tmp_path):
+    """A population on 2 layouts stopped after iteration 0 and resumed (iteration 1 on the
+    other layout, rebuilt by the new process) ends bit for bit where an uninterrupted one
+    does."""
+    whole = PopulationTrainer(tiny(tmp_path / "whole", map_seeds=2), SEEDS[:2])
+    whole.train(progress=False)
+    cut = PopulationTrainer(tiny(tmp_path / "cut", map_seeds=2, iterations=1), SEEDS[:2])
+    cut.train(progress=False)
+    again = PopulationTrainer(tiny(tmp_path / "cut", map_seeds=2, iterations=2,
+                                   resume=str(cut.pop_dir)))
+    again.train(progress=False)
+    for r in range(2):
+        for k, v in _params(whole.run_state(r)).items():
+            torch.testing.assert_close(_params(again.run_state(r))[k], v, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"map": "kaist", "map_seeds": 2}, "only a built-in map"),
+    ({"method": "maddpg", "map_seeds": 2}, "IPPO method"),
+    ({"map_seeds": 0}, "map_seeds"),
+])
+def test_map_seeds_refuses_what_has_one_layout(kw, match):
+    with pytest.raises(ValueError, match=match):
+        TrainConfig(**kw).resolved()

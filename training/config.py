@@ -120,6 +120,11 @@ class TrainConfig:
     lists them)."""
     map: str = "kaist-like"
     """Built-in map name, map file or folder (see ``garl-warp maps``)."""
+    map_seeds: int = 1
+    """Layouts of a built-in (procedural) map to train on: iteration i trains every world
+    on the layout drawn with map seed i mod ``map_seeds`` (0 is the map's usual layout,
+    which evaluation, ``best.pt`` and the checkpoints' stop graph keep); 1 = that layout
+    only. For policies meant to run on campuses they never saw (ours; IPPO methods)."""
     num_worlds: int | None = None
     """Worlds stepped together; default by device: 4096 on CUDA, 32 on the CPU."""
     iterations: int | None = None
@@ -248,6 +253,16 @@ class TrainConfig:
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= 1, got {v!r}")
         check_ranges(out)
+        if out.map_seeds > 1:
+            from garl_warp.maps.builtin import BUILTIN
+
+            if out.map not in BUILTIN:
+                raise ValueError(f"TrainConfig.map_seeds {out.map_seeds}: only a built-in map "
+                                 f"({', '.join(sorted(BUILTIN))}) has other layouts, not "
+                                 f"{out.map!r}")
+            if get_method(out.method).kind != "ippo":
+                raise ValueError(f"TrainConfig.map_seeds: method {out.method!r} trains on one "
+                                 "layout (its learner keeps one env); use an IPPO method")
         self.env.validate()
         if out.method == "maddpg":
             m = self.maddpg.validate()
@@ -290,6 +305,7 @@ RANGES = {
     "threshold": (0.0, None, True, False), "max_minutes": (0.0, None, False, False),
     "target_kl": (0.0, None, False, False), "weight_decay": (0.0, None, False, False),
     "eval_episodes": (0, None, False, False), "value_norm_decay": (0.0, 1.0, False, True),
+    "map_seeds": (1, None, False, False),
 }
 
 

@@ -138,6 +138,42 @@ class IPPO(Learner):
         self.ugv_norm = RunNormalisers(R, cfg.value_norm_decay, self.device)
         self.uav_norm = RunNormalisers(R, cfg.value_norm_decay, self.device)
         self.seed_t = torch.tensor(self.seeds, dtype=torch.int64, device=self.device)
+        # The map's layouts (TrainConfig.map_seeds): layout -> (env, UGV base module whose
+        # buffers hold that stop graph); the parameters stay the stacked ones throughout.
+        self._env_kw = env_kw
+        self._layouts = {0: (self.env, self.ugv)}
+        self._layout = 0
+
+    def layout_of(self, iteration: int) -> int:
+        """The map seed iteration ``iteration`` (from 0) trains on (``map_seeds``)."""
+        return iteration % self.cfg.map_seeds
+
+    def use_layout(self, k: int) -> None:
+        """Point the env and the UGV networks at layout ``k`` of the map (built on first
+        use, then kept): the stacked parameters and optimiser states are unchanged, only the
+        stop graph the networks read (their buffers) and the worlds they act in move."""
+        if k == self._layout:
+            return
+        if k not in self._layouts:
+            cfg = self.cfg
+            # Building a module draws initial weights: keep the run's random streams as
+            # they are (its own weights are never used; the stacked ones are).
+            with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda"
+                                       else []):
+                env = make_env(load_map(cfg.map, seed=k), num_worlds=self.env.num_worlds,
+                               device=cfg.device, seed=self.seeds, validate=False,
+                               world_offset=self.rank * cfg.num_worlds, **self._env_kw)
+                base = make_policies(env, cfg)[0]
+            for n, p in base.named_parameters():
+                if p.shape != self.ugv_net.params[n].shape[1:]:
+                    raise ValueError(f"TrainConfig.map_seeds: method {cfg.method!r} has "
+                                     f"weights shaped by the stop graph ({n}: "
+                                     f"{tuple(p.shape)} on layout {k}); it cannot train on "
+                                     "several layouts")
+            self._layouts[k] = (env, base)
+        self.env, self.ugv = self._layouts[k]
+        self.ugv_net.rebase(self.ugv)
+        self._layout = k
 
     def _alloc(self) -> None:
         env, T = self.env, self.env.cfg.episode_slots
@@ -234,6 +270,9 @@ class IPPO(Learner):
     def rollout(self, iteration: int) -> dict[str, torch.Tensor]:
         """One episode into the buffer, with each decision's log-prob and value
         (:meth:`.learner.Learner.rollout`); each metric (R W,), run-major."""
+        self.use_layout(self.layout_of(iteration))
+        if self.buf["ugv_memory"].shape[-1] != self.env.num_stops:
+            self._alloc()  # another layout's number of stops
         env, b, T = self.env, self.buf, self.env.cfg.episode_slots
         W, N = env.num_worlds, env.num_uavs
         keys = rng.stream_keys(self.seed_t, iteration, self.rank, rng.ROLLOUT)
@@ -446,6 +485,9 @@ class IPPO(Learner):
         out = {k: v.float() for k, v in logs.items()}
         out["ugv_samples"], out["uav_samples"] = n_ugv.float(), n_uav.float()
         out["ugv_return_std"], out["uav_return_std"] = self.ugv_norm.std, self.uav_norm.std
+        # Between iterations the learner stands on layout 0: checkpoints, best.pt and the
+        # evaluation keep the map's usual stop graph.
+        self.use_layout(0)
         return out
 
     # -------------------------------------------------------------------- state

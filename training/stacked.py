@@ -78,6 +78,12 @@ class StackedModule:
             self._direct = True
             return self.call(name, *args)
 
+    def rebase(self, base: nn.Module) -> None:
+        """Take ``base`` (same architecture) for the structure and buffers: e.g. another
+        stop graph (``TrainConfig.map_seeds``); the parameters stay."""
+        self.base = base
+        self._calls.clear()
+
     def run_state_dict(self, r: int) -> dict[str, torch.Tensor]:
         """Run r's ``state_dict`` in the format of a lone module's (buffers included)."""
         out = {k: v for k, v in self.base.state_dict().items()}
