@@ -28,7 +28,8 @@ import torch
 from torch import nn
 
 from garl_warp.env import make_env
-from garl_warp.maps import load_map
+from garl_warp.env.base import BatchedEnvBase
+from garl_warp.maps import Map, load_map
 from garl_warp.models import UAVPolicy, UGVGraph
 from garl_warp.models.registry import build_ugv_policy
 from garl_warp.models.ugv_base import UGVActorCritic, log_prob_entropy
@@ -104,10 +105,8 @@ class IPPO(Learner):
         per_run = TrainConfig(**{**cfg.__dict__, "num_worlds": cfg.num_worlds * R})
         run.check_memory(per_run, the_map.num_stops, the_map.num_sensors)
         try:
-            # Each rank owns worlds [rank * W, (rank + 1) * W) of each run.
-            self.env = make_env(the_map, num_worlds=cfg.num_worlds * R, device=cfg.device,
-                                seed=self.seeds, validate=False,
-                                world_offset=rank * cfg.num_worlds, **env_kw)
+            self._env_kw = env_kw
+            self.env = self._make_env(the_map)
             ugvs, uavs = [], []
             for s in self.seeds:
                 # The initial weights follow each run's seed, as a lone run's do.
@@ -140,9 +139,16 @@ class IPPO(Learner):
         self.seed_t = torch.tensor(self.seeds, dtype=torch.int64, device=self.device)
         # The map's layouts (TrainConfig.map_seeds): layout -> (env, UGV base module whose
         # buffers hold that stop graph); the parameters stay the stacked ones throughout.
-        self._env_kw = env_kw
         self._layouts = {0: (self.env, self.ugv)}
         self._layout = 0
+
+    def _make_env(self, the_map: Map) -> BatchedEnvBase:
+        """The population's env of R x W worlds on ``the_map`` (slice r seeded with run
+        r's seed; each rank owns worlds [rank * W, (rank + 1) * W) of each run)."""
+        cfg = self.cfg
+        return make_env(the_map, num_worlds=cfg.num_worlds * self.runs, device=cfg.device,
+                        seed=self.seeds, validate=False, world_offset=self.rank * cfg.num_worlds,
+                        **self._env_kw)
 
     def layout_of(self, iteration: int) -> int:
         """The map seed iteration ``iteration`` (from 0) trains on (``map_seeds``)."""
@@ -160,9 +166,7 @@ class IPPO(Learner):
             # they are (its own weights are never used; the stacked ones are).
             with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda"
                                        else []):
-                env = make_env(load_map(cfg.map, seed=k), num_worlds=self.env.num_worlds,
-                               device=cfg.device, seed=self.seeds, validate=False,
-                               world_offset=self.rank * cfg.num_worlds, **self._env_kw)
+                env = self._make_env(load_map(cfg.map, seed=k))
                 base = make_policies(env, cfg)[0]
             for n, p in base.named_parameters():
                 if p.shape != self.ugv_net.params[n].shape[1:]:

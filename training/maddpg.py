@@ -195,15 +195,13 @@ class MADDPG(Learner):
             f["uav_vec"][rows, t] = obs["uav_vec"].float()
             logits, _ = self.ugv_actor(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
                                        can_release.flatten())
-            flat = torch.where(logits > NEG / 2, 0.0, NEG)
-            if uniform:
-                # Every allowed choice alike (masked logits stay masked); moves uniform
+            if uniform or eps > 0:
+                # Every allowed choice alike (masked logits stay masked): the warm-up's
+                # decision, and the ε-exploring UGVs' this slot. Warm-up moves are uniform
                 # over the unit disc.
-                logits = flat
-            elif eps > 0:
-                # ε-exploration: these UGVs decide as in the warm-up this slot.
-                explore = torch.rand_like(logits[:, :1]) < eps
-                logits = torch.where(explore, flat, logits)
+                flat = torch.where(logits > NEG / 2, 0.0, NEG)
+                logits = flat if uniform else torch.where(
+                    torch.rand_like(logits[:, :1]) < eps, flat, logits)
             choice = ugv_choice(logits, tau).argmax(-1).view(W, U)
             pre = self.uav_actor(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1))
             if uniform:
