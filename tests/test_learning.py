@@ -178,6 +178,16 @@ def test_bench_learn_smoke_and_combine(tmp_path):
     assert both["seeds"] == [0, 1] and both["summary"]["garl-no-mc-e"]["final_efficiency"]["n"] == 2
     with pytest.raises(ValueError, match="more than once"):
         combine([outs[0], outs[0]])
+    # A result written before "tuned" / "transfer_maps" existed was run with their
+    # defaults and combines with a new one; a tuned one does not.
+    old, tuned = json.loads(open(outs[1]).read()), json.loads(open(outs[1]).read())
+    del old["tuned"], old["transfer_maps"]
+    tuned["tuned"] = True
+    for name, r in (("old", old), ("tuned", tuned)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(r))
+    assert combine([outs[0], str(tmp_path / "old.json")])["seeds"] == [0, 1]
+    with pytest.raises(ValueError, match="tuned True differs"):
+        combine([outs[0], str(tmp_path / "tuned.json")])
     assert main(["bench", "learn", "--seeds", "1", "--set", "nope=1"]) == 2
     # The same two runs, two processes at once: the same results as one after the other.
     par = tmp_path / "par.json"

@@ -453,6 +453,10 @@ def summarise_runs(result: dict) -> dict:
     return result
 
 
+# What a result written before these keys existed was run with.
+_DEFAULTS = {"tuned": False, "transfer_maps": []}
+
+
 def check_same_benchmark(paths: list[str], parts: list[dict], extra: tuple[str, ...] = ()
                          ) -> None:
     """``ValueError`` naming the file unless every result of ``parts`` (read from
@@ -462,9 +466,10 @@ def check_same_benchmark(paths: list[str], parts: list[dict], extra: tuple[str, 
     for p, other in zip(paths[1:], parts[1:], strict=True):
         for key in ("map", "worlds", "world_steps", "overrides", "env_overrides", "device",
                     *extra):
-            if other.get(key) != first.get(key):
-                raise ValueError(f"{p}: {key} {other.get(key)!r} differs from {paths[0]}'s "
-                                 f"{first.get(key)!r}")
+            # Results written before a key existed were made with its default.
+            a, b = (x.get(key, _DEFAULTS.get(key)) for x in (other, first))
+            if a != b:
+                raise ValueError(f"{p}: {key} {a!r} differs from {paths[0]}'s {b!r}")
         # Same episodes, same greedy λ; on CUDA float atomics may move the last digits.
         a, b = (x["eval"]["greedy"]["efficiency"]["mean"] for x in (other, first))
         if not math.isclose(a, b, rel_tol=1e-5):
