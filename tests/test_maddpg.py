@@ -245,3 +245,84 @@ def test_exploration_schedules_fall_linearly(tmp_path):
     assert tr.schedule(2)[2] == pytest.approx(0.3)
     with pytest.raises(ValueError, match="ugv_epsilon"):
         MADDPGConfig(ugv_epsilon=1.5).validate()
+
+
+def test_uav_bounds():
+    """square: tanh and per-axis clip (the reference code); disc: every move inside the
+    unit disc, the direction's gradient alive where the length saturates, and exploring
+    moves scaled back onto the disc rather than clipped to a corner."""
+    from garl_warp.training.maddpg import uav_explore, uav_squash
+
+    torch.manual_seed(0)
+    pre = torch.randn(500, 2) * 4
+    assert torch.equal(uav_squash(pre, "square"), torch.tanh(pre))
+    disc = uav_squash(pre, "disc")
+    assert (disc.norm(dim=-1) <= 1 + 1e-6).all()
+    assert torch.allclose(disc / disc.norm(dim=-1, keepdim=True),
+                          pre / pre.norm(dim=-1, keepdim=True), atol=1e-6)
+    far = torch.tensor([[30.0, 0.0]], requires_grad=True)
+    uav_squash(far, "disc")[0, 1].backward()  # a sideways turn of a saturated move
+    assert far.grad[0, 1] > 0.01
+    torch.manual_seed(1)
+    sq = uav_explore(torch.tanh(pre), 0.5, "square")
+    torch.manual_seed(1)
+    assert torch.equal(sq, (torch.tanh(pre) + 0.5 * torch.randn_like(pre)).clamp(-1, 1))
+    ex = uav_explore(disc, 0.5, "disc")
+    assert (ex.norm(dim=-1) <= 1 + 1e-6).all() and not torch.equal(ex, disc)
+    with pytest.raises(ValueError, match="uav_bound"):
+        MADDPGConfig(uav_bound="box").validate()
+
+
+def test_disc_bound_rollout_stores_moves_in_the_disc(tmp_path):
+    m = MADDPGConfig(buffer_episodes=4, batch_size=16, uav_bound="disc", uav_noise=0.5)
+    tr = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path),
+                                  **{**TINY, "maddpg": m})).learner
+    torch.manual_seed(0)
+    tr.rollout(0)
+    f = tr.replay.frames
+    moves = f["uav_move"][:2][f["uav_acted"][:2]]
+    assert moves.numel() and (moves.norm(dim=-1) <= 1 + 1e-6).all()
+    assert torch.isfinite(torch.stack(list(tr.gradient_step(0.4).values()))).all()
+
+
+def test_critic_warmup_moves_critics_not_actors(tmp_path):
+    m = MADDPGConfig(buffer_episodes=4, batch_size=16, warmup_iterations=1, critic_warmup=True)
+    tr = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path),
+                                  **{**TINY, "maddpg": m})).learner
+    torch.manual_seed(0)
+    tr.rollout(0)
+    before = {k: [p.detach().clone() for p in n.parameters()] for k, n in tr.nets.items()}
+    logs = tr.update(0, torch.Generator())
+    assert "uav_critic" in logs and "uav_actor" not in logs
+    for k, net in tr.nets.items():
+        same = all(torch.equal(p, b) for p, b in zip(net.parameters(), before[k], strict=True))
+        assert same == k.endswith("actor"), k
+    # Without it the warm-up takes no step at all.
+    m0 = MADDPGConfig(buffer_episodes=4, batch_size=16, warmup_iterations=1)
+    tr0 = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path / "b"),
+                                   **{**TINY, "maddpg": m0})).learner
+    tr0.rollout(0)
+    assert "uav_critic" not in tr0.update(0, torch.Generator())
+
+
+def test_flight_terminal_cuts_a_flight_from_the_next(tmp_path):
+    m = MADDPGConfig(buffer_episodes=4, batch_size=16, uav_flight_terminal=True)
+    env = EnvConfig(episode_slots=40)
+    cut = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path / "a"),
+                                   **{**TINY, "maddpg": m, "env": env})).learner
+    plain = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path / "b"), **{
+        **TINY, "maddpg": MADDPGConfig(buffer_episodes=4, batch_size=16), "env": env})).learner
+    for tr in (cut, plain):
+        torch.manual_seed(0)
+        tr.rollout(0)
+    fc, fp, T = cut.replay.frames, plain.replay.frames, 40
+    acted = fc["uav_acted"][:2]
+    assert torch.equal(acted, fp["uav_acted"][:2])  # the same episode
+    end = acted & ~torch.cat([acted[:, 1:], torch.zeros_like(acted[:, :1])], 1)
+    inner = acted & ~end
+    assert int(end.sum()) > 0 and int(inner.sum()) > 0
+    assert (fc["uav_next"][:2][end] == T).all() and (fc["uav_disc"][:2][end] == 0).all()
+    # A flight that ends before the episode's last slot bootstrapped into the next flight.
+    assert (fp["uav_disc"][:2][end] > 0).any()
+    for k in ("uav_next", "uav_disc", "uav_ret"):
+        assert torch.equal(fc[k][:2][inner], fp[k][:2][inner]), k

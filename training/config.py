@@ -7,6 +7,8 @@ from dataclasses import asdict, dataclass, field
 
 from garl_warp.env.config import EnvConfig
 
+UAV_BOUNDS = ("square", "disc")  # MADDPGConfig.uav_bound
+
 
 @dataclass
 class MADDPGConfig:
@@ -65,6 +67,21 @@ class MADDPGConfig:
     choices, a UAV's move over the disc) and that take no gradient step, so the replay
     holds varied experience before the first update (0 = none, the reference code
     learns from its first batch)."""
+    critic_warmup: bool = False
+    """Warm-up iterations take the critics' gradient steps (not the actors'), so the
+    actors' first steps follow critics fitted to the uniform experience rather than
+    untrained ones (ours; False = no step at all during the warm-up)."""
+    uav_bound: str = "square"
+    """How the UAV actor's output becomes a move: ``square`` (the MADDPG reference code)
+    tanh per axis, noise added and each axis clipped to [-1, 1], so a saturated actor
+    picks a corner, which the env then scales back onto the unit disc; ``disc`` (ours)
+    the radial squash p tanh(|p|) / |p|, noise added and the move scaled back onto the
+    disc where it leaves it, so the critic sees the move the env executes and the
+    actor's direction keeps its gradient when the length saturates."""
+    uav_flight_terminal: bool = False
+    """A UAV flight's last move is terminal (its target is the flight's own rewards), so a
+    flight is not credited with the next flight's, as IPPO's ``uav_flight_segments``
+    cuts them (ours; False = the next decision is the next flight's first move)."""
     alpha: float = 0.6
     """Priority exponent of proportional prioritised replay (Schaul et al.)."""
     beta0: float = 0.4
@@ -103,6 +120,9 @@ class MADDPGConfig:
         if self.uav_noise_final is not None and not self.uav_noise_final >= 0:
             raise ValueError(f"MADDPGConfig.uav_noise_final must be >= 0, got "
                              f"{self.uav_noise_final!r}")
+        if self.uav_bound not in UAV_BOUNDS:
+            raise ValueError(f"MADDPGConfig.uav_bound must be one of {UAV_BOUNDS}, got "
+                             f"{self.uav_bound!r}")
         for name in ("reg", "uav_noise"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"MADDPGConfig.{name} must be >= 0, got {getattr(self, name)!r}")

@@ -3,7 +3,7 @@ replay (Schaul et al. 2016) on the device: the paper's §V-D baseline.
 
 One iteration = one T-slot episode in every world with the exploring actors (UGV: hard
 Gumbel-softmax draws of release and target, i.e. samples of the masked softmaxes; UAV:
-tanh move plus Gaussian noise), written straight into the replay ring; then the semi-MDP returns of the
+bounded move plus Gaussian noise), written straight into the replay ring; then the semi-MDP returns of the
 new episodes and their insertion at maximum priority; then ceil(W T / update_every)
 gradient steps. Each step draws a prioritised batch per agent type and updates, in turn,
 the type's centralised critic (importance-weighted TD loss), its actor (the critic's value
@@ -81,6 +81,26 @@ def ugv_env_action(choice: torch.Tensor, stop: torch.Tensor, num_stops: int) -> 
     release = choice == num_stops
     return {"ugv_release": release.long(),
             "ugv_target": torch.where(release, stop.long(), choice)}
+
+
+def uav_squash(pre: torch.Tensor, bound: str) -> torch.Tensor:
+    """The UAV actor's move of its output ``pre`` (M, 2) -> (M, 2), within the unit square
+    (``square``: tanh per axis) or the unit disc (``disc``: p tanh(|p|) / |p|, whose
+    direction keeps its gradient when the length saturates); MADDPGConfig.uav_bound."""
+    if bound == "square":
+        return torch.tanh(pre)
+    r = pre.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+    return pre * (torch.tanh(r) / r)
+
+
+def uav_explore(move: torch.Tensor, noise: float, bound: str) -> torch.Tensor:
+    """``move`` (M, 2) plus Gaussian noise of std ``noise``, back inside the bound: each
+    axis clipped to [-1, 1] (``square``) or the move scaled onto the unit disc where it
+    leaves it (``disc``), so what the replay stores is what the env executes."""
+    move = move + noise * torch.randn_like(move)
+    if bound == "square":
+        return move.clamp(-1, 1)
+    return move / move.norm(dim=-1, keepdim=True).clamp_min(1.0)
 
 
 @torch.no_grad()
@@ -209,7 +229,7 @@ class MADDPG(Learner):
                 a = 2 * math.pi * torch.rand_like(pre[:, :1])
                 move = torch.cat([r * a.cos(), r * a.sin()], -1).view(W, N, 2)
             else:
-                move = (torch.tanh(pre) + noise * torch.randn_like(pre)).clamp(-1, 1).view(W, N, 2)
+                move = uav_explore(uav_squash(pre, m.uav_bound), noise, m.uav_bound).view(W, N, 2)
             f["ugv_action"][rows, t] = choice.int()
             f["uav_move"][rows, t] = move
             obs, rew, _, _, info = env.step({**ugv_env_action(choice, obs["ugv_stop"], B),
@@ -221,6 +241,10 @@ class MADDPG(Learner):
         for kind, agents in (("ugv", U), ("uav", N)):
             acted = f[f"{kind}_acted"][rows]
             ret, nxt, disc = semi_mdp_targets(f[f"{kind}_reward"][rows], acted, m.gamma)
+            if kind == "uav" and m.uav_flight_terminal:
+                # A flight's last move (flying now, not in the next slot) ends its return.
+                end = acted & ~torch.cat([acted[:, 1:], torch.zeros_like(acted[:, :1])], 1)
+                nxt, disc = nxt.masked_fill(end, T), disc.masked_fill(end, 0.0)
             if m.reward_norm:
                 self.ret_norm[kind].update(ret[acted])
             f[f"{kind}_ret"][rows], f[f"{kind}_next"][rows], f[f"{kind}_disc"][rows] = (
@@ -250,8 +274,9 @@ class MADDPG(Learner):
                                               f["ugv_can_release"][rows, t].flatten(0, 1))
         ugv = ugv_choice(logits, 1.0, deterministic=True).view(M, U, nb)
         ugv = ugv * f["ugv_acted"][rows, t].unsqueeze(-1)
-        move = torch.tanh(self.targets["uav_actor"](f["uav_crop"][rows, t].flatten(0, 1),
-                                                    f["uav_vec"][rows, t].flatten(0, 1))).view(M, N, 2)
+        move = uav_squash(self.targets["uav_actor"](f["uav_crop"][rows, t].flatten(0, 1),
+                                                    f["uav_vec"][rows, t].flatten(0, 1)),
+                          self.cfg.maddpg.uav_bound).view(M, N, 2)
         acted = f["uav_acted"][rows, t].float().unsqueeze(-1)
         return ugv, torch.cat([move * acted, acted], dim=-1)
 
@@ -274,8 +299,9 @@ class MADDPG(Learner):
         opt.step()
         return norm
 
-    def _learn(self, kind: str, beta: float) -> dict:
-        """One critic and one actor step of agent type ``kind`` on a prioritised batch."""
+    def _learn(self, kind: str, beta: float, actor: bool = True) -> dict:
+        """One critic step and (``actor``) one actor step of agent type ``kind`` on a
+        prioritised batch."""
         m, env, f = self.cfg.maddpg, self.env, self.replay.frames
         T = env.cfg.episode_slots
         agents = env.num_ugvs if kind == "ugv" else env.num_uavs
@@ -302,6 +328,12 @@ class MADDPG(Learner):
         td = q - y
         critic_loss = (w * td.pow(2)).mean()
         critic_norm = self._opt_step(f"{kind}_critic", critic_loss)
+        stats = {"critic": critic_loss.detach(), "q": q.detach().mean(),
+                 "td_abs": td.detach().abs().mean(), "weight": w.mean(),
+                 "critic_grad_norm": critic_norm.detach()}
+        if not actor:
+            sampler.update(idx, td)
+            return stats
         sel = onehot.unsqueeze(-1)
         if kind == "ugv":
             logits, mask = self.ugv_actor(f["ugv_memory"][rows, t, a], f["ugv_stop"][rows, t, a],
@@ -311,22 +343,22 @@ class MADDPG(Learner):
             reg = logits.masked_fill(~mask, 0.0).pow(2).sum() / mask.sum()
         else:
             pre = self.uav_actor(f["uav_crop"][rows, t, a], f["uav_vec"][rows, t, a])
-            own = torch.cat([torch.tanh(pre), torch.ones_like(pre[:, :1])], dim=-1)
+            own = torch.cat([uav_squash(pre, m.uav_bound), torch.ones_like(pre[:, :1])], dim=-1)
             ja_uav = ja_uav * (1 - sel) + own.unsqueeze(1) * sel
             reg = pre.pow(2).mean()
         q_pi = critic(self._critic_input(s, ja_ugv, ja_uav, onehot), *own_obs)
         actor_loss = -q_pi.mean() + m.reg * reg
         actor_norm = self._opt_step(f"{kind}_actor", actor_loss)
         sampler.update(idx, td)
-        return {"critic": critic_loss.detach(), "actor": actor_loss.detach(), "q": q.detach().mean(),
-                "td_abs": td.detach().abs().mean(), "weight": w.mean(),
-                "critic_grad_norm": critic_norm.detach(), "actor_grad_norm": actor_norm.detach()}
+        return {**stats, "actor": actor_loss.detach(), "actor_grad_norm": actor_norm.detach()}
 
-    def gradient_step(self, beta: float, kinds: tuple[str, ...] = ("ugv", "uav")) -> dict:
-        """Learn each agent type in ``kinds`` once, then move every target network."""
+    def gradient_step(self, beta: float, kinds: tuple[str, ...] = ("ugv", "uav"),
+                      actors: bool = True) -> dict:
+        """Learn each agent type in ``kinds`` once (critics, and actors where ``actors``),
+        then move every target network."""
         out = {}
         for kind in kinds:
-            out.update({f"{kind}_{k}": v for k, v in self._learn(kind, beta).items()})
+            out.update({f"{kind}_{k}": v for k, v in self._learn(kind, beta, actors).items()})
         for name, net in self.nets.items():
             polyak(self.targets[name], net, self.cfg.maddpg.tau)
         return out
@@ -344,14 +376,15 @@ class MADDPG(Learner):
         type has any transition yet."""
         env, m = self.env, self.cfg.maddpg
         self._tau, noise, eps = self.schedule(iteration)
-        kinds = () if self.warming_up(iteration) else tuple(
+        warm = self.warming_up(iteration)
+        kinds = () if warm and not m.critic_warmup else tuple(
             k for k in ("ugv", "uav") if float(self.samplers[k].count) > 0)
         steps = math.ceil(env.num_worlds * env.cfg.episode_slots / m.update_every)
         beta = self.beta(iteration)
         logs: dict[str, list[torch.Tensor]] = {}
         if kinds:
             for _ in range(steps):
-                for k, v in self.gradient_step(beta, kinds).items():
+                for k, v in self.gradient_step(beta, kinds, actors=not warm).items():
                     logs.setdefault(k, []).append(v)
         out = {k: torch.stack(v).mean() for k, v in logs.items()}
         out["beta"] = torch.tensor(beta)
@@ -402,8 +435,10 @@ class MADDPGPolicy:
     only). Deterministic: the UGV's choice is :func:`ugv_choice` deterministic.
     """
 
-    def __init__(self, env, ugv: MADDPGUGVActor, uav: MADDPGUAVActor, deterministic: bool = False):
+    def __init__(self, env, ugv: MADDPGUGVActor, uav: MADDPGUAVActor, deterministic: bool = False,
+                 uav_bound: str = "square"):
         self.env, self.ugv, self.uav, self.deterministic = env, ugv, uav, deterministic
+        self.uav_bound = uav_bound
 
     @torch.no_grad()
     def __call__(self, obs: dict, info: dict | None) -> dict:
@@ -413,7 +448,8 @@ class MADDPGPolicy:
         logits, _ = self.ugv(obs["ugv_memory"].flatten(0, 1), obs["ugv_stop"].flatten(),
                              can.flatten())
         choice = ugv_choice(logits, 1.0, self.deterministic).argmax(-1)
-        move = torch.tanh(self.uav(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1)))
+        move = uav_squash(self.uav(obs["uav_crop"].flatten(0, 1), obs["uav_vec"].flatten(0, 1)),
+                          self.uav_bound)
         return {**ugv_env_action(choice.view(W, U), obs["ugv_stop"], env.num_stops),
                 "uav_move": move.view(W, N, 2)}
 
@@ -426,7 +462,9 @@ def load_policy(env, state: dict, deterministic: bool = False) -> MADDPGPolicy:
     # The actors' map buffers stay env's, so a policy acts on another map too.
     load_weights(ugv, state["ugv_actor"])
     load_weights(uav, state["uav_actor"])
-    return MADDPGPolicy(env, ugv.eval(), uav.eval(), deterministic)
+    # Checkpoints written before uav_bound existed were trained with the square bound.
+    bound = (c.get("maddpg") or {}).get("uav_bound", "square")
+    return MADDPGPolicy(env, ugv.eval(), uav.eval(), deterministic, bound)
 
 
 def ugv_actor(env, cfg: TrainConfig):
