@@ -135,7 +135,9 @@ if has maddpg; then
             --eval-episodes "${TUNE_EVAL_EPISODES:-50}" --set hidden=32 --jobs "${MADDPG_SEEDS:-2}")
     all=(--set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
          --set maddpg.uav_noise=0.3 --set maddpg.uav_noise_final=0.05
-         --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05)
+         --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05
+         --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
+         --set maddpg.uav_flight_terminal=true)
     declare -A variants=(
         [reference]=""
         [all]="${all[*]}"
@@ -143,6 +145,9 @@ if has maddpg; then
         [no-warmup]="${all[*]/maddpg.warmup_iterations=5/maddpg.warmup_iterations=0}"
         [no-noise-schedule]="$(echo "${all[*]}" | sed 's/maddpg.uav_noise=0.3/maddpg.uav_noise=0.1/; s/--set maddpg.uav_noise_final=0.05//')"
         [update-every-25]="${all[*]} --set maddpg.update_every=25"
+        [square-bound]="${all[*]/maddpg.uav_bound=disc/maddpg.uav_bound=square}"
+        [no-critic-warmup]="${all[*]/maddpg.critic_warmup=true/maddpg.critic_warmup=false}"
+        [no-flight-terminal]="${all[*]/maddpg.uav_flight_terminal=true/maddpg.uav_flight_terminal=false}"
         [no-epsilon]="$(echo "${all[*]}" | sed 's/--set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05//')")
     for v in "${!variants[@]}"; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench learn "${common[@]}" ${variants[$v]} \
@@ -175,7 +180,9 @@ if has tune; then
             # carries the same fields so that the pieces combine into one sweep).
             ${TUNE_MADDPG_SET:---set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
             --set maddpg.uav_noise_final=0.05
-            --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05})
+            --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05
+            --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
+            --set maddpg.uav_flight_terminal=true})
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
             --out "$out/tune/$m.json" > "$out/tune/$m.log" 2>&1 &
