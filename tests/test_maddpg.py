@@ -326,3 +326,28 @@ def test_flight_terminal_cuts_a_flight_from_the_next(tmp_path):
     assert (fp["uav_disc"][:2][end] > 0).any()
     for k in ("uav_next", "uav_disc", "uav_ret"):
         assert torch.equal(fc[k][:2][inner], fp[k][:2][inner]), k
+
+
+def test_critic_own_action_input(tmp_path):
+    """With critic_own_action the critic's input ends with the agent's own action (UGV:
+    its choice one-hot, UAV: [move, acted]) and a gradient step still moves every actor
+    and critic parameter."""
+    m = MADDPGConfig(buffer_episodes=4, batch_size=16, critic_own_action=True)
+    tr = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path),
+                                  **{**TINY, "maddpg": m})).learner
+    torch.manual_seed(0)
+    tr.rollout(0)
+    rows, t = torch.tensor([0, 1]), torch.tensor([3, 5])
+    ja_ugv, ja_uav = tr._joint(rows, t)
+    s = tr.replay.frames["state"][rows, t]
+    for kind, joint, a in (("ugv", ja_ugv, 1), ("uav", ja_uav, 2)):
+        onehot = torch.nn.functional.one_hot(torch.tensor([a, a]), joint.shape[1]).float()
+        x = tr._critic_input(kind, s, ja_ugv, ja_uav, onehot)
+        assert torch.equal(x[:, -joint.shape[-1]:], joint[:, a])
+        obs_dim = tr.env.num_stops if kind == "ugv" else tr.cfg.hidden
+        assert x.shape[1] + obs_dim == tr.nets[f"{kind}_critic"].net[0].in_features
+    before = {k: [p.detach().clone() for p in n.parameters()] for k, n in tr.nets.items()}
+    tr.gradient_step(0.4)
+    for k, net in tr.nets.items():
+        for p, b in zip(net.parameters(), before[k], strict=True):
+            assert not torch.equal(p, b), k

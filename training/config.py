@@ -71,6 +71,10 @@ class MADDPGConfig:
     """Warm-up iterations take the critics' gradient steps (not the actors'), so the
     actors' first steps follow critics fitted to the uniform experience rather than
     untrained ones (ours; False = no step at all during the warm-up)."""
+    critic_own_action: bool = False
+    """The critics also get the agent's own action at a fixed place beside the joint
+    action (ours; False = the joint action only, where the agent is told by its one-hot,
+    as the reference code's critic)."""
     uav_bound: str = "square"
     """How the UAV actor's output becomes a move: ``square`` (the MADDPG reference code)
     tanh per axis, noise added and each axis clipped to [-1, 1], so a saturated actor

@@ -134,11 +134,12 @@ class MADDPG(Learner):
         self.ugv_actor, self.uav_actor = make_actors(env, cfg)
         state_dim = env.num_sensors + 3 * U + 5 * N + 1
         joint = U * (B + 1) + N * 3
+        own_u, own_v = (B + 1, 3) if m.critic_own_action else (0, 0)
         graph = UGVGraph.from_env(env)
-        self.ugv_critic = MADDPGCritic(state_dim + joint + U, cfg.hidden,
+        self.ugv_critic = MADDPGCritic(state_dim + joint + U + own_u, cfg.hidden,
                                        UGVMemoryFeatures(graph.data_norm), B).to(self.device)
         uav_enc = UAVEncoder(env.cfg.crop_cells, data_norm=env.cfg.data_max, hidden=cfg.hidden)
-        self.uav_critic = MADDPGCritic(state_dim + joint + N, cfg.hidden, uav_enc,
+        self.uav_critic = MADDPGCritic(state_dim + joint + N + own_v, cfg.hidden, uav_enc,
                                        cfg.hidden).to(self.device)
         self.nets = {"ugv_actor": self.ugv_actor, "uav_actor": self.uav_actor,
                      "ugv_critic": self.ugv_critic, "uav_critic": self.uav_critic}
@@ -287,9 +288,15 @@ class MADDPG(Learner):
             return (f["ugv_memory"][rows, t, a],)
         return f["uav_crop"][rows, t, a], f["uav_vec"][rows, t, a]
 
-    @staticmethod
-    def _critic_input(state, ugv, uav, agent_onehot) -> torch.Tensor:
-        return torch.cat([state, ugv.flatten(1), uav.flatten(1), agent_onehot], dim=-1)
+    def _critic_input(self, kind: str, state, ugv, uav, agent_onehot) -> torch.Tensor:
+        """[state, joint UGV and UAV actions, one-hot] (M, in_dim), and with
+        ``critic_own_action`` the agent's own action once more at a fixed place."""
+        parts = [state, ugv.flatten(1), uav.flatten(1), agent_onehot]
+        if self.cfg.maddpg.critic_own_action:
+            # Shared parameters: without it the critic must pick its agent's action out of
+            # the joint one by the one-hot, a product an MLP learns slowly.
+            parts.append(((ugv if kind == "ugv" else uav) * agent_onehot.unsqueeze(-1)).sum(1))
+        return torch.cat(parts, dim=-1)
 
     def _opt_step(self, name: str, loss: torch.Tensor) -> torch.Tensor:
         opt, params = self.opts[name], list(self.nets[name].parameters())
@@ -321,10 +328,10 @@ class MADDPG(Learner):
         with torch.no_grad():
             tu, tv = self._target_joint(rows, nxt)
             y = ret + disc * self.targets[f"{kind}_critic"](
-                self._critic_input(f["state"][rows, nxt], tu, tv, onehot),
+                self._critic_input(kind, f["state"][rows, nxt], tu, tv, onehot),
                 *self._own_obs(kind, rows, nxt, a))
         critic = self.nets[f"{kind}_critic"]
-        q = critic(self._critic_input(s, ja_ugv, ja_uav, onehot), *own_obs)
+        q = critic(self._critic_input(kind, s, ja_ugv, ja_uav, onehot), *own_obs)
         td = q - y
         critic_loss = (w * td.pow(2)).mean()
         critic_norm = self._opt_step(f"{kind}_critic", critic_loss)
@@ -346,7 +353,7 @@ class MADDPG(Learner):
             own = torch.cat([uav_squash(pre, m.uav_bound), torch.ones_like(pre[:, :1])], dim=-1)
             ja_uav = ja_uav * (1 - sel) + own.unsqueeze(1) * sel
             reg = pre.pow(2).mean()
-        q_pi = critic(self._critic_input(s, ja_ugv, ja_uav, onehot), *own_obs)
+        q_pi = critic(self._critic_input(kind, s, ja_ugv, ja_uav, onehot), *own_obs)
         actor_loss = -q_pi.mean() + m.reg * reg
         actor_norm = self._opt_step(f"{kind}_actor", actor_loss)
         sampler.update(idx, td)
