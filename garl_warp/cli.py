@@ -592,9 +592,10 @@ def _dispatch(argv: list[str], cmd: str | None, prog: str, verbose: bool) -> int
         print(f"{prog}: error: out of memory ({type(e).__name__}); use fewer worlds "
               "or a smaller map", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        # A benchmark's training stopped by SIGTERM ends with SIGTERM's status (143).
         print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + getattr(e, "signum", 2)
     return 0
 
 

@@ -214,3 +214,30 @@ def test_deterministic_ugv_takes_the_joint_mode():
     a, _, _, _ = p.act(obs, can, {}, deterministic=True)
     # P(release) = 0.4 beats any single drive (0.6 / B each); a masked release never wins.
     assert a["release"][0].tolist() == [1] * env.num_ugvs and a["release"][1].sum() == 0
+
+
+@pytest.mark.parametrize("population", [True, False])
+def test_bench_learn_stops_when_a_training_is_interrupted(tmp_path, monkeypatch, population):
+    """A training stopped by SIGTERM (it saves and returns) ends the benchmark with
+    SIGTERM's status: no evaluation of a run cut short, no result file."""
+    import signal
+
+    from garl_warp.cli import main
+    from garl_warp.training.loop import Trainer
+    from garl_warp.training.population import PopulationTrainer
+
+    cls = PopulationTrainer if population else Trainer
+    orig = cls.train
+
+    def train(self, progress=True):
+        hist = orig(self, progress)
+        self.interrupted = signal.SIGTERM
+        return hist
+
+    monkeypatch.setattr(cls, "train", train)
+    out = tmp_path / "learn.json"
+    rc = main(["bench", "learn", "--methods", "garl-no-mc-e", "--seeds", "2" if population else "1",
+               "--world-steps", "48", "--learn-worlds", "2", "--eval-episodes", "2",
+               "--device", "cpu", "--set", "hidden=8", "--env", "episode_slots=24",
+               "--out", str(out)] + ([] if population else ["--no-population"]))
+    assert rc == 128 + signal.SIGTERM and not out.exists()

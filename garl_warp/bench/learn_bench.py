@@ -212,6 +212,21 @@ def held_out(map_name: str, env_overrides: dict, episodes: int, device: str) -> 
                 {"random": base["random"], "greedy": base["greedy"]})
 
 
+class Interrupted(KeyboardInterrupt):
+    """A training of the benchmark stopped on signal ``signum`` (its checkpoint saved):
+    the benchmark ends there, since a run cut short of the budget is not its result."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+
+def _finished(tr) -> None:
+    """:class:`Interrupted` if the trainer ``tr`` stopped on a signal."""
+    if tr.interrupted is not None:
+        raise Interrupted(tr.interrupted)
+
+
 def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: int,
             device: str, overrides: dict, env_overrides: dict, run_dir: str, env,
             per_world: int, lam_random: float, lam_greedy: float,
@@ -224,6 +239,7 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     t0 = time.perf_counter()
     tr = make_trainer(cfg)
     hist = tr.train(progress=False)
+    _finished(tr)
     wall = time.perf_counter() - t0
     T, cfg, folder = tr.env.cfg.episode_slots, tr.cfg, tr.run_dir
     del tr
@@ -248,6 +264,7 @@ def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_world
     t0 = time.perf_counter()
     tr = PopulationTrainer(cfg, seeds, variants=variants)
     hists = tr.train(progress=False)
+    _finished(tr)
     wall = time.perf_counter() - t0
     T = tr.env.cfg.episode_slots
     cfgs = [tr.run_config(r) for r in range(len(seeds))]
