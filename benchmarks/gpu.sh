@@ -11,7 +11,7 @@
 #   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
 #   maddpg   MADDPG's fixes for its collapse, each measured: the reference behaviour, all
-#            fixes, all but one, and all with 4x the replay ratio, MADDPG_SEEDS seeds
+#            fixes, all but one, and all with 4x and 10x the replay ratio, MADDPG_SEEDS seeds
 #            each at the train.sh budget                                                -> maddpg.json
 #   tune     every method through the tuning grid at the train.sh budget, one process per
 #            method (per step size for methods that train run by run)                 -> tune.json
@@ -137,7 +137,7 @@ if has maddpg; then
          --set maddpg.uav_noise=0.3 --set maddpg.uav_noise_final=0.05
          --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05
          --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
-         --set maddpg.uav_flight_terminal=true)
+         --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true)
     declare -A variants=(
         [reference]=""
         [all]="${all[*]}"
@@ -145,9 +145,11 @@ if has maddpg; then
         [no-warmup]="${all[*]/maddpg.warmup_iterations=5/maddpg.warmup_iterations=0}"
         [no-noise-schedule]="$(echo "${all[*]}" | sed 's/maddpg.uav_noise=0.3/maddpg.uav_noise=0.1/; s/--set maddpg.uav_noise_final=0.05//')"
         [update-every-25]="${all[*]} --set maddpg.update_every=25"
+        [update-every-10]="${all[*]} --set maddpg.update_every=10"
         [square-bound]="${all[*]/maddpg.uav_bound=disc/maddpg.uav_bound=square}"
         [no-critic-warmup]="${all[*]/maddpg.critic_warmup=true/maddpg.critic_warmup=false}"
         [no-flight-terminal]="${all[*]/maddpg.uav_flight_terminal=true/maddpg.uav_flight_terminal=false}"
+        [no-own-action]="${all[*]/maddpg.critic_own_action=true/maddpg.critic_own_action=false}"
         [no-epsilon]="$(echo "${all[*]}" | sed 's/--set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05//')")
     for v in "${!variants[@]}"; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench learn "${common[@]}" ${variants[$v]} \
@@ -182,7 +184,7 @@ if has tune; then
             --set maddpg.uav_noise_final=0.05
             --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05
             --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
-            --set maddpg.uav_flight_terminal=true})
+            --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true})
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
             --out "$out/tune/$m.json" > "$out/tune/$m.log" 2>&1 &
