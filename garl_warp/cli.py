@@ -593,9 +593,13 @@ def _dispatch(argv: list[str], cmd: str | None, prog: str, verbose: bool) -> int
               "or a smaller map", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
+        import signal
+
+        from .training.run import exit_code
+
         # A benchmark's training stopped by SIGTERM ends with SIGTERM's status (143).
         print(f"{prog}: interrupted", file=sys.stderr)
-        return 128 + getattr(e, "signum", 2)
+        return exit_code(getattr(e, "signum", signal.SIGINT))
     return 0
 
 

@@ -4,6 +4,7 @@ protocol and the learning benchmark."""
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -180,7 +181,7 @@ def test_bench_learn_smoke_and_combine(tmp_path):
         combine([outs[0], outs[0]])
     # A result written before "tuned" / "transfer_maps" existed was run with their
     # defaults and combines with a new one; a tuned one does not.
-    old, tuned = json.loads(open(outs[1]).read()), json.loads(open(outs[1]).read())
+    old, tuned = (json.loads(Path(outs[1]).read_text()) for _ in range(2))
     del old["tuned"], old["transfer_maps"]
     tuned["tuned"] = True
     for name, r in (("old", old), ("tuned", tuned)):

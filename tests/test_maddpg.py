@@ -260,9 +260,12 @@ def test_uav_bounds():
     assert (disc.norm(dim=-1) <= 1 + 1e-6).all()
     assert torch.allclose(disc / disc.norm(dim=-1, keepdim=True),
                           pre / pre.norm(dim=-1, keepdim=True), atol=1e-6)
-    far = torch.tensor([[30.0, 0.0]], requires_grad=True)
-    uav_squash(far, "disc")[0, 1].backward()  # a sideways turn of a saturated move
-    assert far.grad[0, 1] > 0.01
+    for bound, alive in (("square", False), ("disc", True)):
+        far = torch.tensor([[30.0, 30.0]], requires_grad=True)
+        move = uav_squash(far, bound)
+        # A turn of a saturated diagonal move: its gradient vanishes per axis under tanh.
+        (move[0, 1] - move[0, 0]).backward()
+        assert (far.grad[0, 1] > 0.01) == alive, bound
     torch.manual_seed(1)
     sq = uav_explore(torch.tanh(pre), 0.5, "square")
     torch.manual_seed(1)

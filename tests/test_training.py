@@ -106,6 +106,15 @@ def test_old_configs_bring_their_reward_costs_into_the_env(tmp_path):
     assert c["env"] == {"episode_slots": 8, "release_cost": 0.0, "uav_energy_cost": 0.5}
     cfg = run.resume_config(c, TrainConfig(resume=str(tmp_path)), explicit=set())
     assert (cfg.env.release_cost, cfg.env.uav_energy_cost) == (0.0, 0.5)
+    # A field the run predates counts as its default: the command line may name that
+    # default, and only that.
+    from garl_warp.training.config import MADDPGConfig
+
+    same = TrainConfig(resume=str(tmp_path), maddpg=MADDPGConfig(uav_bound="square"))
+    assert run.resume_config(c, same, explicit={"maddpg.uav_bound"}).maddpg.uav_bound == "square"
+    other = TrainConfig(resume=str(tmp_path), maddpg=MADDPGConfig(uav_bound="disc"))
+    with pytest.raises(ValueError, match="uav-bound 'disc' \\(the run has 'square'\\)"):
+        run.resume_config(c, other, explicit={"maddpg.uav_bound"})
     # A value the env already holds stays; a config of today passes unchanged.
     both = upgrade_config({**old, "env": {"release_cost": 2.0}})
     assert both["env"] == {"release_cost": 2.0, "uav_energy_cost": 0.5}

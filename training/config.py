@@ -64,9 +64,9 @@ class MADDPGConfig:
     targets are; False = raw rewards (the MADDPG reference code)."""
     warmup_iterations: int = 0
     """Iterations at the start whose actions are uniform (a UGV's over its allowed
-    choices, a UAV's move over the disc) and that take no gradient step, so the replay
-    holds varied experience before the first update (0 = none, the reference code
-    learns from its first batch)."""
+    choices, a UAV's move over the disc) and that take no gradient step (the critics'
+    only, with ``critic_warmup``), so the replay holds varied experience before the
+    first update (0 = none, the reference code learns from its first batch)."""
     critic_warmup: bool = False
     """Warm-up iterations take the critics' gradient steps (not the actors'), so the
     actors' first steps follow critics fitted to the uniform experience rather than
@@ -85,7 +85,10 @@ class MADDPGConfig:
     uav_flight_terminal: bool = False
     """A UAV flight's last move is terminal (its target is the flight's own rewards), so a
     flight is not credited with the next flight's, as IPPO's ``uav_flight_segments``
-    cuts them (ours; False = the next decision is the next flight's first move)."""
+    cuts them (ours; False = the next decision is the next flight's first move). A flight
+    ends where the UAV flies in a slot and not in the next, as IPPO's ``flight_ends``:
+    with ``recall_slots=0`` a UAV back on board and released again in the next slot is
+    not cut."""
     alpha: float = 0.6
     """Priority exponent of proportional prioritised replay (Schaul et al.)."""
     beta0: float = 0.4

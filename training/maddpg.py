@@ -167,8 +167,8 @@ class MADDPG(Learner):
                 lerp(m.ugv_epsilon, m.ugv_epsilon_final))
 
     def warming_up(self, iteration: int) -> bool:
-        """Whether ``iteration`` acts uniformly and learns nothing
-        (``MADDPGConfig.warmup_iterations``)."""
+        """Whether ``iteration`` acts uniformly and takes no actor step (nor any critic
+        step unless ``critic_warmup``; ``MADDPGConfig.warmup_iterations``)."""
         return iteration < self.cfg.maddpg.warmup_iterations
 
     def _alloc(self, state_dim: int) -> None:

@@ -215,15 +215,17 @@ def resume_config(saved: dict, given: TrainConfig, explicit: set[str] | None = N
         ValueError: ``given`` sets another field to a value other than the run's.
     """
     g, s = _flat(asdict(given)), _flat(saved)
+    defaults = _flat(asdict(TrainConfig()))
     if explicit is None:
-        defaults = _flat(asdict(TrainConfig()))
         explicit = {k for k, v in g.items() if v != defaults.get(k)}
     bad = []
     for k in sorted(explicit):
         if k in RESUMABLE or k in LOCATION or k not in g:
             continue
-        if k not in s or not _same(k, g[k], s[k]):
-            bad.append(f"--{k.replace('_', '-')} {g[k]!r} (the run has {s.get(k)!r})")
+        # A field the saved run predates was run with its default (as _rebuild builds it).
+        had = s[k] if k in s else defaults.get(k)
+        if not _same(k, g[k], had):
+            bad.append(f"--{k.replace('_', '-')} {g[k]!r} (the run has {had!r})")
     if bad:
         raise ValueError(f"{given.resume}: a resumed run keeps its own settings, only --iterations "
                          f"and --max-minutes may change; the command line sets {', '.join(bad)}")

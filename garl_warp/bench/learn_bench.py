@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -213,8 +214,9 @@ def held_out(map_name: str, env_overrides: dict, episodes: int, device: str) -> 
 
 
 class Interrupted(KeyboardInterrupt):
-    """A training of the benchmark stopped on signal ``signum`` (its checkpoint saved):
-    the benchmark ends there, since a run cut short of the budget is not its result."""
+    """A training of the benchmark stopped on signal ``signum``: the benchmark ends there
+    (with the signal's exit status), since a run cut short of the budget is not its
+    result. Its runs live in a temporary folder, which goes with it."""
 
     def __init__(self, signum: int):
         super().__init__(signum)
@@ -420,6 +422,13 @@ def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, ar
                         print(line, flush=True)
                     if out:
                         write_json(out, combine([done[k] for k in parts if k in done]))
+                elif proc.returncode in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+                    # A child's training stopped by a signal: the benchmark stops with it.
+                    for other, olog, _ in running.values():
+                        other.terminate()
+                        other.wait()
+                        olog.close()
+                    raise Interrupted(proc.returncode - 128)
                 else:
                     failed += [(m, seed) for seed in range(s, s + n)]
                     print(f"{m} seeds {s}..{s + n - 1} failed (exit {proc.returncode}): "

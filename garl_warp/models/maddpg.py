@@ -116,7 +116,8 @@ class UGVMemoryFeatures(nn.Module):
 
 
 class MADDPGUAVActor(nn.Module):
-    """Deterministic UAV actor: :class:`UAVEncoder` and a tanh move in [-1, 1]^2.
+    """Deterministic UAV actor: :class:`UAVEncoder` and a 2-D output that the learner
+    bounds into a move (``MADDPGConfig.uav_bound``: tanh per axis, or the unit disc).
 
     Args: as :class:`UAVEncoder`.
 
