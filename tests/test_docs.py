@@ -47,3 +47,16 @@ def test_readme_kaist_tables_are_the_results():
     for name in ("transfer-cpu-trainsh-kaist.json", "transfer-cpu-trainsh-kaist-like.json",
                  "transfer-cpu-trainsh-map-seeds-8.json"):
         assert format_transfer(json.loads((res / name).read_text())) in readme, name
+
+
+def test_readme_maddpg_lines_are_the_results():
+    """README's MADDPG lines at the train.sh budget are what --brief prints of their JSON."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_brief
+
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    for v in (1, 2):
+        name = f"learn-cpu-trainsh-maddpg-fixes-v{v}.json"
+        res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
+        assert format_brief(res, "maddpg") in readme, name

@@ -610,6 +610,29 @@ def _e(x: float) -> str:
     return f"{m}e{int(e)}" if e else m
 
 
+def format_brief(result: dict, method: str) -> str:
+    """One line of ``method``'s runs in ``result``: held-out λ (final, best.pt) and
+    normalised score, the swap test, training λ of the first and last 10 iterations
+    (mean over seeds), beside random and greedy on the same episodes."""
+    s, ev = result["summary"][method], result["eval"]
+    runs = [r for r in result["runs"] if r["method"] == method]
+    first = float(np.mean([np.mean(r["curve"]["efficiency"][:10]) for r in runs]))
+    last = float(np.mean([np.mean(r["curve"]["efficiency"][-10:]) for r in runs]))
+
+    def m(key: str) -> str:
+        return f"{s[key]['mean']:.3f}"
+
+    done = float(np.mean([r["world_steps"] for r in runs]))
+    return (f"{method}, {len(runs)} seed(s), {done:.3g} of {result['world_steps']:.3g} "
+            f"world-steps trained: held-out "
+            f"λ {m('final_efficiency')} final / {m('best_efficiency')} best.pt (score "
+            f"{m('final_normalised_score')} / {m('best_normalised_score')}); learned UGV × "
+            f"greedy UAV {m('swap_learned_ugv+greedy_uav')}, greedy UGV × learned UAV "
+            f"{m('swap_greedy_ugv+learned_uav')}; training λ first 10 iterations {first:.3f}, "
+            f"last 10 {last:.3f}; random {ev['random']['efficiency']['mean']:.3f}, greedy "
+            f"{ev['greedy']['efficiency']['mean']:.3f}")
+
+
 def format_paper_table(result: dict, campus: str, method: str = "garl") -> str:
     """A markdown table of ``method`` in ``result`` (its ``best.pt`` and last checkpoint
     over seeds, with random and greedy on the same held-out episodes) beside the paper's
@@ -670,7 +693,8 @@ def main(argv: list[str] | None = None) -> None:
     combine runs of one benchmark made in pieces. With ``--transfer``: OUT.json SOURCE.json
     THERE.json ...: the transfer table (:func:`transfer_table`) of a result trained with
     ``--transfer-maps`` beside results trained on those campuses. ``--paper-table CAMPUS
-    RESULT.json``: :func:`format_paper_table` of a result."""
+    RESULT.json``: :func:`format_paper_table` of a result. ``--brief METHOD RESULT.json``:
+    :func:`format_brief`."""
     import argparse
     import json
 
@@ -679,11 +703,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("inputs", nargs="*")
     ap.add_argument("--plot")
     ap.add_argument("--transfer", action="store_true")
+    ap.add_argument("--brief", metavar="METHOD",
+                    help="print one line of METHOD's runs in the one file given")
     ap.add_argument("--paper-table", metavar="CAMPUS",
                     help="print the garl runs of the one file given (a bench learn result) "
                          "beside the paper's Table III on CAMPUS (kaist or ucla) and the "
                          "authors' released model")
     a = ap.parse_args(argv)
+    if a.brief:
+        print(format_brief(json.loads(Path(a.out).read_text()), a.brief))
+        return
     if a.paper_table:
         if a.inputs:
             ap.error("--paper-table takes one bench learn result")
