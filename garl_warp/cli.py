@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from .console import announce_map
@@ -540,8 +541,12 @@ def _end_on_sigint(prog: str):
     import os
     import signal
 
+    # The line goes to a copy of stderr taken now: while Warp loads, fd 2 points at
+    # /dev/null (console.quiet_warp), and a Ctrl-C then would end the process silently.
+    err = os.dup(2)
+
     def end(signum, frame):
-        os.write(2, f"{prog}: interrupted\n".encode())
+        os.write(err, f"{prog}: interrupted\n".encode())
         os._exit(130)
 
     return signal.signal(signal.SIGINT, end)
@@ -593,13 +598,11 @@ def _dispatch(argv: list[str], cmd: str | None, prog: str, verbose: bool) -> int
               "or a smaller map", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
-        import signal
-
-        from .training.run import exit_code
-
-        # A benchmark's training stopped by SIGTERM ends with SIGTERM's status (143).
         print(f"{prog}: interrupted", file=sys.stderr)
-        return exit_code(getattr(e, "signum", signal.SIGINT))
+        # A benchmark's training stopped by SIGTERM ends with SIGTERM's status (143), as
+        # training.run.exit_code; nothing is imported here, since the interrupt may have
+        # come in the middle of an import (a second import of the package would run again).
+        return 128 + int(getattr(e, "signum", signal.SIGINT))
     return 0
 
 

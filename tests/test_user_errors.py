@@ -262,7 +262,12 @@ def test_ctrl_c_while_starting_is_one_line(tmp_path, delay):
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=300)
     assert p.returncode == 130, err
-    assert "Traceback" not in err and err.strip().splitlines()[-1] == "garl-warp train: interrupted"
+    assert "Traceback" not in err
+    if "stopped after iteration" in out:
+        # On a fast machine the training had begun: its own handler stopped it cleanly.
+        assert "checkpoint saved" in out
+    else:
+        assert err.strip().splitlines()[-1] == "garl-warp train: interrupted"
 
 
 @pytest.mark.parametrize("argv,needle", [
