@@ -522,8 +522,6 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(argv, cmd, prog, verbose)
     finally:
         if previous is not None:
-            import signal
-
             signal.signal(signal.SIGINT, previous)
 
 
@@ -539,7 +537,6 @@ def _end_on_sigint(prog: str):
     are locked by ``flock``, which ends with the process.
     """
     import os
-    import signal
 
     # The line goes to a copy of stderr taken now: while Warp loads, fd 2 points at
     # /dev/null (console.quiet_warp), and a Ctrl-C then would end the process silently.

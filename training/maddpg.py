@@ -41,6 +41,7 @@ from garl_warp.models.uav_encoder import UAVEncoder
 from .checkpoint import load_weights
 from .config import TrainConfig
 from .learner import Learner
+from .ppo import flight_ends
 from .replay import EpisodeReplay, PrioritizedSampler, semi_mdp_targets
 from .value_norm import ReturnNormaliser
 
@@ -243,8 +244,8 @@ class MADDPG(Learner):
             acted = f[f"{kind}_acted"][rows]
             ret, nxt, disc = semi_mdp_targets(f[f"{kind}_reward"][rows], acted, m.gamma)
             if kind == "uav" and m.uav_flight_terminal:
-                # A flight's last move (flying now, not in the next slot) ends its return.
-                end = acted & ~torch.cat([acted[:, 1:], torch.zeros_like(acted[:, :1])], 1)
+                # A flight's last move ends its return (flight_ends takes slots first).
+                end = flight_ends(acted.transpose(0, 1)).transpose(0, 1)
                 nxt, disc = nxt.masked_fill(end, T), disc.masked_fill(end, 0.0)
             if m.reward_norm:
                 self.ret_norm[kind].update(ret[acted])
@@ -335,11 +336,11 @@ class MADDPG(Learner):
         td = q - y
         critic_loss = (w * td.pow(2)).mean()
         critic_norm = self._opt_step(f"{kind}_critic", critic_loss)
+        sampler.update(idx, td)  # new priorities; the actor step draws nothing
         stats = {"critic": critic_loss.detach(), "q": q.detach().mean(),
                  "td_abs": td.detach().abs().mean(), "weight": w.mean(),
                  "critic_grad_norm": critic_norm.detach()}
         if not actor:
-            sampler.update(idx, td)
             return stats
         sel = onehot.unsqueeze(-1)
         if kind == "ugv":
@@ -356,7 +357,6 @@ class MADDPG(Learner):
         q_pi = critic(self._critic_input(kind, s, ja_ugv, ja_uav, onehot), *own_obs)
         actor_loss = -q_pi.mean() + m.reg * reg
         actor_norm = self._opt_step(f"{kind}_actor", actor_loss)
-        sampler.update(idx, td)
         return {**stats, "actor": actor_loss.detach(), "actor_grad_norm": actor_norm.detach()}
 
     def gradient_step(self, beta: float, kinds: tuple[str, ...] = ("ugv", "uav"),
