@@ -146,6 +146,8 @@ if has maddpg; then
         [no-noise-schedule]="$(echo "${all[*]}" | sed 's/maddpg.uav_noise=0.3/maddpg.uav_noise=0.1/; s/--set maddpg.uav_noise_final=0.05//')"
         [update-every-25]="${all[*]} --set maddpg.update_every=25"
         [update-every-10]="${all[*]} --set maddpg.update_every=10"
+        [ugv-entropy-0.1]="${all[*]} --set maddpg.ugv_entropy=0.1"
+        [ugv-entropy-0.5-epsilon-floor]="$(echo "${all[*]}" | sed 's/maddpg.ugv_epsilon_final=0.05/maddpg.ugv_epsilon_final=0.3/') --set maddpg.ugv_entropy=0.5"
         [square-bound]="${all[*]/maddpg.uav_bound=disc/maddpg.uav_bound=square}"
         [no-critic-warmup]="${all[*]/maddpg.critic_warmup=true/maddpg.critic_warmup=false}"
         [no-flight-terminal]="${all[*]/maddpg.uav_flight_terminal=true/maddpg.uav_flight_terminal=false}"

@@ -169,6 +169,7 @@ def _float_list(flag: str, text: str | None, default: tuple[float, ...]) -> tupl
 def _bench(a: argparse.Namespace) -> None:
     from .bench.env_bench import DEFAULT_WORLDS, QUICK_WORLDS, run_env_bench
     from .bench.suite import PARTS
+    from .bench.train_bench import TRAIN_WORLDS, TRAIN_WORLDS_CPU
     from .console import check_maps, check_methods
     from .io import check_output_path
     from .training.config import check_device
@@ -186,6 +187,13 @@ def _bench(a: argparse.Namespace) -> None:
         if bad or not a.parts:
             raise ValueError(f"--parts {','.join(a.parts)!r}: unknown part(s) {bad}; choose from "
                              f"{','.join(PARTS)}")
+    if a.train_worlds is None:
+        # CUDA's default where training runs on a card, else the CPU's (16: 2048 worlds of
+        # training take minutes per iteration on a CPU).
+        import torch
+
+        cuda = torch.cuda.is_available() and a.device != "cpu"
+        a.train_worlds = TRAIN_WORLDS if cuda else TRAIN_WORLDS_CPU
     for name in ("train_worlds", "train_iterations"):
         if getattr(a, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
@@ -260,8 +268,11 @@ def _bench(a: argparse.Namespace) -> None:
                                  tuple(int(x) for x in a.populations.split(",")), a.device,
                                  a.out, **parse_overrides(a.set))
             return
+        from .bench.learn_bench import parse_overrides
+
         run_train_bench(tuple(a.methods.split(",")), map_name=a.map, num_worlds=a.train_worlds,
-                        iterations=a.train_iterations, device=a.device, out=a.out)
+                        iterations=a.train_iterations, device=a.device, out=a.out,
+                        **parse_overrides(a.set))
     else:
         from .bench.suite import run_suite
 
@@ -389,8 +400,9 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--parts", type=lambda x: [p for p in x.split(",") if p],
                     help="with 'all': comma-separated subset of backends,scaling,policy,table4,"
                          "train (default: all of them)")
-    bp.add_argument("--train-worlds", type=int, default=TRAIN_WORLDS,
-                    help=f"worlds of the training part on CUDA ({TRAIN_WORLDS_CPU} on the CPU)")
+    bp.add_argument("--train-worlds", type=int, default=None,
+                    help=f"worlds per training run of 'train' and of the training part "
+                         f"(default: {TRAIN_WORLDS} on CUDA, {TRAIN_WORLDS_CPU} on the CPU)")
     bp.add_argument("--train-iterations", type=int, default=TRAIN_ITERATIONS,
                     help="iterations of the training part")
     bp.add_argument("--populations", default=None, metavar="R,R,...",
@@ -419,7 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     lg.add_argument("--learn-worlds", type=int, default=LEARN_WORLDS, help="worlds per training run")
     lg.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES)
     lg.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                    help="a TrainConfig field for every run (repeatable), e.g. hidden=32")
+                    help="a TrainConfig field for every run of learn, tune and train "
+                         "(repeatable), e.g. hidden=32 or maddpg.reward_norm=true")
     lg.add_argument("--env", action="append", metavar="FIELD=VALUE",
                     help="an EnvConfig field for training and evaluation (repeatable), e.g. "
                          "num_ugvs=8")

@@ -120,7 +120,7 @@ def test_command_line_defaults_are_the_functions():
 
     from garl_warp.bench.learn_bench import LEARN_SEEDS, run_learn_bench
     from garl_warp.bench.soak import run_soak
-    from garl_warp.bench.train_bench import run_train_bench
+    from garl_warp.bench.train_bench import TRAIN_WORLDS, run_train_bench
     from garl_warp.bench.tune import TUNE_SEEDS, run_tune
     from garl_warp.cli import build_parser
 
@@ -139,7 +139,8 @@ def test_command_line_defaults_are_the_functions():
     assert a.eval_episodes == default(run_tune, "eval_episodes")
     assert a.learn_worlds == default(run_tune, "num_worlds")
     assert a.soak_worlds == default(run_soak, "num_worlds")
-    assert a.train_worlds == default(run_train_bench, "num_worlds")
+    assert a.train_worlds is None  # resolved by device: CUDA's default, or the CPU's
+    assert default(run_train_bench, "num_worlds") == TRAIN_WORLDS
     assert a.train_iterations == default(run_train_bench, "iterations")
 def test_bench_learn_runs_maddpg(tmp_path):
     out = tmp_path / "learn.json"
@@ -158,9 +159,22 @@ def test_bench_learn_runs_maddpg(tmp_path):
 def test_bench_train_runs_maddpg(tmp_path):
     out = tmp_path / "train.json"
     _run("train", "--methods", "maddpg", "--train-worlds", "2", "--train-iterations", "2",
-         "--device", "cpu", "--out", str(out))
+         "--device", "cpu", "--set", "hidden=8", "--set", "maddpg.reward_norm=true",
+         "--out", str(out))
     (rec,) = json.loads(out.read_text())["records"]
     assert rec["method"] == "maddpg" and rec["iterations"] == 2 and rec["world_steps_per_s"] > 0
+    # --set reaches the lone runs too (it once applied to --populations only).
+    assert rec["overrides"] == {"hidden": "8", "maddpg.reward_norm": "True"}
+
+
+def test_bench_train_on_the_cpu_defaults_to_the_cpu_size(monkeypatch):
+    from garl_warp import cli
+    from garl_warp.bench import train_bench
+
+    seen = {}
+    monkeypatch.setattr(train_bench, "run_train_bench", lambda *a, **k: seen.update(k))
+    cli.main(["bench", "train", "--device", "cpu", "--methods", "garl"])
+    assert seen["num_worlds"] == train_bench.TRAIN_WORLDS_CPU
 
 
 def test_bench_learn_population_is_the_lone_runs(tmp_path):

@@ -60,3 +60,15 @@ def test_readme_maddpg_lines_are_the_results():
         name = f"learn-cpu-trainsh-maddpg-fixes-v{v}.json"
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
         assert format_brief(res, "maddpg") in readme, name
+
+
+def test_readme_release_table_is_the_result():
+    """README's table of what a release nets a UGV is what the behaviour benchmark prints
+    of its JSON."""
+    import json
+
+    from garl_warp.bench.behaviour import format_behaviour
+
+    readme = (ROOT / "README.md").read_text()
+    res = json.loads((ROOT / "benchmarks" / "results" / "behaviour-cpu-heuristics.json").read_text())
+    assert format_behaviour(res) in readme

@@ -354,3 +354,52 @@ def test_critic_own_action_input(tmp_path):
     for k, net in tr.nets.items():
         for p, b in zip(net.parameters(), before[k], strict=True):
             assert not torch.equal(p, b), k
+
+
+def test_ugv_entropy_of_both_draws():
+    """ugv_entropy is the release Bernoulli's entropy where a release is allowed plus the
+    entropy of the softmax over the allowed targets, checked against torch.distributions."""
+    from garl_warp.training.maddpg import ugv_entropy
+
+    torch.manual_seed(0)
+    logits = torch.randn(5, 7) * 3
+    mask = torch.rand(5, 7) > 0.3
+    mask[:, 0] = True  # a target is always reachable (the UGV's own stop)
+    mask[0, -1], mask[1, -1] = True, False
+    h = ugv_entropy(logits, mask)
+    for i in range(5):
+        tgt = torch.distributions.Categorical(logits=logits[i, :-1][mask[i, :-1]]).entropy()
+        rel = torch.distributions.Bernoulli(logits=logits[i, -1]).entropy() * mask[i, -1]
+        assert float(h[i]) == pytest.approx(float(tgt + rel), abs=1e-5)
+    # A saturated release logit has (almost) none; one that is not allowed has none.
+    sat = torch.tensor([[0.0, 0.0, -30.0]])
+    assert float(ugv_entropy(sat, torch.ones(1, 3, dtype=torch.bool))) == pytest.approx(
+        float(torch.log(torch.tensor(2.0))), abs=1e-6)
+
+
+def test_ugv_entropy_enters_the_actor_loss(tmp_path):
+    """With ugv_entropy = w the UGV actor's loss is the default's minus w times the mean
+    entropy of its draws (same batch, same critic step: the term changes nothing before
+    the actor's loss), and its gradient moves a saturated release logit back up."""
+    import math
+
+    def step(weight: float) -> tuple[dict, torch.Tensor]:
+        m = MADDPGConfig(buffer_episodes=4, batch_size=16, ugv_entropy=weight)
+        tr = make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path / str(weight)),
+                                      **{**TINY, "maddpg": m})).learner
+        torch.manual_seed(0)
+        tr.rollout(0)
+        head = tr.ugv_actor.release_head[-1]
+        with torch.no_grad():
+            head.bias.fill_(-8.0)  # a release probability of ~3e-4 wherever allowed
+        torch.manual_seed(1)
+        return tr.gradient_step(0.4, kinds=("ugv",)), head.bias.grad.clone()
+
+    (plain, g0), (soft, g1) = step(0.0), step(0.5)
+    assert torch.equal(plain["ugv_critic"], soft["ugv_critic"])  # the same batch and critic
+    drop = float(plain["ugv_actor"] - soft["ugv_actor"])  # = 0.5 * mean entropy
+    B = make_env("kaist-like", num_worlds=1).num_stops
+    assert 0.0 < drop <= 0.5 * (math.log(2) + math.log(B))
+    assert float(g1) < float(g0)  # descent raises the saturated release logit more
+    again, _ = step(0.0)
+    assert torch.equal(again["ugv_actor"], plain["ugv_actor"])  # the default is unchanged

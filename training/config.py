@@ -57,6 +57,12 @@ class MADDPGConfig:
     ugv_epsilon_final: float | None = None
     """Where set, ``ugv_epsilon`` falls linearly to this at the last iteration; None =
     constant."""
+    ugv_entropy: float = 0.0
+    """Weight of the UGV actor's entropy (of its release draw where a release is allowed,
+    plus of its target draw) subtracted from its actor loss: a release whose critic value
+    is below a drive's keeps a probability that falls with the gap instead of saturating
+    to none, so the actor can turn back once the UAVs and stop choices make releases pay
+    (ours; 0 = none, the reference code's actor loss)."""
     reward_norm: bool = False
     """Critics learn returns in running standard units: each agent type's rewards are
     divided by the running standard deviation of its stored semi-MDP returns (updated
@@ -130,7 +136,7 @@ class MADDPGConfig:
         if self.uav_bound not in UAV_BOUNDS:
             raise ValueError(f"MADDPGConfig.uav_bound must be one of {UAV_BOUNDS}, got "
                              f"{self.uav_bound!r}")
-        for name in ("reg", "uav_noise"):
+        for name in ("reg", "uav_noise", "ugv_entropy"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"MADDPGConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         return self

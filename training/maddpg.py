@@ -84,6 +84,21 @@ def ugv_env_action(choice: torch.Tensor, stop: torch.Tensor, num_stops: int) -> 
             "ugv_target": torch.where(release, stop.long(), choice)}
 
 
+def ugv_entropy(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Entropy of the UGV actor's two draws (:func:`ugv_choice`): the release Bernoulli
+    sigmoid(l_release) where a release is allowed (0 where not) plus the softmax over the
+    allowed targets, nats.
+
+    Shapes: logits, mask (M, B + 1) -> (M,).
+    """
+    rel = logits[:, -1]
+    p = torch.sigmoid(rel)
+    h_rel = (F.softplus(rel) - p * rel) * mask[:, -1]  # -p log p - (1-p) log(1-p)
+    logp = torch.log_softmax(logits[:, :-1].masked_fill(~mask[:, :-1], NEG), -1)
+    h_tgt = -(logp.exp() * logp).masked_fill(~mask[:, :-1], 0.0).sum(-1)
+    return h_rel + h_tgt
+
+
 def uav_squash(pre: torch.Tensor, bound: str) -> torch.Tensor:
     """The UAV actor's move of its output ``pre`` (M, 2) -> (M, 2), within the unit square
     (``square``: tanh per axis) or the unit disc (``disc``: p tanh(|p|) / |p|, whose
@@ -343,19 +358,22 @@ class MADDPG(Learner):
         if not actor:
             return stats
         sel = onehot.unsqueeze(-1)
+        bonus = 0.0
         if kind == "ugv":
             logits, mask = self.ugv_actor(f["ugv_memory"][rows, t, a], f["ugv_stop"][rows, t, a],
                                           f["ugv_can_release"][rows, t, a])
             own = ugv_choice(logits, self._tau)
             ja_ugv = ja_ugv * (1 - sel) + own.unsqueeze(1) * sel
             reg = logits.masked_fill(~mask, 0.0).pow(2).sum() / mask.sum()
+            if m.ugv_entropy > 0:
+                bonus = m.ugv_entropy * ugv_entropy(logits, mask).mean()
         else:
             pre = self.uav_actor(f["uav_crop"][rows, t, a], f["uav_vec"][rows, t, a])
             own = torch.cat([uav_squash(pre, m.uav_bound), torch.ones_like(pre[:, :1])], dim=-1)
             ja_uav = ja_uav * (1 - sel) + own.unsqueeze(1) * sel
             reg = pre.pow(2).mean()
         q_pi = critic(self._critic_input(kind, s, ja_ugv, ja_uav, onehot), *own_obs)
-        actor_loss = -q_pi.mean() + m.reg * reg
+        actor_loss = -q_pi.mean() + m.reg * reg - bonus
         actor_norm = self._opt_step(f"{kind}_actor", actor_loss)
         return {**stats, "actor": actor_loss.detach(), "actor_grad_norm": actor_norm.detach()}
 

@@ -23,16 +23,28 @@ TRAIN_ITERATIONS = 10
 
 def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-like",
                     num_worlds: int = TRAIN_WORLDS, iterations: int = TRAIN_ITERATIONS,
-                    device: str = "auto", seed: int = 0, out: str | None = None) -> list[dict]:
+                    device: str = "auto", seed: int = 0, out: str | None = None,
+                    **overrides) -> list[dict]:
+    """World-steps per second of ``iterations`` training iterations of each method, one run
+    of ``num_worlds`` worlds alone (median over the iterations after the first).
+
+    Args:
+        overrides: TrainConfig fields (``maddpg.FIELD`` keys nest) for every method, e.g.
+            ``hidden=32, epochs=4``, the CPU configuration of ``scripts/train.sh``.
+    """
     from garl_warp.training import make_trainer
     from garl_warp.training.config import TrainConfig
+
+    from .learn_bench import train_kwargs
+
+    kwargs = train_kwargs(overrides)
 
     records = []
     for method in methods:
         with tempfile.TemporaryDirectory() as tmp:
             cfg = TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                               iterations=iterations, device=device, seed=seed, run_dir=tmp,
-                              checkpoint_every=iterations, max_minutes=None)
+                              checkpoint_every=iterations, max_minutes=None, **kwargs)
             tr = make_trainer(cfg)
             hist = tr.train(progress=False)
         steady = hist[1:] if len(hist) > 1 else hist
@@ -48,7 +60,7 @@ def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-l
                "efficiency_first": hist[0]["efficiency"],
                "efficiency_last3": sum(r["efficiency"] for r in last) / len(last),
                "collection_ratio_last3": sum(r["collection_ratio"] for r in last) / len(last),
-               "seed": seed}
+               "seed": seed, "overrides": {k: str(v) for k, v in overrides.items()}}
         if tr.device.type == "cuda":
             rec["peak_mem_bytes"] = torch.cuda.max_memory_allocated(tr.device)
             torch.cuda.reset_peak_memory_stats(tr.device)
@@ -88,6 +100,9 @@ def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
     from garl_warp.training.config import TrainConfig
     from garl_warp.training.population import PopulationTrainer
 
+    from .learn_bench import train_kwargs
+
+    overrides = train_kwargs(overrides)
     cuda = torch.cuda.is_available() and device != "cpu"
     populations = populations or (POPULATIONS if cuda else POPULATIONS_CPU)
     records: list[dict] = []
