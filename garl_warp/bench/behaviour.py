@@ -121,7 +121,8 @@ def format_behaviour(result: dict) -> str:
             ("ugv_reward_per_release", "UGV reward/release", ".2f"))
     lines = ["| policy | " + " | ".join(c for _, c, _ in cols) + " |", "|---" * (len(cols) + 1) + "|"]
     for name, r in result["policies"].items():
-        lines.append(f"| {name} | " + " | ".join(format(r.get(k, float("nan")), f) for k, _, f in cols) + " |")
+        cells = (format(r.get(k, float("nan")), f) for k, _, f in cols)
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append(f"\n{result['episodes']} held-out episodes on {result['map']}.")
     # Results written before the column existed lack it.
     lines = [line.replace("| nan |", "| - |") for line in lines]
