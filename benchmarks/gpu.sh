@@ -11,8 +11,9 @@
 #   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
 #   maddpg   MADDPG's fixes for its collapse, each measured: the reference behaviour, all
-#            fixes, all but one, and all with 4x and 10x the replay ratio, MADDPG_SEEDS seeds
-#            each at the train.sh budget                                                -> maddpg.json
+#            fixes, all but one, all with 4x and 10x the replay ratio and with the UGV entropy
+#            bonus, MADDPG_SEEDS seeds each at the train.sh budget (MADDPG_VARIANTS picks
+#            some by name)                                                              -> maddpg.json
 #   tune     every method through the tuning grid at the train.sh budget, one process per
 #            method (per step size for methods that train run by run)                 -> tune.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
@@ -153,7 +154,8 @@ if has maddpg; then
         [no-flight-terminal]="${all[*]/maddpg.uav_flight_terminal=true/maddpg.uav_flight_terminal=false}"
         [no-own-action]="${all[*]/maddpg.critic_own_action=true/maddpg.critic_own_action=false}"
         [no-epsilon]="$(echo "${all[*]}" | sed 's/--set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05//')")
-    for v in "${!variants[@]}"; do
+    # MADDPG_VARIANTS picks some of them by name (default: all).
+    for v in ${MADDPG_VARIANTS:-"${!variants[@]}"}; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench learn "${common[@]}" ${variants[$v]} \
             --out "$out/maddpg/$v.json" > "$out/maddpg/$v.log" 2>&1 &
     done

@@ -82,6 +82,9 @@ def test_behaviour_counts_agree_with_the_episode():
     assert flying_per_ugv <= got["releases_per_ugv"] * (per_release + c.recall_slots) + 1e-9
     assert flying_per_ugv >= (got["releases_per_ugv"] - 1) * per_release - 1e-9
     assert 0.0 <= got["hover_fraction"] <= 1.0 and 0.0 < got["move_m"] <= c.uav_max_travel * 1.5
+    # All UGV reward over the releases, times releases per UGV: the mean UGV return.
+    assert got["ugv_reward_per_release"] * got["releases_per_ugv"] == pytest.approx(
+        float(ref["return_ugv"].mean()), rel=1e-4, abs=1e-4)
 
 
 def test_profile_covers_the_pipeline(monkeypatch):
