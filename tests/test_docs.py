@@ -62,6 +62,22 @@ def test_readme_maddpg_lines_are_the_results():
         assert format_brief(res, "maddpg") in readme, name
 
 
+def test_readme_methods_table_is_the_combined_result():
+    """README's every-method table at the train.sh budget is format_summary of the
+    combined file, and that file is the combination of its pieces."""
+    import json
+
+    from garl_warp.bench.learn_bench import combine, format_summary
+
+    res = ROOT / "benchmarks" / "results"
+    readme = (ROOT / "README.md").read_text()
+    methods = json.loads((res / "learn-cpu-trainsh-methods.json").read_text())
+    assert format_summary(methods) in readme
+    pieces = [str(res / "learn-cpu-trainsh-population.json")] + [
+        str(res / f"learn-cpu-trainsh-{m}.json") for m in methods["methods"] if m != "garl"]
+    assert combine(pieces)["summary"] == methods["summary"]
+
+
 def test_readme_release_table_is_the_result():
     """README's table of what a release nets a UGV is what the behaviour benchmark prints
     of its JSON."""
