@@ -257,10 +257,10 @@ def _bench(a: argparse.Namespace) -> None:
                  a.eval_episodes, parse_overrides(a.set), parse_overrides(a.env, env=True),
                  a.out, a.population)
     elif a.what == "train":
+        from .bench.learn_bench import parse_overrides
         from .bench.train_bench import run_train_bench
 
         if a.populations:
-            from .bench.learn_bench import parse_overrides
             from .bench.train_bench import run_population_bench
 
             run_population_bench(a.methods.split(",")[0], a.map, a.train_worlds,
@@ -268,8 +268,6 @@ def _bench(a: argparse.Namespace) -> None:
                                  tuple(int(x) for x in a.populations.split(",")), a.device,
                                  a.out, **parse_overrides(a.set))
             return
-        from .bench.learn_bench import parse_overrides
-
         run_train_bench(tuple(a.methods.split(",")), map_name=a.map, num_worlds=a.train_worlds,
                         iterations=a.train_iterations, device=a.device, out=a.out,
                         **parse_overrides(a.set))

@@ -15,6 +15,7 @@ reward a release earns under UAVs and stop choices of each quality.
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -121,11 +122,12 @@ def format_behaviour(result: dict) -> str:
             ("ugv_reward_per_release", "UGV reward/release", ".2f"))
     lines = ["| policy | " + " | ".join(c for _, c, _ in cols) + " |", "|---" * (len(cols) + 1) + "|"]
     for name, r in result["policies"].items():
-        cells = (format(r.get(k, float("nan")), f) for k, _, f in cols)
+        # "-" for a value that is NaN (no release) or missing (a result written before
+        # its column existed).
+        cells = ("-" if r.get(k) is None or math.isnan(r[k]) else format(r[k], f)
+                 for k, _, f in cols)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append(f"\n{result['episodes']} held-out episodes on {result['map']}.")
-    # Results written before the column existed lack it.
-    lines = [line.replace("| nan |", "| - |") for line in lines]
     return "\n".join(lines)
 
 
