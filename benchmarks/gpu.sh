@@ -133,7 +133,8 @@ if has maddpg; then
     mkdir -p "$out/maddpg"
     common=(--device cuda --map "${TUNE_MAP:-kaist-like}" --world-steps "${TUNE_WORLD_STEPS:-192000}"
             --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${MADDPG_SEEDS:-2}" --methods maddpg
-            --eval-episodes "${TUNE_EVAL_EPISODES:-50}" --set hidden=32 --jobs "${MADDPG_SEEDS:-2}")
+            --eval-episodes "${TUNE_EVAL_EPISODES:-50}" --set hidden=32 --jobs "${MADDPG_SEEDS:-2}"
+            ${MADDPG_SET:-})
     all=(--set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
          --set maddpg.uav_noise=0.3 --set maddpg.uav_noise_final=0.05
          --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05
@@ -154,7 +155,8 @@ if has maddpg; then
         [no-flight-terminal]="${all[*]/maddpg.uav_flight_terminal=true/maddpg.uav_flight_terminal=false}"
         [no-own-action]="${all[*]/maddpg.critic_own_action=true/maddpg.critic_own_action=false}"
         [no-epsilon]="$(echo "${all[*]}" | sed 's/--set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05//')")
-    # MADDPG_VARIANTS picks some of them by name (default: all).
+    # MADDPG_VARIANTS picks some of them by name (default: all); MADDPG_SET adds settings to
+    # every variant (e.g. `--set max_minutes=4`, so that a short lease still ends in an evaluation).
     for v in ${MADDPG_VARIANTS:-"${!variants[@]}"}; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench learn "${common[@]}" ${variants[$v]} \
             --out "$out/maddpg/$v.json" > "$out/maddpg/$v.log" 2>&1 &
