@@ -171,7 +171,7 @@ def _bench(a: argparse.Namespace) -> None:
     from .bench.suite import PARTS
     from .bench.train_bench import TRAIN_WORLDS, TRAIN_WORLDS_CPU
     from .console import check_maps, check_methods
-    from .io import check_output_path
+    from .io import check_output_path, check_run_dir
     from .training.config import check_device
 
     worlds = _int_list("--worlds", a.worlds) if a.worlds else DEFAULT_WORLDS
@@ -227,6 +227,8 @@ def _bench(a: argparse.Namespace) -> None:
                              f"{a.seed_start}")
         seeds = tuple(range(a.seed_start, a.seed_start + a.seeds))
         methods = tuple(a.methods.split(","))
+        if a.run_dir:
+            check_run_dir(a.run_dir)
         if a.jobs > 1:
             from .bench.learn_bench import run_parallel
 
@@ -236,12 +238,13 @@ def _bench(a: argparse.Namespace) -> None:
                       "--eval-episodes", str(a.eval_episodes)]
             shared += [f"--set={x}" for x in a.set or ()] + [f"--env={x}" for x in a.env or ()]
             shared += ["--transfer-maps", a.transfer_maps] if a.transfer_maps else []
+            shared += ["--run-dir", a.run_dir] if a.run_dir else []
             run_parallel(methods, seeds, a.jobs, shared, a.out, a.plot, a.population, a.tuned)
             return
         run_learn_bench(methods, seeds, int(a.world_steps or LEARN_WORLD_STEPS),
                         a.learn_worlds, a.map, a.device, a.eval_episodes,
                         parse_overrides(a.set), parse_overrides(a.env, env=True), a.out, a.plot,
-                        population=a.population, tuned=a.tuned,
+                        run_dir=a.run_dir, population=a.population, tuned=a.tuned,
                         transfer_maps=tuple(x for x in (a.transfer_maps or "").split(",") if x))
     elif a.what == "tune":
         from .bench.learn_bench import LEARN_WORLD_STEPS, parse_overrides
@@ -443,6 +446,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="learn: train each method with the setting its tuning sweep chose "
                          "(garl-warp methods lists them; --set wins; methods without one "
                          "keep the defaults)")
+    lg.add_argument("--run-dir", metavar="DIR",
+                    help="learn: keep every run's folder (checkpoints, best.pt, tensorboard) "
+                         "under DIR instead of a temporary folder removed at the end")
     lg.add_argument("--transfer-maps", metavar="MAP,MAP,...",
                     help="learn: also evaluate each run's best.pt on these campuses' held-out "
                          "episodes (python -m garl_warp.bench.learn_bench --transfer sets "

@@ -123,3 +123,18 @@ def check_output_path(path: str | Path, what: str = "output",
         raise ValueError(f"{what} {str(path)!r} exists and is not writable")
     return p
 
+
+def check_run_dir(path: str | Path, what: str = "--run-dir") -> Path:
+    """Create the folder ``path`` (and its parents) for run folders, or fail early
+    (``ValueError`` naming ``what`` and the path) when it is a file, cannot be created or
+    is not writable."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a file, not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"{what} {str(path)!r}: cannot create it ({e.strerror})") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise ValueError(f"{what} {str(path)!r} is not writable")
+    return p

@@ -150,9 +150,15 @@ def test_bench_learn_runs_maddpg(tmp_path):
     _run("learn", "--methods", "maddpg", "--seeds", "1", "--world-steps", "32", "--learn-worlds",
          "2", "--eval-episodes", "2", "--device", "cpu", "--set", "hidden=8", "--set",
          "mc_layers=1", "--env", "episode_slots=8", "--set", "maddpg.reward_norm=true",
-         "--set", "maddpg.warmup_iterations=1", "--out", str(out))
+         "--set", "maddpg.warmup_iterations=1", "--run-dir", str(tmp_path / "runs" / "m"),
+         "--out", str(out))
     (run,) = json.loads(out.read_text())["runs"]
     assert run["method"] == "maddpg" and run["iterations"] == 2
+    # --run-dir keeps the run's folder (a temporary one is removed at the end).
+    (folder,) = (tmp_path / "runs" / "m").iterdir()
+    assert folder.name.startswith("kaist-like__maddpg__0__")
+    assert (folder / "checkpoint.pt").is_file() and (folder / "config.json").is_file()
+    assert run["config"]["run_dir"] == str(tmp_path / "runs" / "m")
     assert run["config"]["maddpg"]["buffer_episodes"] == 64  # the CPU default, resolved
     assert run["config"]["maddpg"]["reward_norm"] is True  # a --set maddpg.FIELD
     assert run["config"]["maddpg"]["warmup_iterations"] == 1

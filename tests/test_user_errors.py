@@ -111,6 +111,12 @@ def test_cli_errors_before_any_work(tmp_path, monkeypatch, argv, needle):
     assert list(tmp_path.iterdir()) == []  # nothing written
 
 
+def test_bench_learn_run_dir_that_is_a_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs").write_text("")
+    _one_line_error(["bench", "learn", "--methods", "garl", "--run-dir", "runs"], "--run-dir")
+
+
 def test_report_without_arguments_is_usage():
     r = subprocess.run([sys.executable, "-m", "garl_warp.bench.report"], capture_output=True,
                        text=True, timeout=300)
