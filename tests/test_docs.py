@@ -56,8 +56,8 @@ def test_readme_maddpg_lines_are_the_results():
     from garl_warp.bench.learn_bench import format_brief
 
     readme = " ".join((ROOT / "README.md").read_text().split())
-    for v in (1, 2):
-        name = f"learn-cpu-trainsh-maddpg-fixes-v{v}.json"
+    for name in ("learn-cpu-trainsh-maddpg-fixes-v1.json", "learn-cpu-trainsh-maddpg-fixes-v2.json",
+                 "learn-cpu-trainsh-maddpg-ugv-entropy.json"):
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
         assert format_brief(res, "maddpg") in readme, name
 
@@ -86,5 +86,6 @@ def test_readme_release_table_is_the_result():
     from garl_warp.bench.behaviour import format_behaviour
 
     readme = (ROOT / "README.md").read_text()
-    res = json.loads((ROOT / "benchmarks" / "results" / "behaviour-cpu-heuristics.json").read_text())
-    assert format_behaviour(res) in readme
+    for name in ("behaviour-cpu-heuristics.json", "behaviour-cpu-maddpg-ugv-entropy.json"):
+        res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
+        assert format_behaviour(res) in readme, name
