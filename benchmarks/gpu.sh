@@ -183,14 +183,16 @@ if has tune; then
     common=(--device cuda --map "${TUNE_MAP:-kaist-like}" --world-steps "${TUNE_WORLD_STEPS:-192000}"
             --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${TUNE_SEEDS:-2}"
             --eval-episodes "${TUNE_EVAL_EPISODES:-50}" ${TUNE_SET:---set hidden=32 --set epochs=4}
-            # MADDPG is swept with its fixes against the collapse on (the maddpg part
-            # measures each; the IPPO methods ignore maddpg.* fields, and every piece
+            # MADDPG is swept with its fixes against the collapse on, the UGV entropy bonus
+            # included (the maddpg part measures each; on the CPU 0.1 gave its first runs
+            # above random); the IPPO methods ignore maddpg.* fields, and every piece
             # carries the same fields so that the pieces combine into one sweep).
             ${TUNE_MADDPG_SET:---set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
             --set maddpg.uav_noise_final=0.05
             --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05
             --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
-            --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true})
+            --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true
+            --set maddpg.ugv_entropy=0.1})
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
             --out "$out/tune/$m.json" > "$out/tune/$m.log" 2>&1 &
