@@ -45,7 +45,7 @@ def test_readme_kaist_tables_are_the_results():
     learn = json.loads((res / "learn-cpu-trainsh-kaist.json").read_text())
     assert format_paper_table(learn, "kaist") in readme
     for name in ("transfer-cpu-trainsh-kaist.json", "transfer-cpu-trainsh-kaist-like.json",
-                 "transfer-cpu-trainsh-map-seeds-8.json"):
+                 "transfer-cpu-trainsh-map-seeds-8.json", "transfer-cpu-trainsh-ucla-like.json"):
         assert format_transfer(json.loads((res / name).read_text())) in readme, name
 
 
