@@ -89,3 +89,21 @@ def test_readme_release_table_is_the_result():
     for name in ("behaviour-cpu-heuristics.json", "behaviour-cpu-maddpg-ugv-entropy.json"):
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
         assert format_behaviour(res) in readme, name
+
+
+def test_headline_trainsh_scores_are_the_result():
+    """The train.sh scores the README and docs/results.md lead with are the population
+    result's (mean ± 95 % interval, two decimals)."""
+    import json
+
+    res = json.loads((ROOT / "benchmarks" / "results" /
+                      "learn-cpu-trainsh-population.json").read_text())["summary"]["garl"]
+    best, final = (f"{res[k]['mean']:.2f} ± {res[k]['ci95']:.2f}"
+                   for k in ("best_normalised_score", "final_normalised_score"))
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    results = " ".join((ROOT / "docs" / "results.md").read_text().split())
+    assert (f"its normalised score is {best} for `best.pt` and {final} for the last "
+            f"checkpoint") in readme
+    assert (f"of **{best}** (95 % interval over 3 seeds) for the kept model (`best.pt`) and "
+            f"{final} for the last checkpoint") in results
+    assert f"(score {best} through the current sampler" in results

@@ -47,3 +47,33 @@ def test_docs_population_tables_are_generated_from_their_records():
     for path, body in blocks:
         rec = json.loads((ROOT / path).read_text())
         assert body == population_table(rec["records"]), f"table of {path} is stale"
+
+
+def test_population_part_reaches_the_record_and_the_estimate(tmp_path):
+    """A GPU run's population part lands in its record (and its Markdown), and
+    ``experiment --dry-run`` estimates from a record's training rows as from a bench JSON."""
+    from garl_warp.experiments.estimate import measured_throughput
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "card.json").write_text(json.dumps(
+        {"nvidia_smi": ["X, 1, 2 MiB, 3 MHz"], "cuda_device": "X", "torch": "t", "warp": "w"}))
+    pop = {"kind": "train_population", "runner": "population", "method": "garl",
+           "device": "cuda (X)", "map": "kaist-like", "worlds_per_run": 1024, "population": 5,
+           "iterations": 3, "wall_s_per_iteration": 2.0, "aggregate_world_steps_per_s": 2.56e5,
+           "per_run_world_steps_per_s": 5.12e4, "wall_ratio_vs_one": 1.5,
+           "rollout_share": 0.3, "update_share": 0.7, "threads": 16}
+    (out / "population.json").write_text(json.dumps({"machine": {"gpu": "X"}, "records": [pop]}))
+    rec = collect([out], "abc1234")
+    assert rec["population"] == [pop] and rec["machine"]["git_commit"] == "abc1234"
+    assert "| population | 5 | 1024 | 2.00 | 2.56e+05 | 5.12e+04 | 1.50 | 30% | 16 |" \
+        in markdown(rec)
+    results = tmp_path / "results"
+    results.mkdir()
+    train = {"kind": "train", "method": "garl", "device": "cuda (X)", "worlds": 2048,
+             "rollout_s": 1.0, "update_s": 2.5}
+    (results / "gpu.json").write_text(json.dumps({**rec, "train": [train]}))
+    got = sorted((r["population"], r["worlds"], r["iteration_s"])
+                 for r in measured_throughput("cuda", results))
+    assert got == [(1, 2048, 3.5), (5, 1024, 2.0)]
+    assert measured_throughput("cpu", results) == []

@@ -31,8 +31,8 @@ def _load(path: Path) -> dict | None:
 def collect(folders: list[Path], commit: str) -> dict:
     """Merge the parts found in ``folders`` (later folders add parts, never replace one).
 
-    Returns {"commit", "card", "machine", "tests", "env", "train", "soak", "table4",
-    "parts", "notes"}; a part that did not run is absent.
+    Returns {"commit", "card", "machine", "tests", "env", "train", "population", "soak",
+    "table4", "parts", "notes"}; a part that did not run is absent.
     """
     rec: dict = {"commit": commit, "parts": [], "notes": []}
     for folder in folders:
@@ -46,7 +46,7 @@ def collect(folders: list[Path], commit: str) -> dict:
         if tests and "tests" not in rec:
             rec["tests"] = tests
         for name, key in (("bench-backends.json", "env"), ("train.json", "train"),
-                          ("soak.json", "soak"), ("bench-table4.json", "table4")):
+                          ("population.json", "population"), ("soak.json", "soak"), ("bench-table4.json", "table4")):
             data = _load(folder / name)
             if data and key not in rec:
                 rec.setdefault("machine", data["machine"])
@@ -72,7 +72,7 @@ def _sci(x: float) -> str:
 
 def markdown(rec: dict) -> str:
     """The tables of ``rec`` for docs/benchmarks.md (env throughput, ratios, training,
-    soak, Table IV, tests)."""
+    populations, soak, Table IV, tests)."""
     card = rec["card"]["cuda_device"]
     out = [f"Card: {card} ({rec['card']['nvidia_smi'][0]}); warp {rec['card']['warp']}, torch "
            f"{rec['card']['torch']}; commit {rec['commit']}.", ""]
@@ -107,6 +107,10 @@ def markdown(rec: dict) -> str:
             out.append(f"| {r['method']} | {r['worlds']} | {r['iterations']} | "
                        f"{_sci(r['world_steps_per_s'])} | {r['rollout_s']:.2f} | "
                        f"{r['update_s']:.2f} | {r.get('peak_mem_bytes', 0) / 2**30:.1f} |")
+    if rec.get("population"):
+        from .train_bench import population_table  # torch only where a record has one
+
+        out += ["", population_table(rec["population"]).rstrip("\n")]
     for s in rec.get("soak", []):
         viol = sum(s["violations"].values()) if isinstance(s.get("violations"), dict) else s.get(
             "violations")

@@ -1,6 +1,7 @@
 """Estimated wall time of a plan from measured training throughput: the ``train`` and
 ``train_population`` records of ``garl-warp bench`` JSON files under benchmarks/results/
-(``bench train``, ``bench train --populations``)."""
+(``bench train``, ``bench train --populations``), and those a GPU record keeps
+(``python -m garl_warp.bench.gpu_record``: its ``train`` and ``population`` lists)."""
 
 from __future__ import annotations
 
@@ -23,7 +24,14 @@ def measured_throughput(device: str, results_dir: Path = RESULTS_DIR) -> list[di
             data = json.loads(f.read_text())
         except (OSError, ValueError):
             continue
-        for r in data.get("records", []):
+        if not isinstance(data, dict):
+            continue
+        # A bench JSON keeps its records under "records"; a GPU record keeps each part's.
+        rows = []
+        for key in ("records", "train", "population"):
+            if isinstance(data.get(key), list):
+                rows += [r for r in data[key] if isinstance(r, dict)]
+        for r in rows:
             if not str(r.get("device", "")).startswith(kind):
                 continue
             if r.get("kind") == "train":
