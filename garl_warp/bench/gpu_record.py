@@ -46,7 +46,8 @@ def collect(folders: list[Path], commit: str) -> dict:
         if tests and "tests" not in rec:
             rec["tests"] = tests
         for name, key in (("bench-backends.json", "env"), ("train.json", "train"),
-                          ("population.json", "population"), ("soak.json", "soak"), ("bench-table4.json", "table4")):
+                          ("population.json", "population"), ("soak.json", "soak"),
+                          ("bench-table4.json", "table4")):
             data = _load(folder / name)
             if data and key not in rec:
                 rec.setdefault("machine", data["machine"])
