@@ -107,3 +107,30 @@ def test_headline_trainsh_scores_are_the_result():
     assert (f"of **{best}** (95 % interval over 3 seeds) for the kept model (`best.pt`) and "
             f"{final} for the last checkpoint") in results
     assert f"(score {best} through the current sampler" in results
+
+
+def test_readme_ablation_paragraph_is_the_result():
+    """The ablation paragraph's per-seed λ and the paper's gaps scaled to our means are
+    the combined file's."""
+    import json
+
+    res = json.loads((ROOT / "benchmarks" / "results" /
+                      "learn-cpu-trainsh-methods.json").read_text())
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    names = {"garl-no-mc": "GARL-no-MC", "garl-no-e": "GARL-no-E", "garl-no-mc-e": "GARL-no-MC-E"}
+    for m, name in names.items():
+        seeds = sorted((r for r in res["runs"] if r["method"] == m), key=lambda r: r["seed"])
+        assert f"{name} " + ", ".join(f"{r['final']['efficiency']:.3f}" for r in seeds) in readme
+    paper = {"garl-no-e": 0.8119, "garl-no-mc": 0.7036, "garl-no-mc-e": 0.5810}  # Table III
+    leads, ends = [], []
+    for m, lam in paper.items():
+        leads.append(f"+{res['summary'][m]['final_efficiency']['mean'] * (0.9970 / lam - 1):.2f}")
+        d = res["paired_final_lambda"][f"garl - {m}"]
+        ends.append(f"+{d['mean'] + d['ci95']:.2f}")
+    assert f"by {leads[0]}, {leads[1]} and {leads[2]} λ" in readme
+    assert f"intervals end at {ends[0]}, {ends[1]} and {ends[2]}." in readme
+    results = " ".join((ROOT / "docs" / "results.md").read_text().split())
+    lam = {m: f"{res['summary'][m]['final_efficiency']['mean']:.3f}"
+           for m in ("garl", "garl-no-e", "garl-no-mc", "garl-no-mc-e")}
+    assert (f"final λ {lam['garl']} (GARL), {lam['garl-no-e']} (w/o E), {lam['garl-no-mc']} "
+            f"(w/o MC), {lam['garl-no-mc-e']} (w/o both)") in results
