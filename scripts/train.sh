@@ -6,8 +6,9 @@ source "$(dirname "${BASH_SOURCE[0]}")/_venv.sh"
 if python -c "import torch, sys; sys.exit(0 if torch.cuda.is_available() else 1)"; then
     budget=()  # GPU: the defaults (4096 worlds, 300 iterations)
 else
-    # A 2-core CPU: 120 iterations x 16 worlds (192k world-steps), 5-6 minutes of training
-    # (docs/learning.md). --max-minutes covers training and the evaluation after it (training
+    # A CPU: 120 iterations x 16 worlds (192k world-steps) or 14 minutes, whichever comes
+    # first (a 2-core box stops after about 60: benchmarks/results/trainsh-cpu-2core.json;
+    # docs/learning.md). --max-minutes covers training and the evaluation after it (training
     # stops early enough for the evaluation's estimated time); 14 leaves a minute of the 15
     # for start-up on a loaded box.
     budget=(--num-worlds 16 --hidden 32 --epochs 4 --iterations 120 --max-minutes 14)

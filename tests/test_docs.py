@@ -134,3 +134,18 @@ def test_readme_ablation_paragraph_is_the_result():
            for m in ("garl", "garl-no-e", "garl-no-mc", "garl-no-mc-e")}
     assert (f"final λ {lam['garl']} (GARL), {lam['garl-no-e']} (w/o E), {lam['garl-no-mc']} "
             f"(w/o MC), {lam['garl-no-mc-e']} (w/o both)") in results
+
+
+def test_readme_trainsh_timing_is_the_record():
+    """What the README says scripts/train.sh did on a 2-core box is its record's."""
+    import json
+
+    rec = json.loads((ROOT / "benchmarks" / "results" / "trainsh-cpu-2core.json").read_text())
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    lam = rec["eval"]["policies"]["garl"]["efficiency"]
+    assert (f"({rec['bench_train_world_steps_per_s_alone']:.0f} training world-steps/s "
+            f"there), it stops at the time limit after {rec['iterations_done']} iterations "
+            f"({rec['world_steps']:,} world-steps) and ends {rec['wall_s']:.0f} s after its "
+            f"start; its `best.pt` scores λ {lam['mean']:.3f} ± {lam['ci95']:.3f}, normalised "
+            f"{rec['eval']['normalised_score']['garl']:.3f}.") in readme
+    assert rec["iterations_done"] < rec["iterations_asked"] and rec["stopped_by"] == "max_minutes"
