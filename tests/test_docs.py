@@ -143,7 +143,7 @@ def test_readme_trainsh_timing_is_the_record():
     rec = json.loads((ROOT / "benchmarks" / "results" / "trainsh-cpu-2core.json").read_text())
     readme = " ".join((ROOT / "README.md").read_text().split())
     lam = rec["eval"]["policies"]["garl"]["efficiency"]
-    assert (f"({rec['bench_train_world_steps_per_s_alone']:.0f} training world-steps/s "
+    assert (f"; {rec['bench_train_world_steps_per_s_alone']:.0f} training world-steps/s "
             f"there), it stops at the time limit after {rec['iterations_done']} iterations "
             f"({rec['world_steps']:,} world-steps) and ends {rec['wall_s']:.0f} s after its "
             f"start; its `best.pt` scores λ {lam['mean']:.3f} ± {lam['ci95']:.3f}, normalised "
