@@ -121,10 +121,13 @@ def test_readme_ablation_paragraph_is_the_result():
     for m, name in names.items():
         seeds = sorted((r for r in res["runs"] if r["method"] == m), key=lambda r: r["seed"])
         assert f"{name} " + ", ".join(f"{r['final']['efficiency']:.3f}" for r in seeds) in readme
-    paper = {"garl-no-e": 0.8119, "garl-no-mc": 0.7036, "garl-no-mc-e": 0.5810}  # Table III
+    from garl_warp.paper import TABLE3
+
+    paper = TABLE3["kaist"]
     leads, ends = [], []
-    for m, lam in paper.items():
-        leads.append(f"+{res['summary'][m]['final_efficiency']['mean'] * (0.9970 / lam - 1):.2f}")
+    for m in ("garl-no-e", "garl-no-mc", "garl-no-mc-e"):
+        ratio = paper["garl"][0] / paper[m][0] - 1
+        leads.append(f"+{res['summary'][m]['final_efficiency']['mean'] * ratio:.2f}")
         d = res["paired_final_lambda"][f"garl - {m}"]
         ends.append(f"+{d['mean'] + d['ci95']:.2f}")
     assert f"by {leads[0]}, {leads[1]} and {leads[2]} λ" in readme
