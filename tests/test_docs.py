@@ -12,6 +12,12 @@ from garl_warp.models.registry import method_names
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _flat(path: str) -> str:
+    """A documentation file with its line breaks and runs of spaces as single spaces, so
+    that a quoted sentence matches however it is wrapped."""
+    return " ".join((ROOT / path).read_text().split())
+
+
 def _readme_methods_table() -> dict[str, list[str]]:
     """README "Baselines": method -> the cells of its row."""
     rows = {}
@@ -55,7 +61,7 @@ def test_readme_maddpg_lines_are_the_results():
 
     from garl_warp.bench.learn_bench import format_brief
 
-    readme = " ".join((ROOT / "README.md").read_text().split())
+    readme = _flat("README.md")
     for name in ("learn-cpu-trainsh-maddpg-fixes-v1.json", "learn-cpu-trainsh-maddpg-fixes-v2.json",
                  "learn-cpu-trainsh-maddpg-ugv-entropy.json"):
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
@@ -100,8 +106,8 @@ def test_headline_trainsh_scores_are_the_result():
                       "learn-cpu-trainsh-population.json").read_text())["summary"]["garl"]
     best, final = (f"{res[k]['mean']:.2f} ± {res[k]['ci95']:.2f}"
                    for k in ("best_normalised_score", "final_normalised_score"))
-    readme = " ".join((ROOT / "README.md").read_text().split())
-    results = " ".join((ROOT / "docs" / "results.md").read_text().split())
+    readme = _flat("README.md")
+    results = _flat("docs/results.md")
     assert (f"its normalised score is {best} for `best.pt` and {final} for the last "
             f"checkpoint") in readme
     assert (f"of **{best}** (95 % interval over 3 seeds) for the kept model (`best.pt`) and "
@@ -116,7 +122,7 @@ def test_readme_ablation_paragraph_is_the_result():
 
     res = json.loads((ROOT / "benchmarks" / "results" /
                       "learn-cpu-trainsh-methods.json").read_text())
-    readme = " ".join((ROOT / "README.md").read_text().split())
+    readme = _flat("README.md")
     names = {"garl-no-mc": "GARL-no-MC", "garl-no-e": "GARL-no-E", "garl-no-mc-e": "GARL-no-MC-E"}
     for m, name in names.items():
         seeds = sorted((r for r in res["runs"] if r["method"] == m), key=lambda r: r["seed"])
@@ -132,7 +138,7 @@ def test_readme_ablation_paragraph_is_the_result():
         ends.append(f"+{d['mean'] + d['ci95']:.2f}")
     assert f"by {leads[0]}, {leads[1]} and {leads[2]} λ" in readme
     assert f"intervals end at {ends[0]}, {ends[1]} and {ends[2]}." in readme
-    results = " ".join((ROOT / "docs" / "results.md").read_text().split())
+    results = _flat("docs/results.md")
     lam = {m: f"{res['summary'][m]['final_efficiency']['mean']:.3f}"
            for m in ("garl", "garl-no-e", "garl-no-mc", "garl-no-mc-e")}
     assert (f"final λ {lam['garl']} (GARL), {lam['garl-no-e']} (w/o E), {lam['garl-no-mc']} "
@@ -144,7 +150,7 @@ def test_readme_trainsh_timing_is_the_record():
     import json
 
     rec = json.loads((ROOT / "benchmarks" / "results" / "trainsh-cpu-2core.json").read_text())
-    readme = " ".join((ROOT / "README.md").read_text().split())
+    readme = _flat("README.md")
     lam = rec["eval"]["policies"]["garl"]["efficiency"]
     assert (f"; {rec['bench_train_world_steps_per_s_alone']:.0f} training world-steps/s "
             f"there), it stops at the time limit after {rec['iterations_done']} iterations "

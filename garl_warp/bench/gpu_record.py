@@ -21,6 +21,15 @@ _TABLE4 = re.compile(r"^table4 (\S+) (\S+)\s+([\d.]+) ms/UGV \(1 world\)\s+([\d.
                      r"\(batch of (\d+)\)\s+(\d+) params\s+([\d.]+) MiB")
 
 
+PARTS = (("bench-backends.json", "env"), ("train.json", "train"),
+         ("population.json", "population"), ("soak.json", "soak"),
+         ("bench-table4.json", "table4"))
+"""(file a part of ``benchmarks/gpu.sh`` writes, the record's key for its records)."""
+TRAINING_PARTS = ("train", "population")
+"""The record's keys whose rows are training throughput (``experiment --dry-run`` reads
+them)."""
+
+
 def _load(path: Path) -> dict | None:
     try:
         return json.loads(path.read_text())
@@ -45,9 +54,7 @@ def collect(folders: list[Path], commit: str) -> dict:
         tests = _load(folder / "pytest.json")
         if tests and "tests" not in rec:
             rec["tests"] = tests
-        for name, key in (("bench-backends.json", "env"), ("train.json", "train"),
-                          ("population.json", "population"), ("soak.json", "soak"),
-                          ("bench-table4.json", "table4")):
+        for name, key in PARTS:
             data = _load(folder / name)
             if data and key not in rec:
                 rec.setdefault("machine", data["machine"])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..bench.gpu_record import TRAINING_PARTS
 from .plan import Plan, RunSpec
 
 RESULTS_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
@@ -28,7 +29,7 @@ def measured_throughput(device: str, results_dir: Path = RESULTS_DIR) -> list[di
             continue
         # A bench JSON keeps its records under "records"; a GPU record keeps each part's.
         rows = []
-        for key in ("records", "train", "population"):
+        for key in ("records", *TRAINING_PARTS):
             if isinstance(data.get(key), list):
                 rows += [r for r in data[key] if isinstance(r, dict)]
         for r in rows:
