@@ -235,6 +235,10 @@ class TrainConfig:
     """L^E (paper Table II best: 3)."""
     threshold: float = 500.0
     """q of eq. 19, metres (ours)."""
+    ugv_stop_positions: bool = True
+    """The GARL family's stop features hold each stop's coordinates (eq. 9b; the paper's
+    and the authors'); False keeps only the remembered data (ours, for transfer between
+    campuses: coordinates tie the policy to its training layout)."""
     uav_dist: str = "beta"
     """UAV move distribution: beta (ours) | normal (the authors': tanh mean, std in
     [1/e, e]); see ``garl_warp.models.uav_policy``."""

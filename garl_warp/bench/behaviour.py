@@ -7,9 +7,10 @@ decides one, the shaped reward when its UAVs are back).
 lambda is data per energy over the episode (times fairness and cooperation), so a policy
 can collect more than greedy and still score lower by flying more; these counts say
 where the energy went. ``python -m garl_warp.bench.behaviour CKPT [--episodes N]
-[--json OUT]`` prints one row per policy; ``--map MAP`` without a checkpoint prints the
-heuristics and their crossings (random and greedy UGVs with random and greedy UAVs), the
-reward a release earns under UAVs and stop choices of each quality.
+[--json OUT] [--map MAP]`` prints one row per policy (``--map``: on another campus than
+the training one); ``--map MAP`` without a checkpoint prints the heuristics and their
+crossings (random and greedy UGVs with random and greedy UAVs), the reward a release earns
+under UAVs and stop choices of each quality.
 """
 
 from __future__ import annotations
@@ -79,21 +80,34 @@ def behaviour(env: BatchedEnvBase, make: Callable, episodes_per_world: int,
     return res
 
 
-def behaviour_table(checkpoint: str, episodes: int = EVAL_EPISODES, device: str = "cpu") -> dict:
-    """:func:`behaviour` of a checkpoint's policy, random, greedy and both swaps."""
+def behaviour_table(checkpoint: str, episodes: int = EVAL_EPISODES, device: str = "cpu",
+                    map_name: str | None = None) -> dict:
+    """:func:`behaviour` of a checkpoint's policy, random, greedy and both swaps, on its
+    training map or on ``map_name`` (a transferred policy: which of its agent types keeps
+    what it learned)."""
     from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
     from garl_warp.training.checkpoint import load_checkpoint
-    from garl_warp.training.evaluation import EVAL_SEED, checkpoint_policy, eval_env, mixed_policy
+    from garl_warp.training.evaluation import (
+        EVAL_SEED,
+        checkpoint_policy,
+        eval_env,
+        mixed_policy,
+        transfer_target,
+    )
 
     c = load_checkpoint(checkpoint, device)["config"]
-    env, per_world = eval_env(c["map"], c["env"], episodes, None, device, EVAL_SEED)
-    learned, tc = checkpoint_policy(checkpoint, env)
+    the_map, env_cfg, target = transfer_target(c["map"], c["env"], map_name, None)
+    env, per_world = eval_env(the_map, env_cfg, episodes, None, device, EVAL_SEED)
+    learned, tc = checkpoint_policy(checkpoint, env, target=target)
     makers = {tc.method: learned, "random": RandomPolicy, "greedy": GreedyPolicy,
               f"{tc.method}_ugv+greedy_uav": lambda e: mixed_policy(learned(e), GreedyPolicy(e)),
               f"greedy_ugv+{tc.method}_uav": lambda e: mixed_policy(GreedyPolicy(e), learned(e))}
     rows = {name: behaviour(env, make, per_world) for name, make in makers.items()}
-    return {"checkpoint": str(checkpoint), "map": c["map"], "episodes": per_world * env.num_worlds,
-            "policies": rows}
+    out = {"checkpoint": str(checkpoint), "map": env.map.name, "trained_map": c["map"],
+           "episodes": per_world * env.num_worlds, "policies": rows}
+    if target is not None:
+        out["transfer"] = target
+    return out
 
 
 def heuristics_table(map_name: str, episodes: int = EVAL_EPISODES, device: str = "cpu",
@@ -127,21 +141,24 @@ def format_behaviour(result: dict) -> str:
         cells = ("-" if r.get(k) is None or math.isnan(r[k]) else format(r[k], f)
                  for k, _, f in cols)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines.append(f"\n{result['episodes']} held-out episodes on {result['map']}.")
+    trained = result.get("trained_map")
+    on = (f" (trained on {trained})" if trained and result.get("transfer") else "")
+    lines.append(f"\n{result['episodes']} held-out episodes on {result['map']}{on}.")
     return "\n".join(lines)
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("checkpoint", nargs="?", help="a run's checkpoint (or --map)")
-    ap.add_argument("--map", help="no checkpoint: the heuristics and their crossings here")
+    ap.add_argument("checkpoint", nargs="?", help="a run's checkpoint (or --map alone)")
+    ap.add_argument("--map", help="with a checkpoint: evaluate it on this map instead of its "
+                    "training one; alone: the heuristics and their crossings here")
     ap.add_argument("--episodes", type=int, default=EVAL_EPISODES)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--json")
     a = ap.parse_args()
-    if (a.checkpoint is None) == (a.map is None):
-        ap.error("give a checkpoint or --map MAP, not both")
-    result = (behaviour_table(a.checkpoint, a.episodes, a.device) if a.checkpoint
+    if a.checkpoint is None and a.map is None:
+        ap.error("give a checkpoint, --map MAP, or both")
+    result = (behaviour_table(a.checkpoint, a.episodes, a.device, a.map) if a.checkpoint
               else heuristics_table(a.map, a.episodes, a.device))
     print(format_behaviour(result))
     if a.json:

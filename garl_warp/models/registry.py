@@ -117,7 +117,8 @@ class Method:
 
 def _garl(method: str):
     def build(graph: UGVGraph, num_ugvs: int, cfg) -> UGVActorCritic:
-        return UGVPolicy(graph, method, cfg.hidden, cfg.mc_layers, cfg.e_layers, cfg.threshold)
+        return UGVPolicy(graph, method, cfg.hidden, cfg.mc_layers, cfg.e_layers, cfg.threshold,
+                         stop_positions=getattr(cfg, "ugv_stop_positions", True))
     return build
 
 

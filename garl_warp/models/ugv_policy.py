@@ -52,6 +52,10 @@ class UGVPolicy(UGVActorCritic):
         hidden: feature size. mc_layers: L^MC. e_layers: L^E.
         threshold: q of eq. 19, metres (ours: 500). dist_unit: metres per unit of the
             distance in eq. 20 (ours: 100, one stop spacing).
+        stop_positions: a stop's node features hold its coordinates (eq. 9b, the paper's
+            default); False keeps only its remembered data (ours, for transfer: coordinates
+            name places of the training layout, which mean nothing on another campus, so
+            the policy must read the graph, its memory and the UGVs' relative places).
 
     Shapes (W worlds, U UGVs, B stops):
         obs: ``ugv_memory`` (W, U, B), ``ugv_stop`` (W, U), ``ugv_pos`` (W, U, 2),
@@ -63,11 +67,12 @@ class UGVPolicy(UGVActorCritic):
 
     def __init__(self, graph: UGVGraph, method: str = "garl", hidden: int = 64,
                  mc_layers: int = 3, e_layers: int = 3, threshold: float = 500.0,
-                 dist_unit: float = 100.0):
+                 dist_unit: float = 100.0, stop_positions: bool = True):
         super().__init__()
         if method not in METHODS:
             raise ValueError(f"UGVPolicy: unknown method {method!r}; choose from {METHODS}")
         self.method, self.threshold, self.dist_unit = method, threshold, dist_unit
+        self.stop_positions = stop_positions
         self.use_mc = "no-mc" not in method
         self.use_e = not method.endswith("no-e") and not method.endswith("no-mc-e")
         self.register_buffer("stop_pos", graph.stop_pos / graph.scale)
@@ -75,7 +80,7 @@ class UGVPolicy(UGVActorCritic):
         self.register_buffer("laplacian", normalized_laplacian(graph.adjacency))
         self.scale, self.data_norm = graph.scale, graph.data_norm
         enc = MCGCN if self.use_mc else GCN
-        self.encoder = enc(3, hidden, mc_layers)
+        self.encoder = enc(3 if stop_positions else 1, hidden, mc_layers)
         self.readout = nn.Linear(2 * hidden + 1, hidden)  # phi_H (eq. 23), plus time left
         self.ecomm = EComm(hidden, e_layers) if self.use_e else None
         self.build_heads(hidden)
@@ -85,7 +90,9 @@ class UGVPolicy(UGVActorCritic):
         mem, stops = obs["ugv_memory"].float(), obs["ugv_stop"].long()
         W, U, B = mem.shape
         known = torch.where(mem >= 0, mem / self.data_norm, mem)
-        x = torch.cat([self.stop_pos.expand(W * U, B, 2), known.reshape(W * U, B, 1)], -1)
+        x = known.reshape(W * U, B, 1)
+        if self.stop_positions:
+            x = torch.cat([self.stop_pos.expand(W * U, B, 2), x], -1)
         stops_m = stops.repeat_interleave(U, dim=0)  # (W*U, U): every UGV's stop, per sample
         own = torch.arange(U, device=mem.device).repeat(W)
         structure = structure_features(self.sp_dist, stops_m, own, self.threshold,
