@@ -40,6 +40,26 @@ def test_ugv_policy_shapes_and_masks(env, method):
     assert (ent >= 0).all() and float(aux) == 0.0
 
 
+@pytest.mark.parametrize("positions", [True, False])
+def test_stop_coordinates_reach_the_policy_only_when_asked(env, positions):
+    # garl-no-e: the stop coordinates enter only through the node features (eq. 9b), so
+    # with ugv_stop_positions off, moving every stop leaves the encoding unchanged.
+    graph = UGVGraph.from_env(env)
+    moved = UGVGraph(graph.stop_pos.flip(0), graph.sp_dist, graph.adjacency, graph.scale,
+                     graph.data_norm)
+    outs = []
+    for g in (graph, moved):
+        torch.manual_seed(0)
+        p = UGVPolicy(g, "garl-no-e", hidden=16, stop_positions=positions)
+        outs.append(p.features({k: v.clone() for k, v in env.obs.items()})[0])
+    assert torch.equal(outs[0], outs[1]) != positions
+    cfg = TrainConfig(method="garl", hidden=16, ugv_stop_positions=positions)
+    from garl_warp.models.registry import build_ugv_policy
+
+    built = build_ugv_policy("garl", graph, env.num_ugvs, cfg)
+    assert built.stop_positions is positions
+
+
 def test_uav_policy_shapes(env):
     p = UAVPolicy(env.cfg.crop_cells)
     crop, vec = env.obs["uav_crop"].flatten(0, 1), env.obs["uav_vec"].flatten(0, 1)

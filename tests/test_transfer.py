@@ -62,3 +62,23 @@ def test_eval_where_the_weights_cannot_fit_is_one_line(garl_run, tmp_path):
     r = _garl("eval", str(ae), "--map", "nowhere.geojson", "--episodes", "1")
     assert r.returncode == 2 and "--map nowhere.geojson" in r.stderr
     assert r.stderr.strip().count("\n") == 0
+
+
+def test_behaviour_of_a_checkpoint_on_another_campus(garl_run):
+    from garl_warp.bench.behaviour import behaviour_table, format_behaviour
+
+    res = behaviour_table(str(garl_run), episodes=2, map_name="ucla-like")
+    assert res["map"] == "ucla-like" and res["trained_map"] == "kaist-like"
+    assert res["transfer"] == "map ucla-like"
+    assert set(res["policies"]) == {"garl", "random", "greedy", "garl_ugv+greedy_uav",
+                                    "greedy_ugv+garl_uav"}
+    assert "2 held-out episodes on ucla-like (trained on kaist-like)." in format_behaviour(res)
+    # Greedy on the other campus is the heuristics table's greedy there, in the world
+    # the policy trained in (its episode length).
+    from garl_warp.bench.behaviour import heuristics_table
+    from garl_warp.training.checkpoint import load_checkpoint
+
+    env_cfg = load_checkpoint(str(garl_run), "cpu")["config"]["env"]
+    there = heuristics_table("ucla-like", episodes=2, env_cfg=env_cfg)
+    assert res["policies"]["greedy"]["efficiency"] == pytest.approx(
+        there["policies"]["greedy"]["efficiency"])
