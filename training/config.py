@@ -235,6 +235,10 @@ class TrainConfig:
     """L^E (paper Table II best: 3)."""
     threshold: float = 500.0
     """q of eq. 19, metres (ours)."""
+    ugv_memory_scale: str = "mean"
+    """Scale of the UGVs' per-stop memory feature (every method's UGV networks): ``data_max``
+    x the campus's mean (ours) or largest (``max``, the authors') sensor count within reach
+    of a stop; see ``garl_warp.models.ugv_policy.MEMORY_SCALES``."""
     ugv_stop_positions: bool = True
     """The GARL family's stop features hold each stop's coordinates (eq. 9b; the paper's
     and the authors'); False keeps only the remembered data (ours, for transfer between
@@ -283,6 +287,11 @@ class TrainConfig:
 
         if self.uav_dist not in UAV_DISTS:
             raise ValueError(f"TrainConfig.uav_dist {self.uav_dist!r} is not one of {UAV_DISTS}")
+        from garl_warp.models.ugv_policy import MEMORY_SCALES
+
+        if self.ugv_memory_scale not in MEMORY_SCALES:
+            raise ValueError(f"TrainConfig.ugv_memory_scale {self.ugv_memory_scale!r} is not "
+                             f"one of {MEMORY_SCALES}")
         for name in ("num_worlds", "iterations", "epochs", "ugv_minibatch_size",
                      "uav_minibatch_size", "max_minibatches",
                      "checkpoint_every", "best_window"):

@@ -74,7 +74,8 @@ def check_variants(variants: Sequence[dict] | None, runs: int) -> list[dict]:
 def make_policies(env, cfg: TrainConfig) -> tuple[UGVActorCritic, UAVPolicy]:
     """The UGV policy of ``cfg.method`` (from the method registry) and the UAV policy for
     ``env``, on the env's device."""
-    ugv = build_ugv_policy(cfg.method, UGVGraph.from_env(env), env.num_ugvs, cfg).to(env.device)
+    graph = UGVGraph.from_env(env, cfg.ugv_memory_scale)
+    ugv = build_ugv_policy(cfg.method, graph, env.num_ugvs, cfg).to(env.device)
     uav = UAVPolicy(env.cfg.crop_cells, data_norm=env.cfg.data_max,
                     dist=cfg.uav_dist).to(env.device)
     return ugv, uav

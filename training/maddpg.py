@@ -48,7 +48,7 @@ from .value_norm import ReturnNormaliser
 
 def make_actors(env, cfg: TrainConfig) -> tuple[MADDPGUGVActor, MADDPGUAVActor]:
     """The UGV and UAV actors for ``env``, on its device."""
-    ugv = MADDPGUGVActor(UGVGraph.from_env(env), cfg.hidden, cfg.mc_layers,
+    ugv = MADDPGUGVActor(UGVGraph.from_env(env, cfg.ugv_memory_scale), cfg.hidden, cfg.mc_layers,
                          env.cfg.ugv_max_travel).to(env.device)
     uav = MADDPGUAVActor(env.cfg.crop_cells, data_norm=env.cfg.data_max,
                          hidden=cfg.hidden).to(env.device)
@@ -151,7 +151,7 @@ class MADDPG(Learner):
         state_dim = env.num_sensors + 3 * U + 5 * N + 1
         joint = U * (B + 1) + N * 3
         own_u, own_v = (B + 1, 3) if m.critic_own_action else (0, 0)
-        graph = UGVGraph.from_env(env)
+        graph = UGVGraph.from_env(env, cfg.ugv_memory_scale)
         self.ugv_critic = MADDPGCritic(state_dim + joint + U + own_u, cfg.hidden,
                                        UGVMemoryFeatures(graph.data_norm), B).to(self.device)
         uav_enc = UAVEncoder(env.cfg.crop_cells, data_norm=env.cfg.data_max, hidden=cfg.hidden)

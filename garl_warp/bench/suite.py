@@ -134,7 +134,8 @@ def _ugv_step(name: str, env, cfg):
     m = get_method(name)
     if m.kind == "learner":
         return m.ugv_actor_builder()(env, cfg)
-    ugv = build_ugv_policy(name, UGVGraph.from_env(env), env.num_ugvs, cfg).to(env.device).eval()
+    graph = UGVGraph.from_env(env, cfg.ugv_memory_scale)
+    ugv = build_ugv_policy(name, graph, env.num_ugvs, cfg).to(env.device).eval()
     state = ugv.initial_state(env.num_worlds, env.num_ugvs)
 
     def step(obs, can):

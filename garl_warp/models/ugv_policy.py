@@ -17,6 +17,9 @@ from .mcgcn import MCGCN, structure_features
 from .ugv_base import Encoding, UGVActorCritic
 
 METHODS = ("garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e")
+MEMORY_SCALES = ("mean", "max")
+"""How :meth:`UGVGraph.from_env` scales the per-stop memory feature: ``data_max`` x the mean
+(ours) or the largest (the authors') number of sensors within reach of a stop."""
 
 
 @dataclass(frozen=True)
@@ -26,7 +29,7 @@ class UGVGraph:
     Attributes:
         stop_pos: (B, 2) metres. sp_dist: (B, B) metres. adjacency: (B, B) bool.
         scale: metres per map unit (positions are divided by it).
-        data_norm: GB per unit of the memory feature.
+        data_norm: GB per unit of the memory feature (:data:`MEMORY_SCALES`).
     """
 
     stop_pos: torch.Tensor
@@ -36,11 +39,22 @@ class UGVGraph:
     data_norm: float
 
     @classmethod
-    def from_env(cls, env) -> UGVGraph:
+    def from_env(cls, env, memory_scale: str = "mean") -> UGVGraph:
+        """``memory_scale`` "mean" (ours): a stop's feature is its remembered data over
+        ``data_max`` x the campus's mean sensor count within reach, so it averages 1 at
+        the start on every campus; "max" (the authors', ``env.memory_norm``): over the
+        largest count, so it lies in [0, 1]. Either is per campus: a policy evaluated on
+        another one reads that campus's scale."""
+        if memory_scale not in MEMORY_SCALES:
+            raise ValueError(f"UGVGraph: memory_scale {memory_scale!r} is not one of "
+                             f"{MEMORY_SCALES}")
         cfg, st = env.cfg, env.static
-        per_stop = max(1.0, float((st.reach_start[1:] - st.reach_start[:-1]).mean()))
+        if memory_scale == "max":
+            norm = env.memory_norm
+        else:
+            norm = cfg.data_max * max(1.0, float((st.reach_start[1:] - st.reach_start[:-1]).mean()))
         return cls(env.stop_pos.float(), env.sp_dist.float(), env.adjacency,
-                   float(max(st.width, st.height)), cfg.data_max * per_stop)
+                   float(max(st.width, st.height)), norm)
 
 
 class UGVPolicy(UGVActorCritic):
