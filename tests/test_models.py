@@ -60,6 +60,22 @@ def test_stop_coordinates_reach_the_policy_only_when_asked(env, positions):
     assert built.stop_positions is positions
 
 
+def test_memory_scale_is_the_authors_largest_count_or_our_mean(env):
+    mean, top = UGVGraph.from_env(env), UGVGraph.from_env(env, "max")
+    counts = torch.as_tensor(env.static.reach_start).diff().float()
+    assert top.data_norm == env.memory_norm == env.cfg.data_max * float(counts.max())
+    assert mean.data_norm == pytest.approx(env.cfg.data_max * float(counts.mean()))
+    # At the start (memory at its optimistic maximum) "max" features lie in [0, 1] and
+    # reach 1 at the richest stop; "mean" ones average 1.
+    mem = env.cfg.data_max * counts
+    assert float((mem / top.data_norm).max()) == pytest.approx(1.0)
+    assert float((mem / mean.data_norm).mean()) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="memory_scale 'median'"):
+        UGVGraph.from_env(env, "median")
+    with pytest.raises(ValueError, match="TrainConfig.ugv_memory_scale 'median'"):
+        TrainConfig(ugv_memory_scale="median").resolved()
+
+
 def test_uav_policy_shapes(env):
     p = UAVPolicy(env.cfg.crop_cells)
     crop, vec = env.obs["uav_crop"].flatten(0, 1), env.obs["uav_vec"].flatten(0, 1)
