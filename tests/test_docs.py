@@ -51,7 +51,9 @@ def test_readme_kaist_tables_are_the_results():
     learn = json.loads((res / "learn-cpu-trainsh-kaist.json").read_text())
     assert format_paper_table(learn, "kaist") in readme
     for name in ("transfer-cpu-trainsh-kaist.json", "transfer-cpu-trainsh-kaist-like.json",
-                 "transfer-cpu-trainsh-map-seeds-8.json", "transfer-cpu-trainsh-ucla-like.json"):
+                 "transfer-cpu-trainsh-map-seeds-8.json", "transfer-cpu-trainsh-ucla-like.json",
+                 "transfer-cpu-trainsh-kaist-like-nopos.json",
+                 "transfer-cpu-trainsh-kaist-like-memory-max.json"):
         assert format_transfer(json.loads((res / name).read_text())) in readme, name
 
 
@@ -92,7 +94,8 @@ def test_readme_release_table_is_the_result():
     from garl_warp.bench.behaviour import format_behaviour
 
     readme = (ROOT / "README.md").read_text()
-    for name in ("behaviour-cpu-heuristics.json", "behaviour-cpu-maddpg-ugv-entropy.json"):
+    for name in ("behaviour-cpu-heuristics.json", "behaviour-cpu-maddpg-ugv-entropy.json",
+                 "behaviour-cpu-transfer-kaist.json"):
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
         assert format_behaviour(res) in readme, name
 
@@ -158,3 +161,46 @@ def test_readme_trainsh_timing_is_the_record():
             f"start; its `best.pt` scores λ {lam['mean']:.3f} ± {lam['ci95']:.3f}, normalised "
             f"{rec['eval']['normalised_score']['garl']:.3f}.") in readme
     assert rec["iterations_done"] < rec["iterations_asked"] and rec["stopped_by"] == "max_minutes"
+
+
+def test_readme_transfer_diagnosis_is_the_result():
+    """README's account of why the kaist-like policy does not transfer to the real campus:
+    the behaviour numbers in its prose and the per-seed λ of the two variants tried."""
+    import json
+
+    res = ROOT / "benchmarks" / "results"
+    readme = _flat("README.md")
+    there = json.loads((res / "behaviour-cpu-transfer-kaist.json").read_text())["policies"]
+    home = json.loads((res / "behaviour-cpu-trainsh-kaist-like.json").read_text())["policies"]
+    assert (f"flown from greedy's stops they reach λ {there['greedy_ugv+garl_uav']['efficiency']:.3f}, "
+            f"against greedy's {there['greedy']['efficiency']:.3f}") in readme
+    assert (f"beside greedy UAVs they reach {there['garl_ugv+greedy_uav']['efficiency']:.3f} "
+            f"(random {there['random']['efficiency']:.3f})") in readme
+    drives = sorted((there["garl_ugv+greedy_uav"]["drive_slots_per_ugv"],
+                     there["garl"]["drive_slots_per_ugv"]))
+    assert (f"drive in only {drives[0]:.1f}-{drives[1]:.1f} of the 100 slots (greedy "
+            f"{there['greedy']['drive_slots_per_ugv']:.1f}; on `kaist-like` the same policy "
+            f"drives in {home['garl']['drive_slots_per_ugv']:.1f})") in readme
+    base = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
+
+    def per_seed(d):
+        return ", ".join(f"{r['transfer']['kaist']['efficiency']:.3f}" for r in d["runs"])
+
+    def final(d):
+        f = d["summary"]["garl"]["final_efficiency"]
+        return f"{f['mean']:.3f} ± {f['ci95']:.3f}"
+
+    for name, setting in (("nopos", "without coordinates"), ("memory-max", "with the authors' scale")):
+        d = json.loads((res / f"learn-cpu-trainsh-kaist-like-{name}.json").read_text())
+        assert d["overrides"] == {"hidden": 32, "epochs": 4,
+                                  **({"ugv_stop_positions": False} if name == "nopos"
+                                     else {"ugv_memory_scale": "max"})}
+        assert f"{per_seed(d)} {setting}" in readme, name
+        assert f"final λ {final(d)}" in readme, name
+    assert f"{per_seed(base)} with" in readme and final(base) in readme
+    from garl_warp.training.evaluation import interval
+
+    top = json.loads((res / "learn-cpu-trainsh-kaist-like-memory-max.json").read_text())
+    mean, half = interval([a["transfer"]["kaist"]["efficiency"] - b["transfer"]["kaist"]["efficiency"]
+                           for a, b in zip(top["runs"], base["runs"], strict=True)])
+    assert f"the authors' scale minus ours is {mean:+.2f} ± {half:.2f} λ" in readme
