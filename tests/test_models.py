@@ -74,6 +74,8 @@ def test_memory_scale_is_the_authors_largest_count_or_our_mean(env):
         UGVGraph.from_env(env, "median")
     with pytest.raises(ValueError, match="TrainConfig.ugv_memory_scale 'median'"):
         TrainConfig(ugv_memory_scale="median").resolved()
+    with pytest.raises(ValueError, match="ugv_stop_positions False: method 'dgn'"):
+        TrainConfig(method="dgn", ugv_stop_positions=False).resolved()
 
 
 def test_uav_policy_shapes(env):

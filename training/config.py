@@ -287,11 +287,14 @@ class TrainConfig:
 
         if self.uav_dist not in UAV_DISTS:
             raise ValueError(f"TrainConfig.uav_dist {self.uav_dist!r} is not one of {UAV_DISTS}")
-        from garl_warp.models.ugv_policy import MEMORY_SCALES
+        from garl_warp.models.ugv_policy import MEMORY_SCALES, METHODS
 
         if self.ugv_memory_scale not in MEMORY_SCALES:
             raise ValueError(f"TrainConfig.ugv_memory_scale {self.ugv_memory_scale!r} is not "
                              f"one of {MEMORY_SCALES}")
+        if not self.ugv_stop_positions and self.method not in METHODS:
+            raise ValueError(f"TrainConfig.ugv_stop_positions False: method {self.method!r} "
+                             f"has its own stop features; only {', '.join(METHODS)} drop them")
         for name in ("num_worlds", "iterations", "epochs", "ugv_minibatch_size",
                      "uav_minibatch_size", "max_minibatches",
                      "checkpoint_every", "best_window"):
