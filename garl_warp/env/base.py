@@ -103,8 +103,10 @@ class BatchedEnvBase:
         self.stop_free = torch.as_tensor(self.static.stop_free.astype(bool), device=self.device)
         self.sp_dist = torch.as_tensor(self.static.sp_dist, device=self.device)
         self.adjacency = torch.as_tensor(self.map.stops.adjacency, device=self.device)
-        counts = self.static.reach_start[1:] - self.static.reach_start[:-1]
-        self.memory_norm = float(self.cfg.data_max * max(1, int(counts.max(initial=0))))
+        self.stop_reach_counts = self.static.reach_start[1:] - self.static.reach_start[:-1]
+        """(B,) numpy ints: the number of sensors within ``reach_radius`` of each stop."""
+        self.memory_norm = float(self.cfg.data_max
+                                 * max(1, int(self.stop_reach_counts.max(initial=0))))
         """The authors' scale of the per-stop memory feature: ``data_max`` x the largest
         number of sensors within ``reach_radius`` of one stop, GB."""
 

@@ -48,11 +48,11 @@ class UGVGraph:
         if memory_scale not in MEMORY_SCALES:
             raise ValueError(f"UGVGraph: memory_scale {memory_scale!r} is not one of "
                              f"{MEMORY_SCALES}")
-        cfg, st = env.cfg, env.static
         if memory_scale == "max":
             norm = env.memory_norm
         else:
-            norm = cfg.data_max * max(1.0, float((st.reach_start[1:] - st.reach_start[:-1]).mean()))
+            norm = env.cfg.data_max * max(1.0, float(env.stop_reach_counts.mean()))
+        st = env.static
         return cls(env.stop_pos.float(), env.sp_dist.float(), env.adjacency,
                    float(max(st.width, st.height)), norm)
 

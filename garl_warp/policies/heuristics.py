@@ -58,7 +58,7 @@ class GreedyPolicy:
     def __init__(self, env: BatchedEnvBase, candidates: int = 4):
         self.env = env
         cfg, st, dev = env.cfg, env.static, env.device
-        counts = torch.as_tensor(st.reach_start[1:] - st.reach_start[:-1], device=dev)
+        counts = torch.as_tensor(env.stop_reach_counts, device=dev)
         self.prior = counts.float() * (cfg.data_min + cfg.data_max) / 2
         self.free = env.stop_free
         self.target = torch.full((env.num_worlds, env.num_ugvs), -1, dtype=torch.long,
