@@ -190,17 +190,17 @@ def test_readme_transfer_diagnosis_is_the_result():
         f = d["summary"]["garl"]["final_efficiency"]
         return f"{f['mean']:.3f} ± {f['ci95']:.3f}"
 
-    for name, setting in (("nopos", "without coordinates"), ("memory-max", "with the authors' scale")):
-        d = json.loads((res / f"learn-cpu-trainsh-kaist-like-{name}.json").read_text())
-        assert d["overrides"] == {"hidden": 32, "epochs": 4,
-                                  **({"ugv_stop_positions": False} if name == "nopos"
-                                     else {"ugv_memory_scale": "max"})}
+    variants = {}
+    for name, setting, override in (
+            ("nopos", "without coordinates", {"ugv_stop_positions": False}),
+            ("memory-max", "with the authors' scale", {"ugv_memory_scale": "max"})):
+        d = variants[name] = json.loads((res / f"learn-cpu-trainsh-kaist-like-{name}.json").read_text())
+        assert d["overrides"] == {"hidden": 32, "epochs": 4, **override}
         assert f"{per_seed(d)} {setting}" in readme, name
         assert f"final λ {final(d)}" in readme, name
     assert f"{per_seed(base)} with" in readme and final(base) in readme
     from garl_warp.training.evaluation import interval
 
-    top = json.loads((res / "learn-cpu-trainsh-kaist-like-memory-max.json").read_text())
     mean, half = interval([a["transfer"]["kaist"]["efficiency"] - b["transfer"]["kaist"]["efficiency"]
-                           for a, b in zip(top["runs"], base["runs"], strict=True)])
+                           for a, b in zip(variants["memory-max"]["runs"], base["runs"], strict=True)])
     assert f"the authors' scale minus ours is {mean:+.2f} ± {half:.2f} λ" in readme
