@@ -53,7 +53,8 @@ def test_readme_kaist_tables_are_the_results():
     for name in ("transfer-cpu-trainsh-kaist.json", "transfer-cpu-trainsh-kaist-like.json",
                  "transfer-cpu-trainsh-map-seeds-8.json", "transfer-cpu-trainsh-ucla-like.json",
                  "transfer-cpu-trainsh-kaist-like-nopos.json",
-                 "transfer-cpu-trainsh-kaist-like-memory-max.json"):
+                 "transfer-cpu-trainsh-kaist-like-memory-max.json",
+                 "transfer-cpu-trainsh-map-seeds-120.json"):
         assert format_transfer(json.loads((res / name).read_text())) in readme, name
 
 
@@ -95,7 +96,7 @@ def test_readme_release_table_is_the_result():
 
     readme = (ROOT / "README.md").read_text()
     for name in ("behaviour-cpu-heuristics.json", "behaviour-cpu-maddpg-ugv-entropy.json",
-                 "behaviour-cpu-transfer-kaist.json"):
+                 "behaviour-cpu-transfer-kaist.json", "behaviour-cpu-transfer-kaist-map-seeds-120.json"):
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
         assert format_behaviour(res) in readme, name
 
@@ -204,3 +205,57 @@ def test_readme_transfer_diagnosis_is_the_result():
     mean, half = interval([a["transfer"]["kaist"]["efficiency"] - b["transfer"]["kaist"]["efficiency"]
                            for a, b in zip(variants["memory-max"]["runs"], base["runs"], strict=True)])
     assert f"the authors' scale minus ours is {mean:+.2f} ± {half:.2f} λ" in readme
+
+
+def test_readme_many_layouts_is_the_result():
+    """README's account of the runs trained on a new layout every iteration: per-seed λ on
+    the real campus beside the one-layout runs', their seed-paired difference, the home
+    scores, and the swaps set beside the one-layout run's."""
+    import json
+
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    readme = _flat("README.md")
+    many = json.loads((res / "learn-cpu-trainsh-map-seeds-120.json").read_text())
+    one = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
+    assert many["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120}
+
+    def on_kaist(d):
+        return [r["transfer"]["kaist"]["efficiency"] for r in d["runs"]]
+
+    assert [r["seed"] for r in many["runs"]] == [r["seed"] for r in one["runs"]]
+    assert (f"per seed {', '.join(f'{x:.3f}' for x in on_kaist(many))} on `kaist` against "
+            f"{', '.join(f'{x:.3f}' for x in on_kaist(one))} for the one-layout runs") in readme
+    mean, half = interval([a - b for a, b in zip(on_kaist(many), on_kaist(one), strict=True)])
+    assert f"seed-paired {mean:+.2f} ± {half:.2f} λ" in readme
+    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in many["runs"])
+    assert f"{walls} s" in readme
+    s = many["summary"]["garl"]
+    assert (f"final λ {s['final_efficiency']['mean']:.3f} ± {s['final_efficiency']['ci95']:.3f}, "
+            f"`best.pt` {s['best_efficiency']['mean']:.3f} ± {s['best_efficiency']['ci95']:.3f}") in readme
+    new = json.loads((res / "behaviour-cpu-transfer-kaist-map-seeds-120.json").read_text())
+    old = json.loads((res / "behaviour-cpu-transfer-kaist.json").read_text())
+    n, o = new["policies"], old["policies"]
+    assert new["trained_map"] == old["trained_map"] == "kaist-like" and new["map"] == "kaist"
+    assert (f"they reach {n['garl_ugv+greedy_uav']['efficiency']:.3f} and drive in "
+            f"{n['garl_ugv+greedy_uav']['drive_slots_per_ugv']:.1f} of the 100 slots (the one-layout "
+            f"`scripts/train.sh` run above: {o['garl_ugv+greedy_uav']['efficiency']:.3f} and "
+            f"{o['garl_ugv+greedy_uav']['drive_slots_per_ugv']:.1f})") in readme
+    assert (f"they reach {n['greedy_ugv+garl_uav']['efficiency']:.3f} (that run's "
+            f"{o['greedy_ugv+garl_uav']['efficiency']:.3f})") in readme
+    assert (f"(ψ {n['garl']['collection_ratio']:.3f} against {o['garl']['collection_ratio']:.3f}) "
+            f"while those UGVs drive a little more ({n['garl']['drive_slots_per_ugv']:.1f} slots "
+            f"against {o['garl']['drive_slots_per_ugv']:.1f})") in readme
+    docs = _flat("docs/results.md")
+    rows = {r["evaluated_on"]: r for r in json.loads(
+        (res / "transfer-cpu-trainsh-map-seeds-120.json").read_text())["rows"]}
+    k, u = rows["kaist"], rows["ucla-like"]
+    assert (f"reach λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} "
+            f"on `kaist`, transfer score {k['transfer_score']:.2f}") in docs
+    assert (f"seed-paired {mean:+.2f} ± {half:.2f} above the one-layout runs, and "
+            f"{u['transfer_score']:.2f} on `ucla-like`") in docs
+    assert (f"(greedy UGVs with them {n['greedy_ugv+garl_uav']['efficiency']:.3f}, before "
+            f"{o['greedy_ugv+garl_uav']['efficiency']:.3f}) and not the UGVs (beside greedy UAVs "
+            f"{n['garl_ugv+greedy_uav']['efficiency']:.3f}, before "
+            f"{o['garl_ugv+greedy_uav']['efficiency']:.3f})") in docs
