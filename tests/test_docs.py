@@ -235,17 +235,29 @@ def test_readme_many_layouts_is_the_result():
     assert (f"final λ {s['final_efficiency']['mean']:.3f} ± {s['final_efficiency']['ci95']:.3f}, "
             f"`best.pt` {s['best_efficiency']['mean']:.3f} ± {s['best_efficiency']['ci95']:.3f}") in readme
     new = json.loads((res / "behaviour-cpu-transfer-kaist-map-seeds-120.json").read_text())
-    old = json.loads((res / "behaviour-cpu-transfer-kaist.json").read_text())
+    old = json.loads((res / "behaviour-cpu-transfer-kaist-one-layout.json").read_text())
+    alone = json.loads((res / "learn-cpu-trainsh-kaist-like-seed0-alone.json").read_text())
+    assert alone["overrides"] == {"hidden": 32, "epochs": 4} and alone["seeds"] == [0]
+    (a,) = alone["runs"]
+    assert a["seed"] == 0 and a["iterations"] == many["runs"][0]["iterations"]
+    assert "kaist-like__garl__0__" in old["checkpoint"] and "kaist-like__garl__0__" in new["checkpoint"]
+    assert (f"{a['wall_s']:,.0f} s: "
+            "`benchmarks/results/learn-cpu-trainsh-kaist-like-seed0-alone.json`") in readme
+    assert (f"it reads λ {a['transfer']['kaist']['efficiency']:.3f} on `kaist` where seed 0 of the "
+            f"three-run population read {on_kaist(one)[0]:.3f}") in readme
     n, o = new["policies"], old["policies"]
-    assert new["trained_map"] == old["trained_map"] == "kaist-like" and new["map"] == "kaist"
-    assert (f"they reach {n['garl_ugv+greedy_uav']['efficiency']:.3f} and drive in "
+    assert f"{o['garl']['efficiency']:.3f}" == f"{a['transfer']['kaist']['efficiency']:.3f}"
+    for d in (new, old):
+        assert d["trained_map"] == "kaist-like" and d["map"] == "kaist" and d["episodes"] == 50
+    assert (f"its UGVs reach {n['garl_ugv+greedy_uav']['efficiency']:.3f} and drive in "
             f"{n['garl_ugv+greedy_uav']['drive_slots_per_ugv']:.1f} of the 100 slots (the one-layout "
-            f"`scripts/train.sh` run above: {o['garl_ugv+greedy_uav']['efficiency']:.3f} and "
-            f"{o['garl_ugv+greedy_uav']['drive_slots_per_ugv']:.1f})") in readme
-    assert (f"they reach {n['greedy_ugv+garl_uav']['efficiency']:.3f} (that run's "
+            f"run's {o['garl_ugv+greedy_uav']['efficiency']:.3f} and "
+            f"{o['garl_ugv+greedy_uav']['drive_slots_per_ugv']:.1f}; random {n['random']['efficiency']:.3f}, "
+            f"greedy {n['greedy']['efficiency']:.3f} and {n['greedy']['drive_slots_per_ugv']:.1f})") in readme
+    assert (f"reach {n['greedy_ugv+garl_uav']['efficiency']:.3f} (the one-layout run's "
             f"{o['greedy_ugv+garl_uav']['efficiency']:.3f})") in readme
     assert (f"(ψ {n['garl']['collection_ratio']:.3f} against {o['garl']['collection_ratio']:.3f}) "
-            f"while those UGVs drive a little more ({n['garl']['drive_slots_per_ugv']:.1f} slots "
+            f"while the UGVs drive more ({n['garl']['drive_slots_per_ugv']:.1f} slots "
             f"against {o['garl']['drive_slots_per_ugv']:.1f})") in readme
     docs = _flat("docs/results.md")
     rows = {r["evaluated_on"]: r for r in json.loads(
@@ -255,7 +267,7 @@ def test_readme_many_layouts_is_the_result():
             f"on `kaist`, transfer score {k['transfer_score']:.2f}") in docs
     assert (f"seed-paired {mean:+.2f} ± {half:.2f} above the one-layout runs, and "
             f"{u['transfer_score']:.2f} on `ucla-like`") in docs
-    assert (f"(greedy UGVs with them {n['greedy_ugv+garl_uav']['efficiency']:.3f}, before "
-            f"{o['greedy_ugv+garl_uav']['efficiency']:.3f}) and not the UGVs (beside greedy UAVs "
-            f"{n['garl_ugv+greedy_uav']['efficiency']:.3f}, before "
-            f"{o['garl_ugv+greedy_uav']['efficiency']:.3f})") in docs
+    assert (f"(greedy UGVs with its UAVs {n['greedy_ugv+garl_uav']['efficiency']:.3f}, one layout "
+            f"{o['greedy_ugv+garl_uav']['efficiency']:.3f}; its UGVs beside greedy UAVs "
+            f"{n['garl_ugv+greedy_uav']['efficiency']:.3f}, one layout "
+            f"{o['garl_ugv+greedy_uav']['efficiency']:.3f}, random {n['random']['efficiency']:.3f})") in docs
