@@ -18,6 +18,21 @@ def _flat(path: str) -> str:
     return " ".join((ROOT / path).read_text().split())
 
 
+def _pm(stat: dict) -> str:
+    """A summary statistic as the docs print it: "mean ± 95 % half-width", 3 decimals."""
+    return f"{stat['mean']:.3f} ± {stat['ci95']:.3f}"
+
+
+def _on_kaist(learn: dict) -> list[float]:
+    """Each run's `best.pt` λ on the real campus (``--transfer-maps kaist``), in run order."""
+    return [r["transfer"]["kaist"]["efficiency"] for r in learn["runs"]]
+
+
+def _per_seed(learn: dict) -> str:
+    """:func:`_on_kaist` as the README lists it: "a, b, c", 3 decimals."""
+    return ", ".join(f"{x:.3f}" for x in _on_kaist(learn))
+
+
 def _readme_methods_table() -> dict[str, list[str]]:
     """README "Baselines": method -> the cells of its row."""
     rows = {}
@@ -159,7 +174,7 @@ def test_readme_trainsh_timing_is_the_record():
     assert (f"; {rec['bench_train_world_steps_per_s_alone']:.0f} training world-steps/s "
             f"there), it stops at the time limit after {rec['iterations_done']} iterations "
             f"({rec['world_steps']:,} world-steps) and ends {rec['wall_s']:.0f} s after its "
-            f"start; its `best.pt` scores λ {lam['mean']:.3f} ± {lam['ci95']:.3f}, normalised "
+            f"start; its `best.pt` scores λ {_pm(lam)}, normalised "
             f"{rec['eval']['normalised_score']['garl']:.3f}.") in readme
     assert rec["iterations_done"] < rec["iterations_asked"] and rec["stopped_by"] == "max_minutes"
 
@@ -184,12 +199,8 @@ def test_readme_transfer_diagnosis_is_the_result():
             f"drives in {home['garl']['drive_slots_per_ugv']:.1f})") in readme
     base = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
 
-    def per_seed(d):
-        return ", ".join(f"{r['transfer']['kaist']['efficiency']:.3f}" for r in d["runs"])
-
     def final(d):
-        f = d["summary"]["garl"]["final_efficiency"]
-        return f"{f['mean']:.3f} ± {f['ci95']:.3f}"
+        return _pm(d["summary"]["garl"]["final_efficiency"])
 
     variants = {}
     for name, setting, override in (
@@ -197,13 +208,13 @@ def test_readme_transfer_diagnosis_is_the_result():
             ("memory-max", "with the authors' scale", {"ugv_memory_scale": "max"})):
         d = variants[name] = json.loads((res / f"learn-cpu-trainsh-kaist-like-{name}.json").read_text())
         assert d["overrides"] == {"hidden": 32, "epochs": 4, **override}
-        assert f"{per_seed(d)} {setting}" in readme, name
+        assert f"{_per_seed(d)} {setting}" in readme, name
         assert f"final λ {final(d)}" in readme, name
-    assert f"{per_seed(base)} with" in readme and final(base) in readme
+    assert f"{_per_seed(base)} with" in readme and final(base) in readme
     from garl_warp.training.evaluation import interval
 
-    mean, half = interval([a["transfer"]["kaist"]["efficiency"] - b["transfer"]["kaist"]["efficiency"]
-                           for a, b in zip(variants["memory-max"]["runs"], base["runs"], strict=True)])
+    mean, half = interval([a - b for a, b in zip(_on_kaist(variants["memory-max"]), _on_kaist(base),
+                                                 strict=True)])
     assert f"the authors' scale minus ours is {mean:+.2f} ± {half:.2f} λ" in readme
 
 
@@ -221,19 +232,15 @@ def test_readme_many_layouts_is_the_result():
     one = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
     assert many["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120}
 
-    def on_kaist(d):
-        return [r["transfer"]["kaist"]["efficiency"] for r in d["runs"]]
-
     assert [r["seed"] for r in many["runs"]] == [r["seed"] for r in one["runs"]]
-    assert (f"per seed {', '.join(f'{x:.3f}' for x in on_kaist(many))} on `kaist` against "
-            f"{', '.join(f'{x:.3f}' for x in on_kaist(one))} for the one-layout runs") in readme
-    mean, half = interval([a - b for a, b in zip(on_kaist(many), on_kaist(one), strict=True)])
+    assert (f"per seed {_per_seed(many)} on `kaist` against {_per_seed(one)} for the one-layout "
+            "runs") in readme
+    mean, half = interval([a - b for a, b in zip(_on_kaist(many), _on_kaist(one), strict=True)])
     assert f"seed-paired {mean:+.2f} ± {half:.2f} λ" in readme
     walls = " / ".join(f"{r['wall_s']:,.0f}" for r in many["runs"])
     assert f"{walls} s" in readme
     s = many["summary"]["garl"]
-    assert (f"final λ {s['final_efficiency']['mean']:.3f} ± {s['final_efficiency']['ci95']:.3f}, "
-            f"`best.pt` {s['best_efficiency']['mean']:.3f} ± {s['best_efficiency']['ci95']:.3f}") in readme
+    assert f"final λ {_pm(s['final_efficiency'])}, `best.pt` {_pm(s['best_efficiency'])}" in readme
     new = json.loads((res / "behaviour-cpu-transfer-kaist-map-seeds-120.json").read_text())
     old = json.loads((res / "behaviour-cpu-transfer-kaist-one-layout.json").read_text())
     alone = json.loads((res / "learn-cpu-trainsh-kaist-like-seed0-alone.json").read_text())
@@ -244,7 +251,7 @@ def test_readme_many_layouts_is_the_result():
     assert (f"{a['wall_s']:,.0f} s: "
             "`benchmarks/results/learn-cpu-trainsh-kaist-like-seed0-alone.json`") in readme
     assert (f"it reads λ {a['transfer']['kaist']['efficiency']:.3f} on `kaist` where seed 0 of the "
-            f"three-run population read {on_kaist(one)[0]:.3f}") in readme
+            f"three-run population read {_on_kaist(one)[0]:.3f}") in readme
     n, o = new["policies"], old["policies"]
     assert f"{o['garl']['efficiency']:.3f}" == f"{a['transfer']['kaist']['efficiency']:.3f}"
     for d in (new, old):
