@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from garl_warp.env import make_env
-from garl_warp.models import METHODS, EComm, UAVPolicy, UGVGraph, UGVPolicy, structure_features
+from garl_warp.models import METHODS, EComm, MemoryFeature, UAVPolicy, UGVGraph, UGVPolicy, structure_features
 from garl_warp.models.ugv_base import Encoding
 from garl_warp.training.config import TrainConfig
 from garl_warp.training.ppo import masked_gae, ppo_loss
@@ -60,6 +60,42 @@ def test_stop_coordinates_reach_the_policy_only_when_asked(env, positions):
     assert built.stop_positions is positions
 
 
+def test_stay_needs_release_masks_the_own_stop_only_where_release_is_impossible(env):
+    from garl_warp.models.registry import build_ugv_policy
+
+    graph, U, B = UGVGraph.from_env(env), env.num_ugvs, env.num_stops
+    policies = {}
+    for on in (False, True):
+        torch.manual_seed(0)
+        cfg = TrainConfig(method="garl", hidden=16, ugv_stay_needs_release=on)
+        policies[on] = build_ugv_policy("garl", graph, U, cfg)
+    assert [p.stay_needs_release for p in policies.values()] == [False, True]
+    obs = {k: v.clone() for k, v in env.obs.items()}
+    can, tm = env.info["ugv_can_release"].clone(), env.info["ugv_target_mask"].clone()
+    # Every stop of a procedural campus lets UAVs take off: the option changes nothing.
+    assert bool(env.stop_free.all())
+    off, on = (policies[k].heads(obs, can, {}, tm) for k in (False, True))
+    assert all(torch.equal(off[k], on[k]) for k in off)
+    # An idle UGV at a stop where it cannot release, with a neighbour in reach: its own
+    # stop is masked; one with no other target keeps it; the rest of the mask is the env's.
+    own = int(obs["ugv_stop"][0, 0])
+    nbr = int(torch.nonzero(graph.adjacency[own] & (torch.arange(B) != own))[0, 0])
+    stuck, alone = torch.zeros_like(tm), torch.zeros_like(tm)
+    stuck[0, 0, [own, nbr]] = True
+    alone[0, 0, own] = True
+    blocked = can.clone()
+    blocked[0, 0] = False
+    m = policies[True].target_mask(obs, blocked, stuck)
+    assert not m[0, 0, own] and m[0, 0, nbr] and int(m.sum()) == 1
+    assert torch.equal(policies[True].target_mask(obs, blocked, alone), alone)
+    assert torch.equal(policies[True].target_mask(obs, can | True, stuck), stuck)
+    assert policies[False].target_mask(obs, blocked, stuck) is stuck
+    logits = policies[True].heads(obs, blocked, {}, stuck)["target"].detach()
+    assert float(logits[0, 0, own]) < -1e8 and float(logits[0, 0, nbr]) > -1e8
+    with pytest.raises(ValueError, match="ugv_stay_needs_release: method 'maddpg'"):
+        TrainConfig(method="maddpg", ugv_stay_needs_release=True).resolved()
+
+
 def test_memory_scale_is_the_authors_largest_count_or_our_mean(env):
     mean, top = UGVGraph.from_env(env), UGVGraph.from_env(env, "max")
     counts = torch.as_tensor(env.static.reach_start).diff().float()
@@ -70,6 +106,16 @@ def test_memory_scale_is_the_authors_largest_count_or_our_mean(env):
     mem = env.cfg.data_max * counts
     assert float((mem / top.data_norm).max()) == pytest.approx(1.0)
     assert float((mem / mean.data_norm).mean()) == pytest.approx(1.0)
+    # "relative": each observation over its own largest known entry, floored at one full
+    # sensor; unknown entries keep the (negative) masking constant.
+    rel = MemoryFeature(UGVGraph.from_env(env, "relative"))
+    unknown = -1.0
+    obs = torch.stack([mem, mem / 10, torch.where(counts > 0, unknown, mem)])
+    out = rel(obs)
+    torch.testing.assert_close(out[0], mem / mem.max())
+    torch.testing.assert_close(out[1], mem / 10 / max(float(mem.max()) / 10, env.cfg.data_max))
+    assert bool((out[2][counts > 0] == unknown).all())
+    torch.testing.assert_close(MemoryFeature(top)(obs[:1])[0], mem / top.data_norm)
     with pytest.raises(ValueError, match="memory_scale 'median'"):
         UGVGraph.from_env(env, "median")
     with pytest.raises(ValueError, match="TrainConfig.ugv_memory_scale 'median'"):

@@ -238,7 +238,14 @@ class TrainConfig:
     ugv_memory_scale: str = "mean"
     """Scale of the UGVs' per-stop memory feature (every method's UGV networks): ``data_max``
     x the campus's mean (ours) or largest (``max``, the authors') sensor count within reach
-    of a stop; see ``garl_warp.models.ugv_policy.MEMORY_SCALES``."""
+    of a stop, or ``relative`` (ours, for transfer): each observation's largest remembered
+    amount; see ``garl_warp.models.ugv_policy.MEMORY_SCALES``."""
+    ugv_stay_needs_release: bool = False
+    """An idle UGV that cannot release where it stands (a stop inside an obstacle) must
+    drive: its own stop is masked as a target there (ours; False = the env's mask, where
+    staying is allowed and does nothing for a slot). Every IPPO method's UGV policy; it
+    changes nothing on a campus whose stops all let UAVs take off (the procedural ones),
+    so it matters for transfer to a real campus such as ``kaist``."""
     ugv_stop_positions: bool = True
     """The GARL family's stop features hold each stop's coordinates (eq. 9b; the paper's
     and the authors'); False keeps only the remembered data (ours, for transfer between
@@ -295,6 +302,9 @@ class TrainConfig:
         if not self.ugv_stop_positions and self.method not in METHODS:
             raise ValueError(f"TrainConfig.ugv_stop_positions False: method {self.method!r} "
                              f"has its own stop features; only {', '.join(METHODS)} drop them")
+        if self.ugv_stay_needs_release and self.method == "maddpg":
+            raise ValueError("TrainConfig.ugv_stay_needs_release: method 'maddpg' has its own "
+                             "UGV actor and masks; only the IPPO methods take this field")
         for name in ("num_worlds", "iterations", "epochs", "ugv_minibatch_size",
                      "uav_minibatch_size", "max_minibatches",
                      "checkpoint_every", "best_window"):

@@ -27,13 +27,12 @@ import torch.nn.functional as F
 from torch import nn
 
 from garl_warp.env import make_env
-from garl_warp.models import UGVGraph
+from garl_warp.models import MemoryFeature, UGVGraph
 from garl_warp.models.maddpg import (
     NEG,
     MADDPGCritic,
     MADDPGUAVActor,
     MADDPGUGVActor,
-    UGVMemoryFeatures,
     ugv_choice,
 )
 from garl_warp.models.uav_encoder import UAVEncoder
@@ -153,7 +152,7 @@ class MADDPG(Learner):
         own_u, own_v = (B + 1, 3) if m.critic_own_action else (0, 0)
         graph = UGVGraph.from_env(env, cfg.ugv_memory_scale)
         self.ugv_critic = MADDPGCritic(state_dim + joint + U + own_u, cfg.hidden,
-                                       UGVMemoryFeatures(graph.data_norm), B).to(self.device)
+                                       MemoryFeature(graph), B).to(self.device)
         uav_enc = UAVEncoder(env.cfg.crop_cells, data_norm=env.cfg.data_max, hidden=cfg.hidden)
         self.uav_critic = MADDPGCritic(state_dim + joint + N + own_v, cfg.hidden, uav_enc,
                                        cfg.hidden).to(self.device)

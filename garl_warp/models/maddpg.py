@@ -16,7 +16,7 @@ from torch import nn
 
 from .gcn import GCN, normalized_laplacian
 from .uav_encoder import UAVEncoder
-from .ugv_policy import UGVGraph
+from .ugv_policy import MemoryFeature, UGVGraph
 
 NEG = -1e9  # logit of a masked choice: finite, so gradients stay finite
 
@@ -73,7 +73,7 @@ class MADDPGUGVActor(nn.Module):
         self.register_buffer("stop_pos", graph.stop_pos / graph.scale)
         self.register_buffer("laplacian", normalized_laplacian(graph.adjacency))
         self.register_buffer("reach", graph.sp_dist <= max_travel)
-        self.data_norm = graph.data_norm
+        self.memory = MemoryFeature(graph)
         self.encoder = GCN(3, hidden, layers)
         self.readout = nn.Linear(2 * hidden, hidden)
         self.release_head = _mlp(hidden, hidden, 1)
@@ -90,8 +90,7 @@ class MADDPGUGVActor(nn.Module):
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         mem = memory.float()
         M, B = mem.shape
-        known = torch.where(mem >= 0, mem / self.data_norm, mem)
-        x = torch.cat([self.stop_pos.expand(M, B, 2), known.unsqueeze(-1)], -1)
+        x = torch.cat([self.stop_pos.expand(M, B, 2), self.memory(mem).unsqueeze(-1)], -1)
         H = self.encoder(x, self.laplacian)  # (M, B, D)
         D = H.shape[-1]
         at_own = H.gather(1, stop.long().view(M, 1, 1).expand(M, 1, D)).squeeze(1)
@@ -100,19 +99,6 @@ class MADDPGUGVActor(nn.Module):
         logits = torch.cat([drive, self.release_head(h)], dim=-1)
         mask = self.mask(stop, can_release)
         return logits.masked_fill(~mask, NEG), mask
-
-
-class UGVMemoryFeatures(nn.Module):
-    """A UGV's own memory as critic features: d-hat / data_norm where known, the masking
-    constant where not (as the actor's input). Shapes: memory (M, B) -> (M, B)."""
-
-    def __init__(self, data_norm: float):
-        super().__init__()
-        self.data_norm = data_norm
-
-    def forward(self, memory: torch.Tensor) -> torch.Tensor:
-        mem = memory.float()
-        return torch.where(mem >= 0, mem / self.data_norm, mem)
 
 
 class MADDPGUAVActor(nn.Module):

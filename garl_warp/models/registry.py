@@ -155,7 +155,9 @@ def build_ugv_policy(name: str, graph: UGVGraph, num_ugvs: int, cfg) -> UGVActor
     m = get_method(name)
     if m.kind != "ippo":
         raise ValueError(f"method {name!r} has its own learner ({m.learner}); no IPPO UGV policy")
-    return m.build(graph, num_ugvs, cfg)
+    policy = m.build(graph, num_ugvs, cfg)
+    policy.stay_needs_release = bool(getattr(cfg, "ugv_stay_needs_release", False))
+    return policy
 
 
 _GARL_SRC = "this paper (eq. 14-30)"

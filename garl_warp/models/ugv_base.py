@@ -60,6 +60,10 @@ class UGVActorCritic(nn.Module):
     gated: bool = False
     has_aux: bool = False
     """Whether ``encode`` returns an auxiliary loss (over the whole batch it sees)."""
+    stay_needs_release: bool = False
+    """Mask the UGV's own stop as a target where it is idle but cannot release (a stop
+    inside an obstacle): staying there is a slot in which nothing happens
+    (``TrainConfig.ugv_stay_needs_release``; ours, off by default)."""
 
     def build_heads(self, hidden: int) -> None:
         self.release_head = mlp(hidden, hidden, 1)
@@ -101,10 +105,24 @@ class UGVActorCritic(nn.Module):
         logits; ``target`` (W, U, B) logits; ``value`` (W, U); ``aux`` (); and
         ``state_<k>`` the next recurrent state (without the gate)."""
         enc = self.encode(obs, state)
-        out = self._logits(enc, can_release, target_mask)
+        out = self._logits(enc, can_release, self.target_mask(obs, can_release, target_mask))
         out["aux"] = enc.aux if enc.aux is not None else out["value"].new_zeros(())
         out.update({f"state_{k}": v for k, v in enc.state.items()})
         return out
+
+    def target_mask(self, obs: dict, can_release: torch.Tensor,
+                    target_mask: torch.Tensor | None) -> torch.Tensor | None:
+        """The env's target mask (W, U, B), less the own stop where the UGV is idle (some
+        target allowed), cannot release and has another target, when
+        :attr:`stay_needs_release`. Where every stop lets UAVs take off, an idle UGV can
+        always release, so this changes nothing: a policy trained on such campuses is
+        the same with it on or off, and only differs where it is evaluated elsewhere."""
+        if not self.stay_needs_release or target_mask is None:
+            return target_mask
+        B = target_mask.shape[-1]
+        own = obs["ugv_stop"].long().unsqueeze(-1) == torch.arange(B, device=target_mask.device)
+        stuck = ~can_release.bool() & (target_mask.sum(-1) > 1)
+        return target_mask & ~(own & stuck.unsqueeze(-1))
 
     def _logits(self, enc: Encoding, can_release: torch.Tensor,
                 target_mask: torch.Tensor | None) -> dict[str, torch.Tensor]:
@@ -132,6 +150,7 @@ class UGVActorCritic(nn.Module):
         """Sample actions (or, ``deterministic``, take the most likely joint action).
         Returns (actions, logp (W, U), value (W, U), next state)."""
         enc = self.encode(obs, state)
+        target_mask = self.target_mask(obs, can_release, target_mask)
         rel_d, tgt_d, gate_d, value = self.distributions(enc, can_release, target_mask)
         if deterministic:
             # The mode of the joint action {release} U {drive to b}: release when
@@ -157,6 +176,7 @@ class UGVActorCritic(nn.Module):
         """Log-prob, entropy, value (each (W, U)) of given actions in the given state, and
         the auxiliary loss (a scalar; zero for most methods)."""
         enc = self.encode(obs, state)
+        target_mask = self.target_mask(obs, can_release, target_mask)
         logp, entropy = log_prob_entropy(self._logits(enc, can_release, target_mask), actions)
         value = self.value_head(enc.h).squeeze(-1)
         aux = enc.aux if enc.aux is not None else value.new_zeros(())

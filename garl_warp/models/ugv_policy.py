@@ -17,9 +17,10 @@ from .mcgcn import MCGCN, structure_features
 from .ugv_base import Encoding, UGVActorCritic
 
 METHODS = ("garl", "garl-no-mc", "garl-no-e", "garl-no-mc-e")
-MEMORY_SCALES = ("mean", "max")
+MEMORY_SCALES = ("mean", "max", "relative")
 """How :meth:`UGVGraph.from_env` scales the per-stop memory feature: ``data_max`` x the mean
-(ours) or the largest (the authors') number of sensors within reach of a stop."""
+(ours) or the largest (the authors') number of sensors within reach of a stop, or (ours, for
+transfer) each observation's largest remembered amount, floored at ``data_max``."""
 
 
 @dataclass(frozen=True)
@@ -29,7 +30,9 @@ class UGVGraph:
     Attributes:
         stop_pos: (B, 2) metres. sp_dist: (B, B) metres. adjacency: (B, B) bool.
         scale: metres per map unit (positions are divided by it).
-        data_norm: GB per unit of the memory feature (:data:`MEMORY_SCALES`).
+        data_norm: GB per unit of the memory feature (:data:`MEMORY_SCALES`); with
+            ``relative`` the floor of each observation's own scale.
+        relative: scale each observation's memory by its largest known entry.
     """
 
     stop_pos: torch.Tensor
@@ -37,6 +40,7 @@ class UGVGraph:
     adjacency: torch.Tensor
     scale: float
     data_norm: float
+    relative: bool = False
 
     @classmethod
     def from_env(cls, env, memory_scale: str = "mean") -> UGVGraph:
@@ -44,17 +48,42 @@ class UGVGraph:
         ``data_max`` x the campus's mean sensor count within reach, so it averages 1 at
         the start on every campus; "max" (the authors', ``env.memory_norm``): over the
         largest count, so it lies in [0, 1]. Either is per campus: a policy evaluated on
-        another one reads that campus's scale."""
+        another one reads that campus's scale. "relative" (ours): over the largest amount
+        the observation itself remembers (at least ``data_max``, one full sensor), so the
+        richest known stop reads 1 on every campus and at every point of an episode; the
+        feature then says where data is compared with elsewhere, not how much there is."""
         if memory_scale not in MEMORY_SCALES:
             raise ValueError(f"UGVGraph: memory_scale {memory_scale!r} is not one of "
                              f"{MEMORY_SCALES}")
         if memory_scale == "max":
             norm = env.memory_norm
+        elif memory_scale == "relative":
+            norm = env.cfg.data_max
         else:
             norm = env.cfg.data_max * max(1.0, float(env.stop_reach_counts.mean()))
         st = env.static
         return cls(env.stop_pos.float(), env.sp_dist.float(), env.adjacency,
-                   float(max(st.width, st.height)), norm)
+                   float(max(st.width, st.height)), norm, memory_scale == "relative")
+
+
+class MemoryFeature(nn.Module):
+    """A UGV's remembered data per stop as a network input: d-hat over the graph's scale
+    where known, the masking constant (negative) where not. Every method's UGV networks
+    read memory through it, so the scale is one setting (``TrainConfig.ugv_memory_scale``).
+
+    Shapes: memory (..., B) GB -> (..., B).
+    """
+
+    def __init__(self, graph: UGVGraph):
+        super().__init__()
+        self.data_norm, self.relative = graph.data_norm, graph.relative
+
+    def forward(self, memory: torch.Tensor) -> torch.Tensor:
+        mem = memory.float()
+        norm = self.data_norm
+        if self.relative:
+            norm = mem.amax(dim=-1, keepdim=True).clamp(min=self.data_norm)
+        return torch.where(mem >= 0, mem / norm, mem)
 
 
 class UGVPolicy(UGVActorCritic):
@@ -92,7 +121,8 @@ class UGVPolicy(UGVActorCritic):
         self.register_buffer("stop_pos", graph.stop_pos / graph.scale)
         self.register_buffer("sp_dist", graph.sp_dist)
         self.register_buffer("laplacian", normalized_laplacian(graph.adjacency))
-        self.scale, self.data_norm = graph.scale, graph.data_norm
+        self.scale = graph.scale
+        self.memory = MemoryFeature(graph)
         enc = MCGCN if self.use_mc else GCN
         self.encoder = enc(3 if stop_positions else 1, hidden, mc_layers)
         self.readout = nn.Linear(2 * hidden + 1, hidden)  # phi_H (eq. 23), plus time left
@@ -103,8 +133,7 @@ class UGVPolicy(UGVActorCritic):
         """Encode. Returns h (W, U, D), per-stop features (W, U, B, D), z (W, U, B)."""
         mem, stops = obs["ugv_memory"].float(), obs["ugv_stop"].long()
         W, U, B = mem.shape
-        known = torch.where(mem >= 0, mem / self.data_norm, mem)
-        x = known.reshape(W * U, B, 1)
+        x = self.memory(mem).reshape(W * U, B, 1)
         if self.stop_positions:
             x = torch.cat([self.stop_pos.expand(W * U, B, 2), x], -1)
         stops_m = stops.repeat_interleave(U, dim=0)  # (W*U, U): every UGV's stop, per sample

@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from ..gcn import GCN, normalized_laplacian
-from ..ugv_policy import UGVGraph
+from ..ugv_policy import MemoryFeature, UGVGraph
 
 
 def neighbour_table(adjacency: torch.Tensor, self_loops: bool = True
@@ -40,18 +40,19 @@ class StopInputs(nn.Module):
     """The per-stop input [x_b, y_b, d^_b] of eq. 9 for every UGV sample.
 
     Shapes: obs ``ugv_memory`` (W, U, B) -> x (W*U, B, 3) and the normalised memory
-    (W, U, B) (positions in map units, data in ``graph.data_norm`` units).
+    (W, U, B) (positions in map units, data as :class:`MemoryFeature` scales it).
     """
 
     def __init__(self, graph: UGVGraph):
         super().__init__()
         self.register_buffer("stop_pos", graph.stop_pos / graph.scale)
-        self.scale, self.data_norm = graph.scale, graph.data_norm
+        self.scale = graph.scale
+        self.memory = MemoryFeature(graph)
 
     def forward(self, obs: dict) -> tuple[torch.Tensor, torch.Tensor]:
         mem = obs["ugv_memory"].float()
         W, U, B = mem.shape
-        known = torch.where(mem >= 0, mem / self.data_norm, mem)
+        known = self.memory(mem)
         x = torch.cat([self.stop_pos.expand(W * U, B, 2), known.reshape(W * U, B, 1)], -1)
         return x, known
 
