@@ -134,11 +134,13 @@ def help_text(text: str) -> str:
 def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
              device: str = "auto", seed: int | None = None, deterministic: bool = False,
              baselines: bool = True, swaps: bool = True, render: str | None = None,
-             map_name: str | None = None, env_overrides: dict | None = None) -> dict:
+             map_name: str | None = None, env_overrides: dict | None = None,
+             acting: dict | None = None) -> dict:
     """The evaluation protocol for a checkpoint (``training.evaluation``): ``episodes``
     held-out episodes of the learned policy, random, greedy and the UGV/UAV swaps, on the
     training map or on ``map_name`` (a campus the policy was not trained on), with the
-    training world's fields or ``env_overrides`` (EnvConfig fields)."""
+    training world's fields or ``env_overrides`` (EnvConfig fields), and the run's acting
+    fields or ``acting`` (``training.evaluation.ACTING_FIELDS``)."""
     import torch
 
     from garl_warp.io import IMAGE_SUFFIXES, check_output_path
@@ -162,7 +164,8 @@ def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None 
         announce_map(map_name)
     seed = EVAL_SEED if seed is None else seed
     out = evaluate_checkpoint(checkpoint, episodes, worlds, device, seed, deterministic,
-                              baselines, swaps, map_name=map_name, env_overrides=env_overrides)
+                              baselines, swaps, map_name=map_name, env_overrides=env_overrides,
+                              acting=acting)
     if render:
         from garl_warp.render import plot_rollout
         from garl_warp.rollout import rollout
@@ -172,7 +175,7 @@ def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None 
         c = load_checkpoint(checkpoint, device)["config"]
         the_map, env_cfg, target = transfer_target(c["map"], c["env"], map_name, env_overrides)
         env, _ = eval_env(the_map, env_cfg, 1, 1, device, seed)
-        make, tc = checkpoint_policy(checkpoint, env, deterministic, target)
+        make, tc = checkpoint_policy(checkpoint, env, deterministic, target, acting)
         traj = rollout(env, make(env), record_world=0)
         plot_rollout(env.map, traj, render, tc.method)
     return out
@@ -208,6 +211,9 @@ def eval_main(argv: list[str]) -> None:
     ap.add_argument("--env", action="append", metavar="FIELD=VALUE",
                     help="a world (EnvConfig) field instead of the training run's "
                          "(repeatable), e.g. num_ugvs=8")
+    ap.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                    help="a training field that changes how the policy acts but none of its "
+                         "weights, instead of the run's (repeatable): ugv_stay_needs_release")
     a = ap.parse_args(argv)
     if a.json:
         check_output_path(a.json, "--json", (".json",))
@@ -215,7 +221,8 @@ def eval_main(argv: list[str]) -> None:
 
     out = evaluate(a.checkpoint, a.episodes, a.worlds, a.device, a.seed, a.deterministic,
                    not a.no_baselines, not a.no_swaps, a.render, map_name=a.map,
-                   env_overrides=parse_overrides(a.env, env=True))
+                   env_overrides=parse_overrides(a.env, env=True),
+                   acting=parse_overrides(a.set))
     mode = "deterministic" if a.deterministic else "stochastic"
     trained = f" ({out['transfer']}; trained on {out['trained_map']})" if "transfer" in out \
         else ""

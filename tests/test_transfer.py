@@ -82,3 +82,29 @@ def test_behaviour_of_a_checkpoint_on_another_campus(garl_run):
     there = heuristics_table("ucla-like", episodes=2, env_cfg=env_cfg)
     assert res["policies"]["greedy"]["efficiency"] == pytest.approx(
         there["policies"]["greedy"]["efficiency"])
+
+
+def test_eval_sets_only_fields_that_leave_the_weights(garl_run, tmp_path):
+    # ugv_stay_needs_release changes how the UGVs act, none of the weights: an evaluation
+    # may set it, and where every stop is free (kaist-like) the result is the same.
+    from garl_warp.env import make_env
+    from garl_warp.training.evaluation import evaluate_checkpoint, load_learned
+
+    env = make_env("kaist-like", num_worlds=1, seed=0)
+    ugv, _, tc = load_learned(str(garl_run), env, acting={"ugv_stay_needs_release": True})
+    assert ugv.stay_needs_release and tc.ugv_stay_needs_release
+    assert not load_learned(str(garl_run), env)[0].stay_needs_release
+    kw = dict(episodes=2, baselines=False, swaps=False)
+    on = evaluate_checkpoint(str(garl_run), acting={"ugv_stay_needs_release": True}, **kw)
+    off = evaluate_checkpoint(str(garl_run), **kw)
+    assert on["acting"] == {"ugv_stay_needs_release": True} and "acting" not in off
+    assert on["policies"]["garl"] == off["policies"]["garl"]
+    r = _garl("eval", str(garl_run), "--set", "hidden=16", "--episodes", "1", "--no-swaps",
+              "--no-baselines")
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "--set hidden: an evaluation can set only fields that leave the weights" in r.stderr
+    out = tmp_path / "e.json"
+    r = _garl("eval", str(garl_run), "--set", "ugv_stay_needs_release=true", "--episodes", "1",
+              "--no-swaps", "--no-baselines", "--json", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(out.read_text())["acting"] == {"ugv_stay_needs_release": True}

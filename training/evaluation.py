@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -165,14 +165,36 @@ def compare(env: BatchedEnvBase, per_world: int, learned: dict[str, Callable],
     return out
 
 
-def load_learned(checkpoint: str, env: BatchedEnvBase, target: str | None = None):
+ACTING_FIELDS = ("ugv_stay_needs_release",)
+"""TrainConfig fields that change how a trained policy acts but none of its weights, so an
+evaluation may set them (``garl-warp eval --set``): e.g. a policy trained where every stop
+lets UAVs take off (the field changes nothing there) evaluated on ``kaist`` with it on."""
+
+
+def acting_config(tc: TrainConfig, acting: dict | None, flag: str = "--set") -> TrainConfig:
+    """``tc`` with the :data:`ACTING_FIELDS` of ``acting`` set; any other field is a
+    one-line ``ValueError`` naming ``flag`` (it would need other weights or training)."""
+    if not acting:
+        return tc
+    bad = sorted(set(acting) - set(ACTING_FIELDS))
+    if bad:
+        raise ValueError(f"{flag} {bad[0]}: an evaluation can set only fields that leave the "
+                         f"weights as trained ({', '.join(ACTING_FIELDS)})")
+    out = replace(tc, **acting)
+    out.resolved()  # the same checks as a training run's (e.g. no such field for maddpg)
+    return out
+
+
+def load_learned(checkpoint: str, env: BatchedEnvBase, target: str | None = None,
+                 acting: dict | None = None):
     """(ugv, uav, TrainConfig) of a checkpoint, built for ``env`` (its map may be another
     than the training one: :func:`~.checkpoint.load_weights`), on its device, in eval
-    mode; ``target`` names that world in the error when the weights cannot fit it."""
+    mode; ``target`` names that world in the error when the weights cannot fit it;
+    ``acting`` sets :data:`ACTING_FIELDS` instead of the run's."""
     from .ippo import make_policies
 
     state = load_checkpoint(checkpoint, str(env.device))
-    tc = train_config_of(state)
+    tc = acting_config(train_config_of(state), acting)
     with weights_fit(checkpoint, tc.method, target):
         ugv, uav = make_policies(env, tc)
         load_weights(ugv, state["ugv"])
@@ -181,16 +203,19 @@ def load_learned(checkpoint: str, env: BatchedEnvBase, target: str | None = None
 
 
 def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic: bool = False,
-                      target: str | None = None
+                      target: str | None = None, acting: dict | None = None
                       ) -> tuple[Callable[[BatchedEnvBase], Policy], TrainConfig]:
     """``make(env) -> policy`` of a checkpoint of any method, and its TrainConfig: the
     learned UGV and UAV policies of an IPPO method (:func:`learned_policy`), the registered
     loader's policy of a method with its own learner; ``target`` as for
-    :func:`load_learned`."""
+    :func:`load_learned` (``acting`` too, for IPPO methods)."""
     state = load_checkpoint(checkpoint, str(env.device))
     tc = train_config_of(state)
     method = get_method(tc.method)
     if method.kind == "learner":
+        if acting:
+            raise ValueError(f"--set {sorted(acting)[0]}: method {tc.method!r} has its own "
+                             "learner and policy; only IPPO methods take acting fields")
         loader = method.policy_loader()
 
         def make(e: BatchedEnvBase) -> Policy:
@@ -198,7 +223,7 @@ def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic
                 return loader(e, state, deterministic)
 
         return make, tc
-    ugv, uav, _ = load_learned(str(checkpoint), env, target)
+    ugv, uav, tc = load_learned(str(checkpoint), env, target, acting)
     return (lambda e: learned_policy(ugv, uav, e, deterministic)), tc
 
 
@@ -221,7 +246,8 @@ def transfer_target(trained_map: str, trained_env: dict, map_name: str | None,
 def evaluate_checkpoint(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None = None,
                         device: str = "cpu", seed: int = EVAL_SEED, deterministic: bool = False,
                         baselines: bool = True, swaps: bool = True, progress: bool = False,
-                        map_name: str | None = None, env_overrides: dict | None = None) -> dict:
+                        map_name: str | None = None, env_overrides: dict | None = None,
+                        acting: dict | None = None) -> dict:
     """The protocol for one checkpoint (module docstring). Returns :func:`compare`'s dict
     with ``map``, ``method``, ``seed`` and ``deterministic`` added; ``progress`` shows a
     bar per policy on a terminal.
@@ -230,17 +256,20 @@ def evaluate_checkpoint(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: 
     UGV networks read any stop graph, the UAV CNN any crop), ``env_overrides`` with other
     world fields; ``trained_map`` in the result is the training one. Where the weights
     cannot fit (another number of UGVs for a method whose layers depend on it, another
-    crop size), a one-line ``ValueError`` says so.
+    crop size), a one-line ``ValueError`` says so. ``acting`` sets :data:`ACTING_FIELDS`
+    (recorded as ``acting`` in the result).
     """
     state = load_checkpoint(checkpoint, device)
     c = state["config"]
     the_map, env_cfg, target = transfer_target(c["map"], c["env"], map_name, env_overrides)
     env, per_world = eval_env(the_map, env_cfg, episodes, worlds, device, seed)
-    make, tc = checkpoint_policy(checkpoint, env, deterministic, target)
+    make, tc = checkpoint_policy(checkpoint, env, deterministic, target, acting)
     out = compare(env, per_world, {tc.method: make}, baselines=baselines, swaps=swaps,
                   progress=progress)
     out.update({"map": env.map.name, "trained_map": c["map"], "method": tc.method,
                 "seed": seed, "deterministic": deterministic, "checkpoint": str(checkpoint)})
+    if acting:
+        out["acting"] = dict(acting)
     if target is not None:
         out["transfer"] = target
     return out

@@ -81,10 +81,10 @@ def behaviour(env: BatchedEnvBase, make: Callable, episodes_per_world: int,
 
 
 def behaviour_table(checkpoint: str, episodes: int = EVAL_EPISODES, device: str = "cpu",
-                    map_name: str | None = None) -> dict:
+                    map_name: str | None = None, acting: dict | None = None) -> dict:
     """:func:`behaviour` of a checkpoint's policy, random, greedy and both swaps, on its
     training map or on ``map_name`` (a transferred policy: which of its agent types keeps
-    what it learned)."""
+    what it learned); ``acting`` as for ``garl-warp eval --set``."""
     from garl_warp.policies.heuristics import GreedyPolicy, RandomPolicy
     from garl_warp.training.checkpoint import load_checkpoint
     from garl_warp.training.evaluation import (
@@ -98,13 +98,15 @@ def behaviour_table(checkpoint: str, episodes: int = EVAL_EPISODES, device: str 
     c = load_checkpoint(checkpoint, device)["config"]
     the_map, env_cfg, target = transfer_target(c["map"], c["env"], map_name, None)
     env, per_world = eval_env(the_map, env_cfg, episodes, None, device, EVAL_SEED)
-    learned, tc = checkpoint_policy(checkpoint, env, target=target)
+    learned, tc = checkpoint_policy(checkpoint, env, target=target, acting=acting)
     makers = {tc.method: learned, "random": RandomPolicy, "greedy": GreedyPolicy,
               f"{tc.method}_ugv+greedy_uav": lambda e: mixed_policy(learned(e), GreedyPolicy(e)),
               f"greedy_ugv+{tc.method}_uav": lambda e: mixed_policy(GreedyPolicy(e), learned(e))}
     rows = {name: behaviour(env, make, per_world) for name, make in makers.items()}
     out = {"checkpoint": str(checkpoint), "map": env.map.name, "trained_map": c["map"],
            "episodes": per_world * env.num_worlds, "policies": rows}
+    if acting:
+        out["acting"] = dict(acting)
     if target is not None:
         out["transfer"] = target
     return out
@@ -155,10 +157,15 @@ if __name__ == "__main__":
     ap.add_argument("--episodes", type=int, default=EVAL_EPISODES)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--json")
+    ap.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                    help="an acting field instead of the run's, as for garl-warp eval --set")
     a = ap.parse_args()
     if a.checkpoint is None and a.map is None:
         ap.error("give a checkpoint, --map MAP, or both")
-    result = (behaviour_table(a.checkpoint, a.episodes, a.device, a.map) if a.checkpoint
+    from garl_warp.bench.learn_bench import parse_overrides
+
+    result = (behaviour_table(a.checkpoint, a.episodes, a.device, a.map, parse_overrides(a.set))
+              if a.checkpoint
               else heuristics_table(a.map, a.episodes, a.device))
     print(format_behaviour(result))
     if a.json:
