@@ -278,3 +278,118 @@ def test_readme_many_layouts_is_the_result():
             f"{o['greedy_ugv+garl_uav']['efficiency']:.3f}; its UGVs beside greedy UAVs "
             f"{n['garl_ugv+greedy_uav']['efficiency']:.3f}, one layout "
             f"{o['garl_ugv+greedy_uav']['efficiency']:.3f}, random {n['random']['efficiency']:.3f})") in docs
+
+
+def _stay_row(scale: str, mask: str, values: list[float]) -> str:
+    """A row of README's table of λ on `kaist` per seed, with mean ± 95 % interval."""
+    from garl_warp.training.evaluation import interval
+
+    mean, half = interval(values)
+    cells = " | ".join(f"{v:.3f}" for v in values)
+    return f"| {scale} | {mask} | {cells} | {mean:.3f} ± {half:.3f} |"
+
+
+def test_readme_relative_memory_and_stay_mask_are_the_results():
+    """README's runs with the relative memory scale, the λ on `kaist` of every many-layout
+    run with and without the stay mask (each an `eval --set` JSON of that run's best.pt),
+    and the swaps of the relative run of seed 0."""
+    import json
+
+    from garl_warp.bench.behaviour import format_behaviour
+    from garl_warp.bench.learn_bench import format_transfer
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    readme_raw = (ROOT / "README.md").read_text()
+    readme = _flat("README.md")
+    mean_scale = json.loads((res / "learn-cpu-trainsh-map-seeds-120.json").read_text())
+    rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    assert rel["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120,
+                                "ugv_memory_scale": "relative"}
+    assert [r["seed"] for r in rel["runs"]] == [r["seed"] for r in mean_scale["runs"]] == [0, 1, 2]
+    assert format_transfer(json.loads(
+        (res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())) in readme_raw
+    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in rel["runs"])
+    assert f"{walls} s" in readme
+    stay = {}
+    for name, learn in (("map-seeds-120", mean_scale), ("map-seeds-120-relative", rel)):
+        values = []
+        for run in learn["runs"]:
+            e = json.loads((res / f"eval-kaist-{name}-seed{run['seed']}-stay.json").read_text())
+            assert e["acting"] == {"ugv_stay_needs_release": True}
+            assert e["map"] == "kaist" and e["trained_map"] == "kaist-like" and e["episodes"] == 50
+            assert f"kaist-like__garl__{run['seed']}__" in e["checkpoint"]
+            values.append(e["policies"]["garl"]["efficiency"]["mean"])
+        stay[name] = values
+    rows = [_stay_row("mean (ours)", "off", _on_kaist(mean_scale)),
+            _stay_row("mean (ours)", "on", stay["map-seeds-120"]),
+            _stay_row("relative", "off", _on_kaist(rel)),
+            _stay_row("relative", "on", stay["map-seeds-120-relative"])]
+    for row in rows:
+        assert row in readme_raw, row
+    for name, off, on in (("mean", _on_kaist(mean_scale), stay["map-seeds-120"]),
+                          ("relative", _on_kaist(rel), stay["map-seeds-120-relative"])):
+        mean, half = interval([b - a for a, b in zip(off, on, strict=True)])
+        assert f"the mask adds {mean:+.3f} ± {half:.3f} λ to the {name} scale's runs" in readme
+    diffs = [b - a for a, b in zip(_on_kaist(mean_scale), _on_kaist(rel), strict=True)]
+    mean, half = interval(diffs)
+    assert f"relative minus mean scale, seed-paired, {mean:+.3f} ± {half:.3f} λ" in readme
+    assert min(diffs) > 0
+    assert "{:+.2f}, {:+.2f} and {:+.2f})".format(*diffs) in readme
+    there = json.loads((res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    trained = next(r for r in there["rows"] if r["evaluated_on"] == "kaist")["lambda_trained_there"]
+    best = interval(stay["map-seeds-120-relative"])[0]
+    assert (f"reaches {best:.3f} on `kaist`, transfer score {best / trained['mean']:.2f}"
+            in readme)
+    s = rel["summary"]["garl"]
+    assert f"final λ {_pm(s['final_efficiency'])}, `best.pt` {_pm(s['best_efficiency'])}" in readme
+    with_mask = json.loads((res / "behaviour-cpu-transfer-kaist-relative-stay.json").read_text())
+    without = json.loads((res / "behaviour-cpu-transfer-kaist-relative.json").read_text())
+    before = json.loads((res / "behaviour-cpu-transfer-kaist-map-seeds-120.json").read_text())
+    assert with_mask["acting"] == {"ugv_stay_needs_release": True} and "acting" not in without
+    for d in (with_mask, without):
+        assert "kaist-like__garl__0__" in d["checkpoint"] and d["map"] == "kaist"
+        assert d["episodes"] == 50
+    assert format_behaviour(with_mask) in readme_raw
+    w, o, b = with_mask["policies"], without["policies"], before["policies"]
+    ug = "garl_ugv+greedy_uav"
+    assert (f"beside greedy UAVs its UGVs reach {w[ug]['efficiency']:.3f} with the mask and "
+            f"{o[ug]['efficiency']:.3f} without (mean scale {b[ug]['efficiency']:.3f}) and drive "
+            f"in {w[ug]['drive_slots_per_ugv']:.1f} and {o[ug]['drive_slots_per_ugv']:.1f} slots "
+            f"(mean scale {b[ug]['drive_slots_per_ugv']:.1f}, greedy "
+            f"{w['greedy']['drive_slots_per_ugv']:.1f})") in readme
+    docs = _flat("docs/results.md")
+    k = next(r for r in there["rows"] if r["evaluated_on"] == "kaist")
+    assert (f"reach λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} "
+            f"on `kaist`, transfer score {k['transfer_score']:.2f}") in docs
+    assert f"seed-paired {mean:+.2f} ± {half:.2f}), and {best:.2f} with the UGVs' own stop" in docs
+    assert (f"beside greedy UAVs reach {w[ug]['efficiency']:.3f} (mean scale "
+            f"{b[ug]['efficiency']:.3f};") in docs
+    assert (f"release about as often as greedy's ({w['garl']['releases_per_ugv']:.2f} a UGV "
+            f"against {w['greedy']['releases_per_ugv']:.2f}) and drive in "
+            f"{w['garl']['drive_slots_per_ugv']:.1f} slots") in readme
+    gu = "greedy_ugv+garl_uav"
+    assert f"its UAVs ({w[gu]['efficiency']:.3f} from greedy's stops)" in readme
+    assert abs(w[gu]['efficiency'] - b[gu]['efficiency']) < 0.15  # "about where ... were"
+
+
+def test_readme_kaist_stops_inside_obstacles():
+    """README's count of the real campus's stops where UAVs cannot take off."""
+    import numpy as np
+    from matplotlib.path import Path as Polygon
+
+    from garl_warp import load_map
+
+    from .conftest import shared_map
+
+    shared_map("kaist")
+    m = load_map("kaist")
+    blocked = np.flatnonzero(~m.stop_free)
+    kinds = []
+    for b in blocked:
+        (kind,) = {o.kind for o in m.obstacles if Polygon(o.ring).contains_point(m.stops.pos[b])}
+        kinds.append(kind)
+    assert all(load_map(n).stop_free.all() for n in ("kaist-like", "ucla-like"))
+    assert (f"{len(blocked)} of the {m.num_stops} `kaist` stops lie inside obstacles "
+            f"({kinds.count('boundary')} of them inside the boundary bands the ring road runs "
+            f"along, {kinds.count('lake')} in the lake)") in _flat("README.md")
