@@ -393,3 +393,32 @@ def test_readme_kaist_stops_inside_obstacles():
     assert (f"{len(blocked)} of the {m.num_stops} `kaist` stops lie inside obstacles "
             f"({kinds.count('boundary')} of them inside the boundary bands the ring road runs "
             f"along, {kinds.count('lake')} in the lake)") in _flat("README.md")
+
+
+def test_readme_one_layout_relative_is_the_result():
+    """README's one-layout runs with the relative memory scale beside those with ours."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_transfer
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    readme = _flat("README.md")
+    one = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
+    rel = json.loads((res / "learn-cpu-trainsh-kaist-like-relative.json").read_text())
+    assert rel["overrides"] == {"hidden": 32, "epochs": 4, "ugv_memory_scale": "relative"}
+    assert one["overrides"] == {"hidden": 32, "epochs": 4}
+    assert [r["seed"] for r in rel["runs"]] == [r["seed"] for r in one["runs"]] == [0, 1, 2]
+    table = format_transfer(json.loads(
+        (res / "transfer-cpu-trainsh-kaist-like-relative.json").read_text()))
+    assert table in (ROOT / "README.md").read_text()
+    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in rel["runs"])
+    assert f"{walls} s" in readme
+    assert (f"Per seed on `kaist` {_per_seed(rel)} against {_per_seed(one)} for the one-layout "
+            "runs with our scale") in readme
+    diffs = [b - a for a, b in zip(_on_kaist(one), _on_kaist(rel), strict=True)]
+    mean, half = interval(diffs)
+    assert f"(seed-paired {mean:+.3f} ± {half:.3f} λ)" in readme
+    assert min(diffs) > 0 and mean - half < 0  # "every seed gains", "includes zero"
+    s = rel["summary"]["garl"]
+    assert f"final λ {_pm(s['final_efficiency'])}, `best.pt` {_pm(s['best_efficiency'])}" in readme
