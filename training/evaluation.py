@@ -171,14 +171,14 @@ evaluation may set them (``garl-warp eval --set``): e.g. a policy trained where 
 lets UAVs take off (the field changes nothing there) evaluated on ``kaist`` with it on."""
 
 
-def acting_config(tc: TrainConfig, acting: dict | None, flag: str = "--set") -> TrainConfig:
+def acting_config(tc: TrainConfig, acting: dict | None) -> TrainConfig:
     """``tc`` with the :data:`ACTING_FIELDS` of ``acting`` set; any other field is a
-    one-line ``ValueError`` naming ``flag`` (it would need other weights or training)."""
+    one-line ``ValueError`` naming ``--set`` (it would need other weights or training)."""
     if not acting:
         return tc
     bad = sorted(set(acting) - set(ACTING_FIELDS))
     if bad:
-        raise ValueError(f"{flag} {bad[0]}: an evaluation can set only fields that leave the "
+        raise ValueError(f"--set {bad[0]}: an evaluation can set only fields that leave the "
                          f"weights as trained ({', '.join(ACTING_FIELDS)})")
     out = replace(tc, **acting)
     out.resolved()  # the same checks as a training run's (e.g. no such field for maddpg)

@@ -156,7 +156,7 @@ def build_ugv_policy(name: str, graph: UGVGraph, num_ugvs: int, cfg) -> UGVActor
     if m.kind != "ippo":
         raise ValueError(f"method {name!r} has its own learner ({m.learner}); no IPPO UGV policy")
     policy = m.build(graph, num_ugvs, cfg)
-    policy.stay_needs_release = bool(getattr(cfg, "ugv_stay_needs_release", False))
+    policy.stay_needs_release = cfg.ugv_stay_needs_release
     return policy
 
 
