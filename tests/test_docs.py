@@ -395,6 +395,19 @@ def test_readme_kaist_stops_inside_obstacles():
             f"along, {kinds.count('lake')} in the lake)") in _flat("README.md")
 
 
+def test_readme_kaist_like_bands_stops_inside_obstacles():
+    """README's average count of stops inside the bands of ``kaist-like-bands``."""
+    import numpy as np
+
+    from garl_warp import load_map
+
+    maps = [load_map("kaist-like-bands", seed=s) for s in range(30)]
+    blocked = np.mean([(~m.stop_free).sum() for m in maps])
+    stops = np.mean([m.num_stops for m in maps])
+    assert (f"them ({blocked:.1f} of {stops:.0f} stops on average over seeds 0-29; on the real "
+            "`kaist` 30 of 85)") in _flat("README.md")
+
+
 def test_readme_one_layout_relative_is_the_result():
     """README's one-layout runs with the relative memory scale beside those with ours."""
     import json

@@ -170,6 +170,24 @@ def test_builtin_campuses(name, buildings, sensors, stops, edges, extent):
     assert again.stops.pos.tobytes() == m.stops.pos.tobytes()
 
 
+def test_kaist_like_bands_is_kaist_like_with_stops_inside_boundary_bands():
+    # Same seed, same layout; only the bands are new, and they make some stops (on the
+    # border roads) ones UAVs cannot take off from, as the real KAIST ring road's.
+    inside = []
+    for seed in range(4):
+        base, banded = load_map("kaist-like", seed=seed), load_map("kaist-like-bands", seed=seed)
+        assert banded.stops.pos.tobytes() == base.stops.pos.tobytes()
+        assert banded.sensors.tobytes() == base.sensors.tobytes()
+        bands = [o for o in banded.obstacles if o.kind == "boundary"]
+        assert len(bands) == 3 and len(banded.obstacles) == len(base.obstacles) + 3
+        assert base.stop_free.all() and banded.stop_free[banded.start_stop]
+        assert not banded.inside_obstacle(banded.sensors).any()
+        blocked = ~banded.stop_free
+        assert (banded.inside_obstacle(banded.stops.pos) == blocked).all()
+        inside.append(int(blocked.sum()))
+    assert min(inside) >= 5 and len(set(inside)) > 1  # the choice of edges is seeded
+
+
 def test_ucla_like_has_a_thin_middle():
     m = load_map("ucla-like")
     x = m.sensors[:, 0]

@@ -60,6 +60,34 @@ def test_stop_coordinates_reach_the_policy_only_when_asked(env, positions):
     assert built.stop_positions is positions
 
 
+@pytest.mark.parametrize("on", [True, False])
+def test_stop_free_input_reaches_the_policy_only_when_asked(env, on):
+    # Marking some stops as inside an obstacle changes the encoding iff the input is on;
+    # the flag is the campus's (a non-persistent buffer), so the state_dict keys stay.
+    from dataclasses import replace
+
+    from garl_warp.models.registry import build_ugv_policy
+
+    graph = UGVGraph.from_env(env)
+    assert graph.stop_free.all()  # kaist-like: every stop free
+    blocked = graph.stop_free.clone()
+    blocked[::3] = False
+    outs, keys = [], []
+    for g in (graph, replace(graph, stop_free=blocked)):
+        torch.manual_seed(0)
+        p = UGVPolicy(g, "garl", hidden=16, stop_free_input=on)
+        outs.append(p.features({k: v.clone() for k, v in env.obs.items()})[0])
+        keys.append(sorted(p.state_dict()))
+    assert torch.equal(outs[0], outs[1]) != on
+    torch.manual_seed(0)
+    assert keys[0] == sorted(UGVPolicy(graph, "garl", hidden=16).state_dict())
+    built = build_ugv_policy("garl", graph, env.num_ugvs,
+                             TrainConfig(method="garl", hidden=16, ugv_stop_free_input=on))
+    assert built.stop_free_input is on
+    with pytest.raises(ValueError, match="ugv_stop_free_input: method 'dgn'"):
+        TrainConfig(method="dgn", ugv_stop_free_input=True).resolved()
+
+
 def test_stay_needs_release_masks_the_own_stop_only_where_release_is_impossible(env):
     from garl_warp.models.registry import build_ugv_policy
 

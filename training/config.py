@@ -250,6 +250,10 @@ class TrainConfig:
     """The GARL family's stop features hold each stop's coordinates (eq. 9b; the paper's
     and the authors'); False keeps only the remembered data (ours, for transfer between
     campuses: coordinates tie the policy to its training layout)."""
+    ugv_stop_free_input: bool = False
+    """The GARL family's stop features also say whether UAVs can take off from each stop
+    (1) or it lies inside an obstacle (0) (ours, for transfer to a campus with such stops,
+    as the real ``kaist``; the paper's features do not)."""
     uav_dist: str = "beta"
     """UAV move distribution: beta (ours) | normal (the authors': tanh mean, std in
     [1/e, e]); see ``garl_warp.models.uav_policy``."""
@@ -302,6 +306,9 @@ class TrainConfig:
         if not self.ugv_stop_positions and self.method not in METHODS:
             raise ValueError(f"TrainConfig.ugv_stop_positions False: method {self.method!r} "
                              f"has its own stop features; only {', '.join(METHODS)} drop them")
+        if self.ugv_stop_free_input and self.method not in METHODS:
+            raise ValueError(f"TrainConfig.ugv_stop_free_input: method {self.method!r} has "
+                             f"its own stop features; only {', '.join(METHODS)} take this field")
         if self.ugv_stay_needs_release and self.method == "maddpg":
             raise ValueError("TrainConfig.ugv_stay_needs_release: method 'maddpg' has its own "
                              "UGV actor and masks; only the IPPO methods take this field")

@@ -11,6 +11,12 @@ seeded random order, keeping the net connected with a few loops, until the road 
 reaches the campus budget. Buildings stand in bands along the remaining streets.
 Both are seeded: the same name and seed give the same map on every machine. Each carries
 the authors' UGV reward factor of the campus it imitates (3 KAIST, 0.75 UCLA).
+
+``kaist-like-bands`` (ours, for transfer): each ``kaist-like`` layout of the same seed with
+thin boundary bands laid over the roads of some of its outer edges, as the real KAIST ring
+road runs inside the campus's boundary bands (30 of the real ``kaist`` map's 85 stops lie
+inside obstacles, none of a ``kaist-like`` one's). UAVs cannot take off from a stop inside a
+band, so a policy trained on these layouts meets such stops.
 """
 
 from __future__ import annotations
@@ -50,6 +56,8 @@ class CampusSpec:
     lakes: tuple[tuple[float, float, float], ...]
     ugv_reward_factor: float  # f of the authors' UGV reward on the campus this one imitates
     extra_buildings: tuple[tuple[float, float, float, float], ...] = ()  # x0, y0, x1, y1 areas
+    edge_bands: int = 0  # this many of district 0's four outer edges get a boundary band
+    layout_of: str | None = None  # draw the layout of this campus (same seed, same layout)
 
 
 BUILTIN: dict[str, CampusSpec] = {
@@ -84,7 +92,12 @@ BUILTIN: dict[str, CampusSpec] = {
         extra_buildings=((760.0, 1220.0, 1000.0, 1500.0),),
     ),
 }
-_EXTRA_COUNT = {"kaist-like": 0, "ucla-like": 3}
+BUILTIN["kaist-like-bands"] = CampusSpec(
+    **{**BUILTIN["kaist-like"].__dict__, "name": "kaist-like-bands", "edge_bands": 3,
+       "layout_of": "kaist-like"})
+_EXTRA_COUNT = {"kaist-like": 0, "ucla-like": 3, "kaist-like-bands": 0}
+_BAND_HALF_WIDTH = 14.0  # m: covers a border road's bend (+-6 m) and stays off the
+# buildings, which stand 18 m or more from a street
 
 
 def _bent_road(rng: np.random.Generator, nodes: np.ndarray, amp: float) -> np.ndarray:
@@ -226,12 +239,28 @@ def _street_bands(
     return bands
 
 
+def _edge_bands(rng: np.random.Generator, part: _Part, count: int, first: int
+                ) -> list[Obstacle]:
+    """``count`` boundary bands, each a strip 2 x ``_BAND_HALF_WIDTH`` wide along one of the
+    district's outer edges (seeded choice), over the border road that may run there."""
+    h, pad = _BAND_HALF_WIDTH, 30.0
+    edges = {  # x0, y0, x1, y1 of the strip
+        "west": (part.x0 - h, part.y0 - pad, part.x0 + h, part.y1 + pad),
+        "east": (part.x1 - h, part.y0 - pad, part.x1 + h, part.y1 + pad),
+        "south": (part.x0 - pad, part.y0 - h, part.x1 + pad, part.y0 + h),
+        "north": (part.x0 - pad, part.y1 - h, part.x1 + pad, part.y1 + h),
+    }
+    names = sorted(rng.choice(list(edges), size=count, replace=False))
+    return [Obstacle("boundary", np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]),
+                     f"B{first + k}") for k, (x0, y0, x1, y1) in enumerate(edges[n] for n in names)]
+
+
 def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     """Generate the built-in campus ``name`` (see :data:`BUILTIN`)."""
     if name not in BUILTIN:
         raise MapError(f"unknown built-in map {name!r}; choose from {sorted(BUILTIN)}")
     spec = BUILTIN[name]
-    rng = np.random.default_rng([seed, sum(map(ord, name))])
+    rng = np.random.default_rng([seed, sum(map(ord, spec.layout_of or name))])
     obstacles: list[Obstacle] = []
     taken: list[tuple[np.ndarray, np.ndarray]] = []
     setback, amp = 18.0, 6.0
@@ -303,6 +332,9 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
         blocks = [(np.array(area[:2]), np.array(area[2:]))]
         for ring in _place_buildings(rng, blocks, _EXTRA_COUNT[name], taken):
             obstacles.append(Obstacle("building", ring, f"b{len(obstacles)}"))
+    if spec.edge_bands:
+        # Drawn after the whole layout, so a banded campus has the layout of its base.
+        obstacles.extend(_edge_bands(rng, spec.parts[0], spec.edge_bands, len(obstacles)))
     opts = options
     if opts.num_sensors is None:
         opts = MapOptions(**{**options.__dict__, "num_sensors": spec.num_sensors})

@@ -118,7 +118,8 @@ class Method:
 def _garl(method: str):
     def build(graph: UGVGraph, num_ugvs: int, cfg) -> UGVActorCritic:
         return UGVPolicy(graph, method, cfg.hidden, cfg.mc_layers, cfg.e_layers, cfg.threshold,
-                         stop_positions=cfg.ugv_stop_positions)
+                         stop_positions=cfg.ugv_stop_positions,
+                         stop_free_input=cfg.ugv_stop_free_input)
     return build
 
 

@@ -33,6 +33,7 @@ class UGVGraph:
         data_norm: GB per unit of the memory feature (:data:`MEMORY_SCALES`); with
             ``relative`` the floor of each observation's own scale.
         relative: scale each observation's memory by its largest known entry.
+        stop_free: (B,) bool, stops UAVs can take off from (not inside an obstacle).
     """
 
     stop_pos: torch.Tensor
@@ -41,6 +42,7 @@ class UGVGraph:
     scale: float
     data_norm: float
     relative: bool = False
+    stop_free: torch.Tensor | None = None
 
     @classmethod
     def from_env(cls, env, memory_scale: str = "mean") -> UGVGraph:
@@ -63,7 +65,8 @@ class UGVGraph:
             norm = env.cfg.data_max * max(1.0, float(env.stop_reach_counts.mean()))
         st = env.static
         return cls(env.stop_pos.float(), env.sp_dist.float(), env.adjacency,
-                   float(max(st.width, st.height)), norm, memory_scale == "relative")
+                   float(max(st.width, st.height)), norm, memory_scale == "relative",
+                   env.stop_free.bool())
 
 
 class MemoryFeature(nn.Module):
@@ -99,6 +102,9 @@ class UGVPolicy(UGVActorCritic):
             default); False keeps only its remembered data (ours, for transfer: coordinates
             name places of the training layout, which mean nothing on another campus, so
             the policy must read the graph, its memory and the UGVs' relative places).
+        stop_free_input: a stop's node features also hold 1 where UAVs can take off there
+            and 0 where it lies inside an obstacle (ours, for transfer to a campus with such
+            stops; the paper's features do not say it).
 
     Shapes (W worlds, U UGVs, B stops):
         obs: ``ugv_memory`` (W, U, B), ``ugv_stop`` (W, U), ``ugv_pos`` (W, U, 2),
@@ -110,21 +116,28 @@ class UGVPolicy(UGVActorCritic):
 
     def __init__(self, graph: UGVGraph, method: str = "garl", hidden: int = 64,
                  mc_layers: int = 3, e_layers: int = 3, threshold: float = 500.0,
-                 dist_unit: float = 100.0, stop_positions: bool = True):
+                 dist_unit: float = 100.0, stop_positions: bool = True,
+                 stop_free_input: bool = False):
         super().__init__()
         if method not in METHODS:
             raise ValueError(f"UGVPolicy: unknown method {method!r}; choose from {METHODS}")
         self.method, self.threshold, self.dist_unit = method, threshold, dist_unit
-        self.stop_positions = stop_positions
+        self.stop_positions, self.stop_free_input = stop_positions, stop_free_input
         self.use_mc = "no-mc" not in method
         self.use_e = not method.endswith("no-e") and not method.endswith("no-mc-e")
         self.register_buffer("stop_pos", graph.stop_pos / graph.scale)
         self.register_buffer("sp_dist", graph.sp_dist)
         self.register_buffer("laplacian", normalized_laplacian(graph.adjacency))
         self.scale = graph.scale
+        free = graph.stop_free if graph.stop_free is not None else torch.ones(
+            graph.stop_pos.shape[0], dtype=torch.bool)
+        # Not in the state_dict: like every buffer it is the campus's, not the run's, and
+        # checkpoints written before this input existed keep their exact keys.
+        self.register_buffer("stop_free", free.float().to(graph.stop_pos.device),
+                             persistent=False)
         self.memory = MemoryFeature(graph)
         enc = MCGCN if self.use_mc else GCN
-        self.encoder = enc(3 if stop_positions else 1, hidden, mc_layers)
+        self.encoder = enc(1 + 2 * stop_positions + stop_free_input, hidden, mc_layers)
         self.readout = nn.Linear(2 * hidden + 1, hidden)  # phi_H (eq. 23), plus time left
         self.ecomm = EComm(hidden, e_layers) if self.use_e else None
         self.build_heads(hidden)
@@ -136,6 +149,8 @@ class UGVPolicy(UGVActorCritic):
         x = self.memory(mem).reshape(W * U, B, 1)
         if self.stop_positions:
             x = torch.cat([self.stop_pos.expand(W * U, B, 2), x], -1)
+        if self.stop_free_input:
+            x = torch.cat([x, self.stop_free.view(1, B, 1).expand(W * U, B, 1)], -1)
         stops_m = stops.repeat_interleave(U, dim=0)  # (W*U, U): every UGV's stop, per sample
         own = torch.arange(U, device=mem.device).repeat(W)
         structure = structure_features(self.sp_dist, stops_m, own, self.threshold,
