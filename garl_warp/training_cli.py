@@ -172,10 +172,11 @@ def evaluate(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: int | None 
         from garl_warp.training.checkpoint import load_checkpoint
         from garl_warp.training.evaluation import checkpoint_policy, eval_env, transfer_target
 
-        c = load_checkpoint(checkpoint, device)["config"]
+        state = load_checkpoint(checkpoint, device)
+        c = state["config"]
         the_map, env_cfg, target = transfer_target(c["map"], c["env"], map_name, env_overrides)
         env, _ = eval_env(the_map, env_cfg, 1, 1, device, seed)
-        make, tc = checkpoint_policy(checkpoint, env, deterministic, target, acting)
+        make, tc = checkpoint_policy(checkpoint, env, deterministic, target, acting, state)
         traj = rollout(env, make(env), record_world=0)
         plot_rollout(env.map, traj, render, tc.method)
     return out

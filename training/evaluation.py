@@ -186,14 +186,16 @@ def acting_config(tc: TrainConfig, acting: dict | None) -> TrainConfig:
 
 
 def load_learned(checkpoint: str, env: BatchedEnvBase, target: str | None = None,
-                 acting: dict | None = None):
+                 acting: dict | None = None, state: dict | None = None):
     """(ugv, uav, TrainConfig) of a checkpoint, built for ``env`` (its map may be another
     than the training one: :func:`~.checkpoint.load_weights`), on its device, in eval
     mode; ``target`` names that world in the error when the weights cannot fit it;
-    ``acting`` sets :data:`ACTING_FIELDS` instead of the run's."""
+    ``acting`` sets :data:`ACTING_FIELDS` instead of the run's; ``state``: the checkpoint
+    already loaded (on ``env``'s device), so it is not read again."""
     from .ippo import make_policies
 
-    state = load_checkpoint(checkpoint, str(env.device))
+    if state is None:
+        state = load_checkpoint(checkpoint, str(env.device))
     tc = acting_config(train_config_of(state), acting)
     with weights_fit(checkpoint, tc.method, target):
         ugv, uav = make_policies(env, tc)
@@ -203,13 +205,15 @@ def load_learned(checkpoint: str, env: BatchedEnvBase, target: str | None = None
 
 
 def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic: bool = False,
-                      target: str | None = None, acting: dict | None = None
+                      target: str | None = None, acting: dict | None = None,
+                      state: dict | None = None
                       ) -> tuple[Callable[[BatchedEnvBase], Policy], TrainConfig]:
     """``make(env) -> policy`` of a checkpoint of any method, and its TrainConfig: the
     learned UGV and UAV policies of an IPPO method (:func:`learned_policy`), the registered
-    loader's policy of a method with its own learner; ``target`` as for
-    :func:`load_learned` (``acting`` too, for IPPO methods)."""
-    state = load_checkpoint(checkpoint, str(env.device))
+    loader's policy of a method with its own learner; ``target``, ``acting`` (IPPO methods
+    only) and ``state`` as for :func:`load_learned`."""
+    if state is None:
+        state = load_checkpoint(checkpoint, str(env.device))
     tc = train_config_of(state)
     method = get_method(tc.method)
     if method.kind == "learner":
@@ -223,7 +227,7 @@ def checkpoint_policy(checkpoint: str | Path, env: BatchedEnvBase, deterministic
                 return loader(e, state, deterministic)
 
         return make, tc
-    ugv, uav, tc = load_learned(str(checkpoint), env, target, acting)
+    ugv, uav, tc = load_learned(str(checkpoint), env, target, acting, state)
     return (lambda e: learned_policy(ugv, uav, e, deterministic)), tc
 
 
@@ -263,7 +267,7 @@ def evaluate_checkpoint(checkpoint: str, episodes: int = EVAL_EPISODES, worlds: 
     c = state["config"]
     the_map, env_cfg, target = transfer_target(c["map"], c["env"], map_name, env_overrides)
     env, per_world = eval_env(the_map, env_cfg, episodes, worlds, device, seed)
-    make, tc = checkpoint_policy(checkpoint, env, deterministic, target, acting)
+    make, tc = checkpoint_policy(checkpoint, env, deterministic, target, acting, state)
     out = compare(env, per_world, {tc.method: make}, baselines=baselines, swaps=swaps,
                   progress=progress)
     out.update({"map": env.map.name, "trained_map": c["map"], "method": tc.method,
