@@ -408,6 +408,57 @@ def test_readme_kaist_like_bands_stops_inside_obstacles():
             "`kaist` 30 of 85)") in _flat("README.md")
 
 
+def test_readme_bands_runs_are_the_result():
+    """README's runs on layouts with stops inside boundary bands, beside the relative-scale
+    runs with the stay mask, and the swaps of its seed 0 on `kaist`."""
+    import json
+
+    from garl_warp.bench.behaviour import format_behaviour
+    from garl_warp.bench.learn_bench import format_transfer
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    readme_raw = (ROOT / "README.md").read_text()
+    readme = _flat("README.md")
+    bands = json.loads((res / "learn-cpu-trainsh-kaist-like-bands.json").read_text())
+    assert bands["map"] == "kaist-like-bands" and [r["seed"] for r in bands["runs"]] == [0, 1, 2]
+    assert bands["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120,
+                                  "ugv_memory_scale": "relative", "ugv_stop_free_input": True,
+                                  "ugv_stay_needs_release": True}
+    table = json.loads((res / "transfer-cpu-trainsh-kaist-like-bands.json").read_text())
+    assert format_transfer(table) in readme_raw
+    assert f"one population of three runs in one process, {bands['runs'][0]['wall_s']:,.0f} s" \
+        in readme
+    stay = [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
+            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
+    mine = _on_kaist(bands)
+    mean, half = interval([a - b for a, b in zip(mine, stay, strict=True)])
+    assert (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
+            f"{' / '.join(f'{x:.3f}' for x in stay)} for the relative-scale runs") in readme
+    assert f"(seed-paired {mean:+.3f} ± {half:.3f} λ)" in readme and mean < 0
+    kl = next(r for r in table["rows"] if r["evaluated_on"] == "kaist-like")
+    assert (f"{kl['lambda_transferred']['mean']:.3f} against "
+            f"{kl['lambda_trained_there']['mean']:.3f} for runs trained there") in readme
+    s = bands["summary"]["garl"]
+    assert f"final λ {_pm(s['final_efficiency'])}, `best.pt` {_pm(s['best_efficiency'])}. The" \
+        in readme
+    beh = json.loads((res / "behaviour-cpu-transfer-kaist-bands.json").read_text())
+    assert beh["map"] == "kaist" and beh["episodes"] == 50
+    assert format_behaviour(beh) in readme_raw
+    rel = json.loads((res / "behaviour-cpu-transfer-kaist-relative-stay.json").read_text())
+    b, r = beh["policies"], rel["policies"]
+    ug, gu = "garl_ugv+greedy_uav", "greedy_ugv+garl_uav"
+    assert (f"Its UAVs flown from greedy's stops reach {b[gu]['efficiency']:.3f} (the relative "
+            f"run's {r[gu]['efficiency']:.3f}), its UGVs beside greedy UAVs "
+            f"{b[ug]['efficiency']:.3f} (the relative run's {r[ug]['efficiency']:.3f}) and drive "
+            f"in {b[ug]['drive_slots_per_ugv']:.1f} slots ({r[ug]['drive_slots_per_ugv']:.1f})"
+            ) in readme
+    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
+    assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
+            f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
+    assert f"their UGVs beside greedy UAVs {b[ug]['efficiency']:.3f}," in _flat("docs/results.md")
+
+
 def test_readme_one_layout_relative_is_the_result():
     """README's one-layout runs with the relative memory scale beside those with ours."""
     import json
