@@ -428,7 +428,7 @@ def test_cli_maps(tmp_path, capsys):
                            f"{s['edge_p90_m']:.1f}", f"{s['road_km']:.2f}", "85", "138"]
     assert main(["maps", "list"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
-        "map", "kaist-like", "ucla-like", "real"]  # and a line on the real campus kaist
+        "map", "kaist-like", "kaist-like-bands", "ucla-like", "real"]  # and a line on kaist
     r = subprocess.run([sys.executable, "-m", "garl_warp", "maps", "build",
                         str(tmp_path / "none.osm"), "-o", str(tmp_path / "x.geojson")],
                        capture_output=True, text=True)
