@@ -95,7 +95,7 @@ BUILTIN: dict[str, CampusSpec] = {
 BUILTIN["kaist-like-bands"] = CampusSpec(
     **{**BUILTIN["kaist-like"].__dict__, "name": "kaist-like-bands", "edge_bands": 3,
        "layout_of": "kaist-like"})
-_EXTRA_COUNT = {"kaist-like": 0, "ucla-like": 3, "kaist-like-bands": 0}
+_EXTRA_COUNT = {"kaist-like": 0, "ucla-like": 3}  # per layout (``layout_of or name``)
 _BAND_HALF_WIDTH = 14.0  # m: covers a border road's bend (+-6 m) and stays off the
 # buildings, which stand 18 m or more from a street
 
@@ -260,7 +260,8 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     if name not in BUILTIN:
         raise MapError(f"unknown built-in map {name!r}; choose from {sorted(BUILTIN)}")
     spec = BUILTIN[name]
-    rng = np.random.default_rng([seed, sum(map(ord, spec.layout_of or name))])
+    layout = spec.layout_of or name
+    rng = np.random.default_rng([seed, sum(map(ord, layout))])
     obstacles: list[Obstacle] = []
     taken: list[tuple[np.ndarray, np.ndarray]] = []
     setback, amp = 18.0, 6.0
@@ -330,7 +331,7 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
             obstacles.append(Obstacle("building", ring, f"b{len(obstacles)}"))
     for area in spec.extra_buildings:
         blocks = [(np.array(area[:2]), np.array(area[2:]))]
-        for ring in _place_buildings(rng, blocks, _EXTRA_COUNT[name], taken):
+        for ring in _place_buildings(rng, blocks, _EXTRA_COUNT[layout], taken):
             obstacles.append(Obstacle("building", ring, f"b{len(obstacles)}"))
     if spec.edge_bands:
         # Drawn after the whole layout, so a banded campus has the layout of its base.

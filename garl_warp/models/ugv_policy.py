@@ -33,7 +33,8 @@ class UGVGraph:
         data_norm: GB per unit of the memory feature (:data:`MEMORY_SCALES`); with
             ``relative`` the floor of each observation's own scale.
         relative: scale each observation's memory by its largest known entry.
-        stop_free: (B,) bool, stops UAVs can take off from (not inside an obstacle).
+        stop_free: (B,) bool, stops UAVs can take off from (not inside an obstacle);
+            None: every stop.
     """
 
     stop_pos: torch.Tensor
