@@ -68,6 +68,12 @@ def _maps(a: argparse.Namespace) -> None:
             opts[name] = True
     if a.road_km is not None:
         opts["road_km"] = a.road_km
+    if a.map_seed is not None:
+        if a.source not in list_builtin():
+            raise ValueError(f"--map-seed {a.map_seed}: only a built-in campus has layouts "
+                             f"({', '.join(list_builtin())}), not {a.source!r}")
+        _positive("--map-seed", a.map_seed, allow_zero=True)
+        opts["seed"] = a.map_seed
     if a.maps_cmd == "show":
         check_output_path(a.output, "-o/--output", IMAGE_SUFFIXES)
     else:
@@ -357,6 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--road-km", type=float,
                        help="thin the road net to at most this many km (default: keep all; "
                             "the real campus kaist: 9)")
+        p.add_argument("--map-seed", type=int,
+                       help="layout of a built-in campus (default: 0, its usual one; "
+                            "training with map_seeds=N meets layouts 0..N-1)")
 
     rp = sub.add_parser("rollout", help="run a heuristic policy and print the metrics",
                         description="run a heuristic policy for whole episodes and print the "

@@ -408,6 +408,26 @@ def test_readme_kaist_like_bands_stops_inside_obstacles():
             "`kaist` 30 of 85)") in _flat("README.md")
 
 
+def test_readme_kaist_ring_statistics():
+    """README's averages over the first 30 ``kaist-ring`` layouts (the banded ones share
+    their roads and stops)."""
+    import numpy as np
+
+    from garl_warp import load_map
+    from garl_warp.maps.geometry import polyline_length
+    from garl_warp.maps.ring import RING
+
+    n = RING["kaist-ring"].corners
+    maps = [load_map("kaist-ring-bands", seed=s) for s in range(30)]
+    stops = np.mean([m.num_stops for m in maps])
+    km = np.mean([m.summary()["road_km"] for m in maps])
+    ring = np.mean([sum(polyline_length(r) for r in m.roads[:n]) / 1000.0 for m in maps])
+    blocked = np.mean([(~m.stop_free).sum() for m in maps])
+    assert (f"Over seeds 0-29: {stops:.1f} stops and {km:.2f} km of road on average ({ring:.2f} km "
+            f"of it the ring; real `kaist` 85 stops, 8.95 km), {blocked:.1f} stops inside the "
+            "bands.") in _flat("README.md")
+
+
 def test_readme_bands_runs_are_the_result():
     """README's runs on layouts with stops inside boundary bands, beside the relative-scale
     runs with the stay mask, and the swaps of its seed 0 on `kaist`."""

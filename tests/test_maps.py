@@ -15,6 +15,7 @@ from garl_warp.maps.export import write_geojson
 from garl_warp.maps.geometry import (
     clip_polyline,
     point_in_polygon,
+    polyline_length,
     resample_arclengths,
     segments_intersect,
 )
@@ -186,6 +187,52 @@ def test_kaist_like_bands_is_kaist_like_with_stops_inside_boundary_bands():
         assert (banded.inside_obstacle(banded.stops.pos) == blocked).all()
         inside.append(int(blocked.sum()))
     assert min(inside) >= 5 and len(set(inside)) > 1  # the choice of edges is seeded
+
+
+def test_kaist_ring_layouts_are_shaped_like_the_real_campus():
+    # A ring road along the campus edge, spokes from a hub near the centre, three hills and
+    # a lake clear of every road, buildings set back from the roads; seeded per layout.
+    from garl_warp.maps.ring import RING, _road_points
+
+    spec = RING["kaist-ring"]
+    layouts = [load_map("kaist-ring", seed=seed) for seed in range(4)]
+    assert len({m.stops.pos.tobytes() for m in layouts}) == 4
+    for m in layouts:
+        s = m.summary()
+        assert (m.width, m.height) == (1433.0, 1540.0)
+        assert (s["buildings"], s["sensors"], s["mountains"], s["lakes"]) == (85, 138, 3, 1)
+        assert 55 <= s["stops"] <= 95 and 6.5 <= s["road_km"] <= 9.5
+        assert abs(np.median(m.stops.edge_length) - 100.0) <= 15.0
+        assert m.stop_free.all() and not m.inside_obstacle(m.sensors).any()
+        assert np.linalg.norm(m.stops.pos[m.start_stop] - [716.5, 770.0]) < 150.0
+        road = _road_points(m.roads)
+        for o in m.obstacles:
+            d = np.linalg.norm(road[:, None] - o.ring[None], axis=-1).min()
+            assert d >= spec.setback - 1e-6, (o.name, d)
+        # The ring (the first roads, one per side): a closed loop holding every other road
+        # and more than half the road length, as the real campus's ring road (5 of 9 km).
+        ring = m.roads[:spec.corners]
+        assert all(np.allclose(r[-1], ring[(k + 1) % spec.corners][0]) for k, r in enumerate(ring))
+        lengths = [polyline_length(r) for r in m.roads]
+        assert sum(lengths[:spec.corners]) > 0.5 * sum(lengths)
+        outline = np.concatenate([r[:-1] for r in ring])
+        inner = np.concatenate([r[1:-1] for r in m.roads[spec.corners:]])
+        assert point_in_polygon(inner, outline).all()
+        _walk_paths(m.stops, np.random.default_rng(0).integers(0, m.num_stops, size=(100, 2)))
+    again = load_map("kaist-ring", seed=3)
+    assert again.sensors.tobytes() == layouts[3].sensors.tobytes()
+
+
+def test_kaist_ring_bands_is_kaist_ring_with_stops_inside_boundary_bands():
+    inside = []
+    for seed in range(4):
+        base, banded = load_map("kaist-ring", seed=seed), load_map("kaist-ring-bands", seed=seed)
+        assert banded.stops.pos.tobytes() == base.stops.pos.tobytes()
+        assert banded.sensors.tobytes() == base.sensors.tobytes()
+        assert len(banded.obstacles) == len(base.obstacles) + 3
+        assert banded.stop_free[banded.start_stop] and not banded.inside_obstacle(banded.sensors).any()
+        inside.append(int((~banded.stop_free).sum()))
+    assert min(inside) >= 5 and len(set(inside)) > 1
 
 
 def test_ucla_like_has_a_thin_middle():
@@ -428,7 +475,16 @@ def test_cli_maps(tmp_path, capsys):
                            f"{s['edge_p90_m']:.1f}", f"{s['road_km']:.2f}", "85", "138"]
     assert main(["maps", "list"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
-        "map", "kaist-like", "kaist-like-bands", "ucla-like", "real"]  # and a line on kaist
+        "map", "kaist-like", "kaist-like-bands", "kaist-ring", "kaist-ring-bands", "ucla-like",
+        "real"]  # and a line on kaist
+    # --map-seed draws another layout of a built-in campus, and only of one.
+    assert main(["maps", "build", "kaist-ring", "--map-seed", "5", "-o", str(tmp_path / "r.geojson")]) == 0
+    assert load_map(str(tmp_path / "r.geojson")).stops.num_stops == load_map(
+        "kaist-ring", seed=5).stops.num_stops
+    r = subprocess.run([sys.executable, "-m", "garl_warp", "maps", "build", str(tmp_path / "r.geojson"),
+                        "--map-seed", "1", "-o", str(tmp_path / "y.geojson")], capture_output=True,
+                       text=True)
+    assert r.returncode != 0 and r.stderr.count("\n") == 1 and "--map-seed 1" in r.stderr
     r = subprocess.run([sys.executable, "-m", "garl_warp", "maps", "build",
                         str(tmp_path / "none.osm"), "-o", str(tmp_path / "x.geojson")],
                        capture_output=True, text=True)

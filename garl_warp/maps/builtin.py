@@ -17,6 +17,9 @@ thin boundary bands laid over the roads of some of its outer edges, as the real 
 road runs inside the campus's boundary bands (30 of the real ``kaist`` map's 85 stops lie
 inside obstacles, none of a ``kaist-like`` one's). UAVs cannot take off from a stop inside a
 band, so a policy trained on these layouts meets such stops.
+
+``kaist-ring`` and ``kaist-ring-bands`` (ours, for transfer) are campuses of another kind,
+a ring road around hills (garl_warp/maps/ring.py); :data:`BUILTIN` lists them beside these.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ import numpy as np
 
 from .geometry import interpolate_polyline, point_in_polygon
 from .model import Map, MapError, MapOptions, Obstacle, assemble_map
+from .ring import RING, RingSpec, ring_map
+from .shapes import bent_road, blob, place_buildings
 
 
 @dataclass(frozen=True)
@@ -60,7 +65,7 @@ class CampusSpec:
     layout_of: str | None = None  # draw the layout of this campus (same seed, same layout)
 
 
-BUILTIN: dict[str, CampusSpec] = {
+BUILTIN: dict[str, CampusSpec | RingSpec] = {
     "kaist-like": CampusSpec(
         name="kaist-like",
         width=1433.0,
@@ -95,71 +100,10 @@ BUILTIN: dict[str, CampusSpec] = {
 BUILTIN["kaist-like-bands"] = CampusSpec(
     **{**BUILTIN["kaist-like"].__dict__, "name": "kaist-like-bands", "edge_bands": 3,
        "layout_of": "kaist-like"})
+BUILTIN.update(RING)  # the ring-road campuses (garl_warp/maps/ring.py)
 _EXTRA_COUNT = {"kaist-like": 0, "ucla-like": 3}  # per layout (``layout_of or name``)
 _BAND_HALF_WIDTH = 14.0  # m: covers a border road's bend (+-6 m) and stays off the
 # buildings, which stand 18 m or more from a street
-
-
-def _bent_road(rng: np.random.Generator, nodes: np.ndarray, amp: float) -> np.ndarray:
-    """A road through ``nodes`` (its crossings) with a gentle sideways bend between each."""
-    pts = [nodes[0]]
-    for p, q in zip(nodes[:-1], nodes[1:], strict=True):
-        d = (q - p) / max(np.linalg.norm(q - p), 1e-9)
-        mid = (p + q) / 2 + rng.uniform(-amp, amp) * np.array([-d[1], d[0]])
-        pts.extend([mid, q])
-    return np.array(pts)
-
-
-def _blob(rng: np.random.Generator, cx: float, cy: float, r: float, n: int = 14) -> np.ndarray:
-    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
-    rad = r * rng.uniform(0.7, 1.0, n)
-    return np.stack([cx + rad * np.cos(ang), cy + rad * np.sin(ang)], axis=1)
-
-
-def _building(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-    """A rectangle or L-shaped footprint inside the box [lo, hi], or None if it cannot fit."""
-    size = hi - lo
-    if (size < 25).any():
-        return None
-    w = rng.uniform(20, min(80, size[0]))
-    h = rng.uniform(20, min(70, size[1]))
-    x = rng.uniform(lo[0], hi[0] - w)
-    y = rng.uniform(lo[1], hi[1] - h)
-    if rng.random() < 0.35 and w > 35 and h > 35:
-        cw, ch = w * rng.uniform(0.3, 0.5), h * rng.uniform(0.3, 0.5)
-        return np.array(
-            [[x, y], [x + w, y], [x + w, y + h - ch], [x + w - cw, y + h - ch],
-             [x + w - cw, y + h], [x, y + h]]
-        )
-    return np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
-
-
-def _place_buildings(
-    rng: np.random.Generator, blocks: list[tuple[np.ndarray, np.ndarray]], count: int,
-    taken: list[tuple[np.ndarray, np.ndarray]],
-) -> list[np.ndarray]:
-    """``count`` footprints, one per block in turn (a failed try moves on to the next
-    block), at least 12 m clear of every box in ``taken`` (which grows with them)."""
-    gap = 12.0
-    lows = np.array([lo for lo, _ in taken]).reshape(-1, 2)
-    highs = np.array([hi for _, hi in taken]).reshape(-1, 2)
-    rings: list[np.ndarray] = []
-    tries = 0
-    while len(rings) < count:
-        if tries > 200 * count:
-            raise MapError(f"could not place {count} buildings in the built-in campus")
-        lo, hi = blocks[tries % len(blocks)]
-        tries += 1
-        ring = _building(rng, lo, hi)
-        if ring is None:
-            continue
-        box = (ring.min(axis=0), ring.max(axis=0))
-        if (((box[0] - gap) < highs) & ((box[1] + gap) > lows)).all(axis=1).any():
-            continue
-        taken.append(box)
-        lows, highs = np.vstack([lows, box[0]]), np.vstack([highs, box[1]])
-        rings.append(ring)
-    return rings
 
 
 def _connected(segments: list[tuple[int, int]]) -> bool:
@@ -260,17 +204,19 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     if name not in BUILTIN:
         raise MapError(f"unknown built-in map {name!r}; choose from {sorted(BUILTIN)}")
     spec = BUILTIN[name]
+    if isinstance(spec, RingSpec):
+        return ring_map(spec, options, seed)
     layout = spec.layout_of or name
     rng = np.random.default_rng([seed, sum(map(ord, layout))])
     obstacles: list[Obstacle] = []
     taken: list[tuple[np.ndarray, np.ndarray]] = []
     setback, amp = 18.0, 6.0
     for hx, hy, hr in spec.hills:
-        ring = _blob(rng, hx, hy, hr)
+        ring = blob(rng, hx, hy, hr)
         obstacles.append(Obstacle("mountain", ring, f"M{len(obstacles)}"))
         taken.append((ring.min(axis=0), ring.max(axis=0)))
     for lx, ly, lr in spec.lakes:
-        ring = _blob(rng, lx, ly, lr)
+        ring = blob(rng, lx, ly, lr)
         obstacles.append(Obstacle("lake", ring, "L0"))
         taken.append((ring.min(axis=0), ring.max(axis=0)))
     # Street crossings of every district, as one node list; segments join neighbours.
@@ -311,7 +257,7 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     ]
     # Each segment is its own road with a gentle bend; crossings are shared vertices of the
     # segments meeting there, so the stop graph is connected wherever the segments are.
-    polylines = [_bent_road(rng, node_xy[[a, b]], amp) for a, b in segments]
+    polylines = [bent_road(rng, node_xy[[a, b]], amp) for a, b in segments]
     lengths = [float(np.linalg.norm(np.diff(r, axis=0), axis=1).sum()) for r in polylines]
     # No street runs through a hill or a lake.
     open_ground = {k for k, r in enumerate(polylines) if k < len(links) or not any(
@@ -327,11 +273,11 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
                   for band in _street_bands(*node_xy[list(segments[i])], part, setback, depth)]
         order = rng.permutation(len(blocks))
         blocks = [blocks[j] for j in order]
-        for ring in _place_buildings(rng, blocks, part.buildings, taken):
+        for ring in place_buildings(rng, blocks, part.buildings, taken):
             obstacles.append(Obstacle("building", ring, f"b{len(obstacles)}"))
     for area in spec.extra_buildings:
         blocks = [(np.array(area[:2]), np.array(area[2:]))]
-        for ring in _place_buildings(rng, blocks, _EXTRA_COUNT[layout], taken):
+        for ring in place_buildings(rng, blocks, _EXTRA_COUNT[layout], taken):
             obstacles.append(Obstacle("building", ring, f"b{len(obstacles)}"))
     if spec.edge_bands:
         # Drawn after the whole layout, so a banded campus has the layout of its base.
