@@ -104,6 +104,11 @@ def _box_distance(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray
     return np.linalg.norm(np.maximum(np.maximum(lo - pts, pts - hi), 0.0), axis=1)
 
 
+def _reach(outline: np.ndarray) -> float:
+    """The farthest vertex of ``outline`` from its mean, metres."""
+    return float(np.linalg.norm(outline - outline.mean(axis=0), axis=1).max())
+
+
 def _place_hill(rng: np.random.Generator, ring: np.ndarray, road_pts: np.ndarray,
                 others: list[np.ndarray], radius: tuple[float, float], clear: float,
                 lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
@@ -115,9 +120,7 @@ def _place_hill(rng: np.random.Generator, ring: np.ndarray, road_pts: np.ndarray
         outline = blob(rng, c[0], c[1], r)
         near = np.linalg.norm(road_pts - c, axis=1).min() > r + clear
         inside = point_in_polygon(outline, ring).all()
-        apart = all(np.linalg.norm(o.mean(axis=0) - c) > r + np.linalg.norm(o - o.mean(axis=0),
-                                                                            axis=1).max() + clear
-                    for o in others)
+        apart = all(np.linalg.norm(o.mean(axis=0) - c) > r + _reach(o) + clear for o in others)
         if near and inside and apart:
             return outline
         r = max(radius[0] * 0.4, r * 0.98)
@@ -135,7 +138,7 @@ def ring_map(spec: RingSpec, options: MapOptions, seed: int = 0) -> Map:
     angles = (np.arange(n) + rng.uniform(-0.3, 0.3, n)) * 2 * np.pi / n + rng.uniform(0, 2 * np.pi)
     corners = np.array([centre + rng.uniform(*spec.ring_scale) * (_rect_point(centre, a, lo, hi)
                                                                  - centre) for a in angles])
-    ring = corners  # the campus outline the inside of which holds everything else
+    ring = corners  # the campus outline: everything else lies inside it
     roads = [bent_road(rng, corners[[k, (k + 1) % n]], _BEND) for k in range(n)]
     hub = centre + rng.uniform(-80.0, 80.0, 2)
     picks = _spoke_corners(rng, n, int(rng.choice(spec.spokes)))
@@ -167,8 +170,8 @@ def ring_map(spec: RingSpec, options: MapOptions, seed: int = 0) -> Map:
     if lake is not None:
         blobs.append(lake)
         obstacles.append(Obstacle("lake", lake, "L0"))
-    for ring_ in _buildings(rng, spec, roads, road_pts, ring, blobs):
-        obstacles.append(Obstacle("building", ring_, f"b{len(obstacles)}"))
+    for foot in _buildings(rng, spec, roads, road_pts, ring, blobs):
+        obstacles.append(Obstacle("building", foot, f"b{len(obstacles)}"))
     if spec.band_sides:
         # Drawn after the whole layout, so a banded campus has the layout of its base.
         for side in sorted(rng.choice(n, size=spec.band_sides, replace=False)):
