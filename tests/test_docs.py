@@ -479,6 +479,63 @@ def test_readme_bands_runs_are_the_result():
     assert f"their UGVs beside greedy UAVs {b[ug]['efficiency']:.3f}," in _flat("docs/results.md")
 
 
+def test_readme_ring_runs_are_the_result():
+    """README's runs on layouts shaped like the real campus (``kaist-ring``), beside the
+    relative-scale runs with the stay mask, and the swaps of its seed 0 on `kaist`."""
+    import json
+
+    from garl_warp.bench.behaviour import format_behaviour
+    from garl_warp.bench.learn_bench import format_transfer
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    readme_raw = (ROOT / "README.md").read_text()
+    readme = _flat("README.md")
+    ring = json.loads((res / "learn-cpu-trainsh-kaist-ring.json").read_text())
+    assert ring["map"] == "kaist-ring" and [r["seed"] for r in ring["runs"]] == [0, 1, 2]
+    assert ring["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120,
+                                 "ugv_memory_scale": "relative", "ugv_stay_needs_release": True}
+    table = json.loads((res / "transfer-cpu-trainsh-kaist-ring.json").read_text())
+    assert format_transfer(table) in readme_raw
+    assert f"one population of three runs in one process, {ring['runs'][0]['wall_s']:,.0f} s;" \
+        in readme
+    stay = [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
+            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
+    mine = _on_kaist(ring)
+    mean, half = interval([a - b for a, b in zip(mine, stay, strict=True)])
+    assert (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
+            f"{' / '.join(f'{x:.3f}' for x in stay)} for the relative-scale runs") in readme
+    assert f"(seed-paired {mean:+.3f} ± {half:.3f} λ, an interval that includes zero)" in readme
+    assert abs(mean) < half
+    s, ev = ring["summary"]["garl"], ring["eval"]
+    rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    assert (f"greedy {ev['greedy']['efficiency']['mean']:.3f}, random "
+            f"{ev['random']['efficiency']['mean']:.3f}) final λ {_pm(s['final_efficiency'])}, "
+            f"`best.pt` {_pm(s['best_efficiency'])}, normalised "
+            f"{_pm(s['final_normalised_score'])}: below greedy there") in readme
+    assert s["final_efficiency"]["mean"] + s["final_efficiency"]["ci95"] < ev["greedy"]["efficiency"]["mean"]
+    assert f"(normalised {_pm(rel['summary']['garl']['final_normalised_score'])})" in readme
+    beh = json.loads((res / "behaviour-cpu-transfer-kaist-ring.json").read_text())
+    assert beh["map"] == "kaist" and beh["episodes"] == 50
+    assert beh["acting"] == {"ugv_stay_needs_release": True}
+    assert format_behaviour(beh) in readme_raw
+    relb = json.loads((res / "behaviour-cpu-transfer-kaist-relative-stay.json").read_text())
+    b, r = beh["policies"], relb["policies"]
+    ug, gu = "garl_ugv+greedy_uav", "greedy_ugv+garl_uav"
+    assert (f"Its UAVs flown from greedy's stops reach {b[gu]['efficiency']:.3f} (the relative "
+            f"run's {r[gu]['efficiency']:.3f}), its UGVs beside greedy UAVs "
+            f"{b[ug]['efficiency']:.3f} (the relative run's {r[ug]['efficiency']:.3f}) and drive "
+            f"in {b[ug]['drive_slots_per_ugv']:.1f} slots ({r[ug]['drive_slots_per_ugv']:.1f}): "
+            "both agent types lose") in readme
+    assert b[gu]["efficiency"] < r[gu]["efficiency"] and b[ug]["efficiency"] < r[ug]["efficiency"]
+    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
+    results = _flat("docs/results.md")
+    assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
+            f"`kaist`, transfer score {k['transfer_score']:.2f}") in results
+    assert f"their UGVs beside greedy UAVs {b[ug]['efficiency']:.3f}," in results
+    assert f"(normalised {s['final_normalised_score']['mean']:.2f})" in results
+
+
 def test_readme_one_layout_relative_is_the_result():
     """README's one-layout runs with the relative memory scale beside those with ours."""
     import json
