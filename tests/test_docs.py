@@ -33,6 +33,39 @@ def _per_seed(learn: dict) -> str:
     return ", ".join(f"{x:.3f}" for x in _on_kaist(learn))
 
 
+def _against_relative_stay(learn: dict) -> tuple[str, float, float]:
+    """A run set's λ on `kaist` beside the relative-scale many-layout runs evaluated with the
+    stay mask, as the README words it, and their seed-paired difference (mean, 95 % half)."""
+    import json
+
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    stay = [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
+            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
+    mine = _on_kaist(learn)
+    mean, half = interval([a - b for a, b in zip(mine, stay, strict=True)])
+    return (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
+            f"{' / '.join(f'{x:.3f}' for x in stay)} for the relative-scale runs"), mean, half
+
+
+def _swaps_against_relative(beh: dict) -> tuple[str, dict, dict]:
+    """The README's sentence on a run's swaps on `kaist` beside the relative-scale run's
+    (seed 0, with the stay mask), and both swap rows (learned UGV x greedy UAV, greedy UGV x
+    learned UAV) of each."""
+    import json
+
+    rel = json.loads((ROOT / "benchmarks" / "results" / "behaviour-cpu-transfer-kaist-relative-stay.json"
+                      ).read_text())
+    b, r = beh["policies"], rel["policies"]
+    ug, gu = "garl_ugv+greedy_uav", "greedy_ugv+garl_uav"
+    text = (f"Its UAVs flown from greedy's stops reach {b[gu]['efficiency']:.3f} (the relative "
+            f"run's {r[gu]['efficiency']:.3f}), its UGVs beside greedy UAVs "
+            f"{b[ug]['efficiency']:.3f} (the relative run's {r[ug]['efficiency']:.3f}) and drive "
+            f"in {b[ug]['drive_slots_per_ugv']:.1f} slots ({r[ug]['drive_slots_per_ugv']:.1f})")
+    return text, {"ugv": b[ug], "uav": b[gu]}, {"ugv": r[ug], "uav": r[gu]}
+
+
 def _readme_methods_table() -> dict[str, list[str]]:
     """README "Baselines": method -> the cells of its row."""
     rows = {}
@@ -435,7 +468,6 @@ def test_readme_bands_runs_are_the_result():
 
     from garl_warp.bench.behaviour import format_behaviour
     from garl_warp.bench.learn_bench import format_transfer
-    from garl_warp.training.evaluation import interval
 
     res = ROOT / "benchmarks" / "results"
     readme_raw = (ROOT / "README.md").read_text()
@@ -449,12 +481,8 @@ def test_readme_bands_runs_are_the_result():
     assert format_transfer(table) in readme_raw
     assert f"one population of three runs in one process, {bands['runs'][0]['wall_s']:,.0f} s" \
         in readme
-    stay = [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
-            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
-    mine = _on_kaist(bands)
-    mean, half = interval([a - b for a, b in zip(mine, stay, strict=True)])
-    assert (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
-            f"{' / '.join(f'{x:.3f}' for x in stay)} for the relative-scale runs") in readme
+    text, mean, half = _against_relative_stay(bands)
+    assert text in readme
     assert f"(seed-paired {mean:+.3f} ± {half:.3f} λ)" in readme and mean < 0
     kl = next(r for r in table["rows"] if r["evaluated_on"] == "kaist-like")
     assert (f"{kl['lambda_transferred']['mean']:.3f} against "
@@ -465,18 +493,12 @@ def test_readme_bands_runs_are_the_result():
     beh = json.loads((res / "behaviour-cpu-transfer-kaist-bands.json").read_text())
     assert beh["map"] == "kaist" and beh["episodes"] == 50
     assert format_behaviour(beh) in readme_raw
-    rel = json.loads((res / "behaviour-cpu-transfer-kaist-relative-stay.json").read_text())
-    b, r = beh["policies"], rel["policies"]
-    ug, gu = "garl_ugv+greedy_uav", "greedy_ugv+garl_uav"
-    assert (f"Its UAVs flown from greedy's stops reach {b[gu]['efficiency']:.3f} (the relative "
-            f"run's {r[gu]['efficiency']:.3f}), its UGVs beside greedy UAVs "
-            f"{b[ug]['efficiency']:.3f} (the relative run's {r[ug]['efficiency']:.3f}) and drive "
-            f"in {b[ug]['drive_slots_per_ugv']:.1f} slots ({r[ug]['drive_slots_per_ugv']:.1f})"
-            ) in readme
+    text, mine, _ = _swaps_against_relative(beh)
+    assert text in readme
     k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
-    assert f"their UGVs beside greedy UAVs {b[ug]['efficiency']:.3f}," in _flat("docs/results.md")
+    assert f"their UGVs beside greedy UAVs {mine['ugv']['efficiency']:.3f}," in _flat("docs/results.md")
 
 
 def test_readme_ring_runs_are_the_result():
@@ -486,7 +508,6 @@ def test_readme_ring_runs_are_the_result():
 
     from garl_warp.bench.behaviour import format_behaviour
     from garl_warp.bench.learn_bench import format_transfer
-    from garl_warp.training.evaluation import interval
 
     res = ROOT / "benchmarks" / "results"
     readme_raw = (ROOT / "README.md").read_text()
@@ -499,12 +520,8 @@ def test_readme_ring_runs_are_the_result():
     assert format_transfer(table) in readme_raw
     assert f"one population of three runs in one process, {ring['runs'][0]['wall_s']:,.0f} s;" \
         in readme
-    stay = [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
-            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
-    mine = _on_kaist(ring)
-    mean, half = interval([a - b for a, b in zip(mine, stay, strict=True)])
-    assert (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
-            f"{' / '.join(f'{x:.3f}' for x in stay)} for the relative-scale runs") in readme
+    text, mean, half = _against_relative_stay(ring)
+    assert text in readme
     assert f"(seed-paired {mean:+.3f} ± {half:.3f} λ, an interval that includes zero)" in readme
     assert abs(mean) < half
     s, ev = ring["summary"]["garl"], ring["eval"]
@@ -519,20 +536,14 @@ def test_readme_ring_runs_are_the_result():
     assert beh["map"] == "kaist" and beh["episodes"] == 50
     assert beh["acting"] == {"ugv_stay_needs_release": True}
     assert format_behaviour(beh) in readme_raw
-    relb = json.loads((res / "behaviour-cpu-transfer-kaist-relative-stay.json").read_text())
-    b, r = beh["policies"], relb["policies"]
-    ug, gu = "garl_ugv+greedy_uav", "greedy_ugv+garl_uav"
-    assert (f"Its UAVs flown from greedy's stops reach {b[gu]['efficiency']:.3f} (the relative "
-            f"run's {r[gu]['efficiency']:.3f}), its UGVs beside greedy UAVs "
-            f"{b[ug]['efficiency']:.3f} (the relative run's {r[ug]['efficiency']:.3f}) and drive "
-            f"in {b[ug]['drive_slots_per_ugv']:.1f} slots ({r[ug]['drive_slots_per_ugv']:.1f}): "
-            "both agent types lose") in readme
-    assert b[gu]["efficiency"] < r[gu]["efficiency"] and b[ug]["efficiency"] < r[ug]["efficiency"]
+    text, mine, rel = _swaps_against_relative(beh)
+    assert f"{text}: both agent types lose" in readme
+    assert all(mine[a]["efficiency"] < rel[a]["efficiency"] for a in ("ugv", "uav"))
     k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
     results = _flat("docs/results.md")
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in results
-    assert f"their UGVs beside greedy UAVs {b[ug]['efficiency']:.3f}," in results
+    assert f"their UGVs beside greedy UAVs {mine['ugv']['efficiency']:.3f}," in results
     assert f"(normalised {s['final_normalised_score']['mean']:.2f})" in results
 
 
