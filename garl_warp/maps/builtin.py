@@ -31,7 +31,7 @@ import numpy as np
 from .geometry import interpolate_polyline, point_in_polygon
 from .model import Map, MapError, MapOptions, Obstacle, assemble_map
 from .ring import RING, RingSpec, ring_map
-from .shapes import bent_road, blob, place_buildings
+from .shapes import BAND_HALF_WIDTH, BEND, bent_road, blob, place_buildings
 
 
 @dataclass(frozen=True)
@@ -102,8 +102,6 @@ BUILTIN["kaist-like-bands"] = CampusSpec(
        "layout_of": "kaist-like"})
 BUILTIN.update(RING)  # the ring-road campuses (garl_warp/maps/ring.py)
 _EXTRA_COUNT = {"kaist-like": 0, "ucla-like": 3}  # per layout (``layout_of or name``)
-_BAND_HALF_WIDTH = 14.0  # m: covers a border road's bend (+-6 m) and stays off the
-# buildings, which stand 18 m or more from a street
 
 
 def _connected(segments: list[tuple[int, int]]) -> bool:
@@ -185,9 +183,9 @@ def _street_bands(
 
 def _edge_bands(rng: np.random.Generator, part: _Part, count: int, first: int
                 ) -> list[Obstacle]:
-    """``count`` boundary bands, each a strip 2 x ``_BAND_HALF_WIDTH`` wide along one of the
+    """``count`` boundary bands, each a strip 2 x ``BAND_HALF_WIDTH`` wide along one of the
     district's outer edges (seeded choice), over the border road that may run there."""
-    h, pad = _BAND_HALF_WIDTH, 30.0
+    h, pad = BAND_HALF_WIDTH, 30.0
     edges = {  # x0, y0, x1, y1 of the strip
         "west": (part.x0 - h, part.y0 - pad, part.x0 + h, part.y1 + pad),
         "east": (part.x1 - h, part.y0 - pad, part.x1 + h, part.y1 + pad),
@@ -210,7 +208,7 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     rng = np.random.default_rng([seed, sum(map(ord, layout))])
     obstacles: list[Obstacle] = []
     taken: list[tuple[np.ndarray, np.ndarray]] = []
-    setback, amp = 18.0, 6.0
+    setback, amp = 18.0, BEND
     for hx, hy, hr in spec.hills:
         ring = blob(rng, hx, hy, hr)
         obstacles.append(Obstacle("mountain", ring, f"M{len(obstacles)}"))

@@ -31,7 +31,7 @@ import numpy as np
 
 from .geometry import interpolate_polyline, point_in_polygon
 from .model import Map, MapError, MapOptions, Obstacle, assemble_map
-from .shapes import bent_road, blob, building_footprint
+from .shapes import BAND_HALF_WIDTH, BEND, bent_road, blob, building_footprint
 
 
 @dataclass(frozen=True)
@@ -68,8 +68,6 @@ RING: dict[str, RingSpec] = {
 RING["kaist-ring-bands"] = RingSpec(
     **{**RING["kaist-ring"].__dict__, "name": "kaist-ring-bands", "band_sides": 3,
        "layout_of": "kaist-ring"})
-_BAND_HALF_WIDTH = 14.0  # m: as kaist-like-bands' (covers a ring road's +-6 m bend)
-_BEND = 6.0  # m: sideways bend of each road piece, as the grid campuses'
 
 
 def _rect_point(centre: np.ndarray, angle: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -139,7 +137,7 @@ def ring_map(spec: RingSpec, options: MapOptions, seed: int = 0) -> Map:
     corners = np.array([centre + rng.uniform(*spec.ring_scale) * (_rect_point(centre, a, lo, hi)
                                                                  - centre) for a in angles])
     ring = corners  # the campus outline: everything else lies inside it
-    roads = [bent_road(rng, corners[[k, (k + 1) % n]], _BEND) for k in range(n)]
+    roads = [bent_road(rng, corners[[k, (k + 1) % n]], BEND) for k in range(n)]
     hub = centre + rng.uniform(-80.0, 80.0, 2)
     picks = _spoke_corners(rng, n, int(rng.choice(spec.spokes)))
     # Each spoke: hub -> two bends -> its corner, one road per piece so the pieces (and the
@@ -151,12 +149,12 @@ def ring_map(spec: RingSpec, options: MapOptions, seed: int = 0) -> Map:
         normal = np.array([-d[1], d[0]])
         mid = [p + f * (q - p) + rng.uniform(-60.0, 60.0) * normal for f in (1 / 3, 2 / 3)]
         nodes = [p, *mid, q]
-        roads.extend(bent_road(rng, np.array([a, b]), _BEND) for a, b in zip(nodes[:-1], nodes[1:],
+        roads.extend(bent_road(rng, np.array([a, b]), BEND) for a, b in zip(nodes[:-1], nodes[1:],
                                                                             strict=True))
         bends.append(mid)
     for c in rng.choice(len(picks), size=min(spec.chords, len(picks)), replace=False):
         a, b = bends[c][int(rng.integers(2))], bends[(c + 1) % len(picks)][int(rng.integers(2))]
-        roads.append(bent_road(rng, np.array([a, b]), _BEND))
+        roads.append(bent_road(rng, np.array([a, b]), BEND))
     road_pts = _road_points(roads)
     obstacles: list[Obstacle] = []
     blobs: list[np.ndarray] = []
@@ -186,10 +184,10 @@ def ring_map(spec: RingSpec, options: MapOptions, seed: int = 0) -> Map:
 
 
 def _band(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """A strip 2 x ``_BAND_HALF_WIDTH`` wide over the straight ring side a -> b, 30 m longer
+    """A strip 2 x ``BAND_HALF_WIDTH`` wide over the straight ring side a -> b, 30 m longer
     at both ends so that it also covers the corners' stops."""
     d = (b - a) / np.linalg.norm(b - a)
-    normal = np.array([-d[1], d[0]]) * _BAND_HALF_WIDTH
+    normal = np.array([-d[1], d[0]]) * BAND_HALF_WIDTH
     a, b = a - 30.0 * d, b + 30.0 * d
     return np.array([a - normal, b - normal, b + normal, a + normal])
 

@@ -7,6 +7,9 @@ import numpy as np
 
 from .model import MapError
 
+BAND_HALF_WIDTH = 14.0  # m: a boundary band over a road covers the road's +-6 m bend and
+# stays off the buildings, which stand 18 m or more from a road
+BEND = 6.0  # m: sideways bend of each road piece
 
 def bent_road(rng: np.random.Generator, nodes: np.ndarray, amp: float) -> np.ndarray:
     """A road through ``nodes`` (its crossings) with a gentle sideways bend between each."""
