@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import interpolate_polyline, point_in_polygon
+from .geometry import interpolate_polyline, point_in_polygon, polyline_length
 from .model import Map, MapError, MapOptions, Obstacle, assemble_map
 from .ring import RING, RingSpec, ring_map
 from .shapes import BAND_HALF_WIDTH, BEND, bent_road, blob, place_buildings
@@ -256,7 +256,7 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     # Each segment is its own road with a gentle bend; crossings are shared vertices of the
     # segments meeting there, so the stop graph is connected wherever the segments are.
     polylines = [bent_road(rng, node_xy[[a, b]], amp) for a, b in segments]
-    lengths = [float(np.linalg.norm(np.diff(r, axis=0), axis=1).sum()) for r in polylines]
+    lengths = [polyline_length(r) for r in polylines]
     # No street runs through a hill or a lake.
     open_ground = {k for k, r in enumerate(polylines) if k < len(links) or not any(
         point_in_polygon(interpolate_polyline(r, np.linspace(0, lengths[k], 64)), o.ring).any()

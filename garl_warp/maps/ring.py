@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import interpolate_polyline, point_in_polygon
+from .geometry import interpolate_polyline, point_in_polygon, polyline_length
 from .model import Map, MapError, MapOptions, Obstacle, assemble_map
-from .shapes import BAND_HALF_WIDTH, BEND, bent_road, blob, building_footprint
+from .shapes import BAND_HALF_WIDTH, BEND, bent_road, blob, building_footprint, overlaps
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ def _road_points(roads: list[np.ndarray], step: float = 4.0) -> np.ndarray:
     """Points every ``step`` m along every road. Shapes: -> (K, 2)."""
     pts = []
     for r in roads:
-        length = float(np.linalg.norm(np.diff(r, axis=0), axis=1).sum())
+        length = polyline_length(r)
         pts.append(interpolate_polyline(r, np.linspace(0.0, length, max(2, int(length / step)))))
     return np.concatenate(pts)
 
@@ -198,8 +198,9 @@ def _buildings(rng: np.random.Generator, spec: RingSpec, roads: list[np.ndarray]
     """``spec.buildings`` footprints inside the ring, each within ``building_reach`` of a
     road (a seeded road point, then a box beside it), ``setback`` off every road, clear of
     the hills and the lake, and 12 m from each other."""
-    gap, out, boxes = 12.0, [], []
-    lengths = np.array([np.linalg.norm(np.diff(r, axis=0), axis=1).sum() for r in roads])
+    gap, out = 12.0, []
+    lows, highs = np.zeros((0, 2)), np.zeros((0, 2))  # the placed footprints' boxes
+    lengths = np.array([polyline_length(r) for r in roads])
     for _ in range(400 * spec.buildings):
         if len(out) == spec.buildings:
             return out
@@ -218,8 +219,8 @@ def _buildings(rng: np.random.Generator, spec: RingSpec, roads: list[np.ndarray]
         if any(point_in_polygon(foot, o).any() or ((o >= blo) & (o <= bhi)).all(axis=1).any()
                for o in blobs):
             continue
-        if any(((blo - gap) < h).all() and ((bhi + gap) > lo_).all() for lo_, h in boxes):
+        if overlaps(blo, bhi, lows, highs, gap):
             continue
-        boxes.append((blo, bhi))
+        lows, highs = np.vstack([lows, blo]), np.vstack([highs, bhi])
         out.append(foot)
     raise MapError(f"could not place {spec.buildings} buildings in the campus {spec.name!r}")

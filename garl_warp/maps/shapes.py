@@ -11,6 +11,13 @@ BAND_HALF_WIDTH = 14.0  # m: a boundary band over a road covers the road's +-6 m
 # stays off the buildings, which stand 18 m or more from a road
 BEND = 6.0  # m: sideways bend of each road piece
 
+
+def overlaps(lo: np.ndarray, hi: np.ndarray, lows: np.ndarray, highs: np.ndarray, gap: float) -> bool:
+    """Whether the box [lo, hi] comes within ``gap`` of any of the boxes [lows[i], highs[i]].
+    Shapes: lo, hi (2,); lows, highs (N, 2)."""
+    return bool((((lo - gap) < highs) & ((hi + gap) > lows)).all(axis=1).any())
+
+
 def bent_road(rng: np.random.Generator, nodes: np.ndarray, amp: float) -> np.ndarray:
     """A road through ``nodes`` (its crossings) with a gentle sideways bend between each."""
     pts = [nodes[0]]
@@ -66,7 +73,7 @@ def place_buildings(
         if ring is None:
             continue
         box = (ring.min(axis=0), ring.max(axis=0))
-        if (((box[0] - gap) < highs) & ((box[1] + gap) > lows)).all(axis=1).any():
+        if overlaps(*box, lows, highs, gap):
             continue
         taken.append(box)
         lows, highs = np.vstack([lows, box[0]]), np.vstack([highs, box[1]])
