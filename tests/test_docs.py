@@ -66,6 +66,26 @@ def _swaps_against_relative(beh: dict) -> tuple[str, dict, dict]:
     return text, {"ugv": b[ug], "uav": b[gu]}, {"ugv": r[ug], "uav": r[gu]}
 
 
+def _population_transfer(name: str, overrides: dict, then: str = "") -> tuple[dict, dict]:
+    """The learning and transfer results ``learn-cpu-trainsh-NAME.json`` and
+    ``transfer-cpu-trainsh-NAME.json`` of three seeds trained as one population on the
+    campus NAME with ``overrides``, checked against the README: its transfer table and its
+    wall time (followed by ``then``)."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_transfer
+
+    res = ROOT / "benchmarks" / "results"
+    learn = json.loads((res / f"learn-cpu-trainsh-{name}.json").read_text())
+    assert learn["map"] == name and [r["seed"] for r in learn["runs"]] == [0, 1, 2]
+    assert learn["overrides"] == overrides
+    table = json.loads((res / f"transfer-cpu-trainsh-{name}.json").read_text())
+    assert format_transfer(table) in (ROOT / "README.md").read_text()
+    assert (f"one population of three runs in one process, {learn['runs'][0]['wall_s']:,.0f} s"
+            f"{then}") in _flat("README.md")
+    return learn, table
+
+
 def _readme_methods_table() -> dict[str, list[str]]:
     """README "Baselines": method -> the cells of its row."""
     rows = {}
@@ -467,20 +487,14 @@ def test_readme_bands_runs_are_the_result():
     import json
 
     from garl_warp.bench.behaviour import format_behaviour
-    from garl_warp.bench.learn_bench import format_transfer
 
     res = ROOT / "benchmarks" / "results"
     readme_raw = (ROOT / "README.md").read_text()
     readme = _flat("README.md")
-    bands = json.loads((res / "learn-cpu-trainsh-kaist-like-bands.json").read_text())
-    assert bands["map"] == "kaist-like-bands" and [r["seed"] for r in bands["runs"]] == [0, 1, 2]
-    assert bands["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120,
-                                  "ugv_memory_scale": "relative", "ugv_stop_free_input": True,
-                                  "ugv_stay_needs_release": True}
-    table = json.loads((res / "transfer-cpu-trainsh-kaist-like-bands.json").read_text())
-    assert format_transfer(table) in readme_raw
-    assert f"one population of three runs in one process, {bands['runs'][0]['wall_s']:,.0f} s" \
-        in readme
+    bands, table = _population_transfer(
+        "kaist-like-bands",
+        {"hidden": 32, "epochs": 4, "map_seeds": 120, "ugv_memory_scale": "relative",
+         "ugv_stop_free_input": True, "ugv_stay_needs_release": True})
     text, mean, half = _against_relative_stay(bands)
     assert text in readme
     assert f"(seed-paired {mean:+.3f} ± {half:.3f} λ)" in readme and mean < 0
@@ -507,19 +521,14 @@ def test_readme_ring_runs_are_the_result():
     import json
 
     from garl_warp.bench.behaviour import format_behaviour
-    from garl_warp.bench.learn_bench import format_transfer
 
     res = ROOT / "benchmarks" / "results"
     readme_raw = (ROOT / "README.md").read_text()
     readme = _flat("README.md")
-    ring = json.loads((res / "learn-cpu-trainsh-kaist-ring.json").read_text())
-    assert ring["map"] == "kaist-ring" and [r["seed"] for r in ring["runs"]] == [0, 1, 2]
-    assert ring["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120,
-                                 "ugv_memory_scale": "relative", "ugv_stay_needs_release": True}
-    table = json.loads((res / "transfer-cpu-trainsh-kaist-ring.json").read_text())
-    assert format_transfer(table) in readme_raw
-    assert f"one population of three runs in one process, {ring['runs'][0]['wall_s']:,.0f} s;" \
-        in readme
+    ring, table = _population_transfer(
+        "kaist-ring",
+        {"hidden": 32, "epochs": 4, "map_seeds": 120, "ugv_memory_scale": "relative",
+         "ugv_stay_needs_release": True}, then=";")
     text, mean, half = _against_relative_stay(ring)
     assert text in readme
     assert f"(seed-paired {mean:+.3f} ± {half:.3f} λ, an interval that includes zero)" in readme

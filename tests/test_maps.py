@@ -171,12 +171,13 @@ def test_builtin_campuses(name, buildings, sensors, stops, edges, extent):
     assert again.stops.pos.tobytes() == m.stops.pos.tobytes()
 
 
-def test_kaist_like_bands_is_kaist_like_with_stops_inside_boundary_bands():
+@pytest.mark.parametrize("name", ["kaist-like", "kaist-ring"])
+def test_banded_campus_is_its_base_with_stops_inside_boundary_bands(name):
     # Same seed, same layout; only the bands are new, and they make some stops (on the
     # border roads) ones UAVs cannot take off from, as the real KAIST ring road's.
     inside = []
     for seed in range(4):
-        base, banded = load_map("kaist-like", seed=seed), load_map("kaist-like-bands", seed=seed)
+        base, banded = load_map(name, seed=seed), load_map(f"{name}-bands", seed=seed)
         assert banded.stops.pos.tobytes() == base.stops.pos.tobytes()
         assert banded.sensors.tobytes() == base.sensors.tobytes()
         bands = [o for o in banded.obstacles if o.kind == "boundary"]
@@ -221,18 +222,6 @@ def test_kaist_ring_layouts_are_shaped_like_the_real_campus():
         _walk_paths(m.stops, np.random.default_rng(0).integers(0, m.num_stops, size=(100, 2)))
     again = load_map("kaist-ring", seed=3)
     assert again.sensors.tobytes() == layouts[3].sensors.tobytes()
-
-
-def test_kaist_ring_bands_is_kaist_ring_with_stops_inside_boundary_bands():
-    inside = []
-    for seed in range(4):
-        base, banded = load_map("kaist-ring", seed=seed), load_map("kaist-ring-bands", seed=seed)
-        assert banded.stops.pos.tobytes() == base.stops.pos.tobytes()
-        assert banded.sensors.tobytes() == base.sensors.tobytes()
-        assert len(banded.obstacles) == len(base.obstacles) + 3
-        assert banded.stop_free[banded.start_stop] and not banded.inside_obstacle(banded.sensors).any()
-        inside.append(int((~banded.stop_free).sum()))
-    assert min(inside) >= 5 and len(set(inside)) > 1
 
 
 def test_ucla_like_has_a_thin_middle():
