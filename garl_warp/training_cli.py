@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from garl_warp.training.evaluation import EVAL_EPISODES, EVAL_WORLDS
+from garl_warp.training.evaluation import ACTING_FIELDS, EVAL_EPISODES, EVAL_WORLDS
 
 
 def _population_seeds(argv: list[str]) -> tuple[tuple[int, ...] | None, list[str]]:
@@ -214,7 +214,7 @@ def eval_main(argv: list[str]) -> None:
                          "(repeatable), e.g. num_ugvs=8")
     ap.add_argument("--set", action="append", metavar="FIELD=VALUE",
                     help="a training field that changes how the policy acts but none of its "
-                         "weights, instead of the run's (repeatable): ugv_stay_needs_release")
+                         "weights, instead of the run's (repeatable): " + ", ".join(ACTING_FIELDS))
     a = ap.parse_args(argv)
     if a.json:
         check_output_path(a.json, "--json", (".json",))

@@ -124,6 +124,43 @@ def test_stay_needs_release_masks_the_own_stop_only_where_release_is_impossible(
         TrainConfig(method="maddpg", ugv_stay_needs_release=True).resolved()
 
 
+@pytest.mark.parametrize("method", ["garl", "dgn"])
+def test_targets_need_release_masks_stops_inside_obstacles_where_others_are_in_reach(env, method):
+    from garl_warp.models.registry import build_ugv_policy
+
+    graph, U, B = UGVGraph.from_env(env), env.num_ugvs, env.num_stops
+    policies = {}
+    for on in (False, True):
+        torch.manual_seed(0)
+        cfg = TrainConfig(method=method, hidden=16, ugv_targets_need_release=on)
+        policies[on] = build_ugv_policy(method, graph, U, cfg)
+    assert [p.targets_need_release for p in policies.values()] == [False, True]
+    # The campus's stops, not the run's: no new key in a checkpoint.
+    assert "release_stops" not in policies[True].state_dict()
+    obs = {k: v.clone() for k, v in env.obs.items()}
+    can, tm = env.info["ugv_can_release"].clone(), env.info["ugv_target_mask"].clone()
+    # Every stop of a procedural campus lets UAVs take off: the option changes nothing.
+    assert bool(env.stop_free.all()) and bool(policies[True].release_stops.all())
+    off, on = (policies[k].heads(obs, can, {}, tm) for k in (False, True))
+    assert all(torch.equal(off[k], on[k]) for k in off)
+    # Stops 0-2 inside an obstacle: masked where the UGV has another target; a UGV whose
+    # every target is such a stop keeps the env's mask.
+    pol = policies[True]
+    pol.release_stops = torch.ones(B, dtype=torch.bool)
+    pol.release_stops[:3] = False
+    m = pol.target_mask(obs, can, tm)
+    has_free = (tm & pol.release_stops).any(-1)
+    assert torch.equal(m[has_free], (tm & pol.release_stops)[has_free])
+    assert torch.equal(m[~has_free], tm[~has_free])
+    only_blocked = torch.zeros_like(tm)
+    only_blocked[..., :3] = True
+    assert torch.equal(pol.target_mask(obs, can, only_blocked), only_blocked)
+    logits = pol.heads(obs, can, {}, tm)["target"].detach()
+    assert bool((logits[has_free][:, :3] < -1e8).all())
+    with pytest.raises(ValueError, match="ugv_targets_need_release: method 'maddpg'"):
+        TrainConfig(method="maddpg", ugv_targets_need_release=True).resolved()
+
+
 def test_memory_scale_is_the_authors_largest_count_or_our_mean(env):
     mean, top = UGVGraph.from_env(env), UGVGraph.from_env(env, "max")
     counts = torch.as_tensor(env.static.reach_start).diff().float()

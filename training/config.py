@@ -246,6 +246,13 @@ class TrainConfig:
     staying is allowed and does nothing for a slot). Every IPPO method's UGV policy; it
     changes nothing on a campus whose stops all let UAVs take off (the procedural ones),
     so it matters for transfer to a real campus such as ``kaist``."""
+    ugv_targets_need_release: bool = False
+    """An idle UGV's targets are only stops where UAVs can take off, where it has any in
+    reach (ours; False = the env's mask, which allows every stop within
+    ``ugv_max_travel``): a UGV earns only by releasing, so a stop inside an obstacle is a
+    drive to nowhere. Every IPPO method's UGV policy; like ``ugv_stay_needs_release`` it
+    changes nothing on a campus whose stops all let UAVs take off, so a policy trained there
+    may be evaluated with it (``garl-warp eval --set``)."""
     ugv_stop_positions: bool = True
     """The GARL family's stop features hold each stop's coordinates (eq. 9b; the paper's
     and the authors'); False keeps only the remembered data (ours, for transfer between
@@ -309,9 +316,10 @@ class TrainConfig:
         if self.ugv_stop_free_input and self.method not in METHODS:
             raise ValueError(f"TrainConfig.ugv_stop_free_input: method {self.method!r} has "
                              f"its own stop features; only {', '.join(METHODS)} take this field")
-        if self.ugv_stay_needs_release and self.method == "maddpg":
-            raise ValueError("TrainConfig.ugv_stay_needs_release: method 'maddpg' has its own "
-                             "UGV actor and masks; only the IPPO methods take this field")
+        for name in ("ugv_stay_needs_release", "ugv_targets_need_release"):
+            if getattr(self, name) and self.method == "maddpg":
+                raise ValueError(f"TrainConfig.{name}: method 'maddpg' has its own UGV actor "
+                                 "and masks; only the IPPO methods take this field")
         for name in ("num_worlds", "iterations", "epochs", "ugv_minibatch_size",
                      "uav_minibatch_size", "max_minibatches",
                      "checkpoint_every", "best_window"):

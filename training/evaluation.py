@@ -165,7 +165,7 @@ def compare(env: BatchedEnvBase, per_world: int, learned: dict[str, Callable],
     return out
 
 
-ACTING_FIELDS = ("ugv_stay_needs_release",)
+ACTING_FIELDS = ("ugv_stay_needs_release", "ugv_targets_need_release")
 """TrainConfig fields that change how a trained policy acts but none of its weights, so an
 evaluation may set them (``garl-warp eval --set``): e.g. a policy trained where every stop
 lets UAVs take off (the field changes nothing there) evaluated on ``kaist`` with it on."""

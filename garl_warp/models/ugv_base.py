@@ -64,6 +64,12 @@ class UGVActorCritic(nn.Module):
     """Mask the UGV's own stop as a target where it is idle but cannot release (a stop
     inside an obstacle): staying there is a slot in which nothing happens
     (``TrainConfig.ugv_stay_needs_release``; ours, off by default)."""
+    targets_need_release: bool = False
+    """Mask every target stop where UAVs cannot take off (:attr:`release_stops` false),
+    where the UGV has another target in reach: it only earns by releasing, so driving to
+    such a stop spends slots on nothing (``TrainConfig.ugv_targets_need_release``; ours,
+    off by default). Needs the ``release_stops`` (B,) bool buffer
+    :func:`~garl_warp.models.registry.build_ugv_policy` gives every UGV policy."""
 
     def build_heads(self, hidden: int) -> None:
         self.release_head = mlp(hidden, hidden, 1)
@@ -112,12 +118,19 @@ class UGVActorCritic(nn.Module):
 
     def target_mask(self, obs: dict, can_release: torch.Tensor,
                     target_mask: torch.Tensor | None) -> torch.Tensor | None:
-        """The env's target mask (W, U, B), less the own stop where the UGV is idle (some
-        target allowed), cannot release and has another target, when
-        :attr:`stay_needs_release`. Where every stop lets UAVs take off, an idle UGV can
-        always release, so this changes nothing: a policy trained on such campuses is
-        the same with it on or off, and only differs where it is evaluated elsewhere."""
-        if not self.stay_needs_release or target_mask is None:
+        """The env's target mask (W, U, B), less the stops where UAVs cannot take off
+        where some other target is allowed, when :attr:`targets_need_release`, and less
+        the own stop where the UGV is idle (some target allowed), cannot release and has
+        another target, when :attr:`stay_needs_release`. Where every stop lets UAVs take
+        off, an idle UGV can always release, so neither changes anything: a policy trained
+        on such campuses is the same with them on or off, and only differs where it is
+        evaluated elsewhere."""
+        if target_mask is None:
+            return None
+        if self.targets_need_release:
+            free = target_mask & self.release_stops
+            target_mask = torch.where(free.any(-1, keepdim=True), free, target_mask)
+        if not self.stay_needs_release:
             return target_mask
         B = target_mask.shape[-1]
         own = obs["ugv_stop"].long().unsqueeze(-1) == torch.arange(B, device=target_mask.device)
