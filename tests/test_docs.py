@@ -583,3 +583,72 @@ def test_readme_one_layout_relative_is_the_result():
     assert min(diffs) > 0 and mean - half < 0  # "every seed gains", "includes zero"
     s = rel["summary"]["garl"]
     assert f"final λ {_pm(s['final_efficiency'])}, `best.pt` {_pm(s['best_efficiency'])}" in readme
+
+
+def test_readme_longer_budget_and_target_mask_are_the_result():
+    """README's best recipe at twice the train.sh budget (its learning and transfer files,
+    its `ucla-like` evaluations) and both masks at evaluation on every relative-scale
+    many-layout run, recomputed from the result files; docs/results.md's summary of them."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_transfer
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    raw, readme, results = (ROOT / "README.md").read_text(), _flat("README.md"), _flat("docs/results.md")
+
+    def load(name: str) -> dict:
+        return json.loads((res / name).read_text())
+
+    def lam(name: str, policy: str = "garl") -> float:
+        return load(name)["policies"][policy]["efficiency"]["mean"]
+
+    def spm(xs: list[float]) -> str:
+        m, h = interval(xs)
+        return f"{m:+.3f} ± {h:.3f}"
+
+    long = load("learn-cpu-2x-trainsh-map-seeds-240-relative-stay.json")
+    assert long["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 240,
+                                 "ugv_memory_scale": "relative", "ugv_stay_needs_release": True}
+    assert long["world_steps"] == 384000 and long["iterations"] == 240
+    assert [r["seed"] for r in long["runs"]] == [0, 1, 2]
+    assert all(r["population"] == 1 for r in long["runs"])
+    assert " / ".join(f"{r['wall_s']:,.0f}" for r in long["runs"]) + " s" in readme
+    table = load("transfer-cpu-2x-trainsh-map-seeds-240-relative-stay.json")
+    assert format_transfer(table) in raw
+    assert table["trained_there"]["kaist"]["world_steps"] * 2 == long["world_steps"]
+    s = long["summary"]["garl"]
+    rel = load("learn-cpu-trainsh-map-seeds-120-relative.json")["summary"]["garl"]
+    assert (f"(final λ {_pm(s['final_efficiency'])}, `best.pt` {_pm(s['best_efficiency'])}, "
+            f"normalised {_pm(s['final_normalised_score'])}, against "
+            f"{_pm(rel['final_efficiency'])}, normalised {_pm(rel['final_normalised_score'])} "
+            "for the relative-scale runs at 120 iterations)") in readme
+    stay = [lam(f"eval-kaist-map-seeds-120-relative-seed{k}-stay.json") for k in range(3)]
+    mine = _on_kaist(long)
+    assert (f"per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
+            f"{' / '.join(f'{x:.3f}' for x in stay)} at 120 iterations with the mask "
+            f"(seed-paired {spm([a - b for a, b in zip(mine, stay, strict=True)])} λ)") in readme
+    ucla = [load(f"eval-ucla-like-2x-map-seeds-240-seed{k}.json") for k in range(3)]
+    assert all(u["map"] == "ucla-like" and u["episodes"] == 50 for u in ucla)
+    lu = [u["policies"]["garl"]["efficiency"]["mean"] for u in ucla]
+    m, h = interval(lu)
+    assert f"λ {m:.3f} ± {h:.3f} (per seed {' / '.join(f'{x:.3f}' for x in lu)})" in readme
+    both = {"ugv_stay_needs_release": True, "ugv_targets_need_release": True}
+    short = [f"eval-kaist-map-seeds-120-relative-seed{k}-targets.json" for k in range(3)]
+    longer = [f"eval-kaist-2x-map-seeds-240-seed{k}-targets.json" for k in range(3)]
+    for name in short + longer:
+        e = load(name)
+        assert e["map"] == "kaist" and e["episodes"] == 50 and e["acting"] == both
+    for label, base, files in (("120 iterations", stay, short), ("240 iterations", mine, longer)):
+        for k, (a, name) in enumerate(zip(base, files, strict=True)):
+            b = lam(name)
+            assert f"| {label}, seed {k} | {a:.3f} | {b:.3f} | {b - a:+.3f} |" in raw
+            assert b < a  # "Every one of the six runs loses with it"
+    d120 = spm([lam(n) - a for a, n in zip(stay, short, strict=True)])
+    d240 = spm([lam(n) - a for a, n in zip(mine, longer, strict=True)])
+    assert f"(seed-paired, 120 iterations {d120} λ, 240 iterations {d240} λ)" in readme
+    assert f"UGVs beside greedy UAVs: {lam(short[0], 'garl_ugv+greedy_uav'):.3f} (1.476" in readme
+    k = table["rows"][0]
+    assert (f"(normalised {s['final_normalised_score']['mean']:.2f}) and no higher on `kaist`: "
+            f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f}, "
+            f"transfer score {k['transfer_score']:.2f}") in results
