@@ -464,8 +464,8 @@ def test_cli_maps(tmp_path, capsys):
                            f"{s['edge_p90_m']:.1f}", f"{s['road_km']:.2f}", "85", "138"]
     assert main(["maps", "list"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
-        "map", "kaist-like", "kaist-like-bands", "kaist-ring", "kaist-ring-bands", "ucla-like",
-        "real"]  # and a line on kaist
+        "map", "kaist-like", "kaist-like-bands", "kaist-mix", "kaist-ring", "kaist-ring-bands",
+        "ucla-like", "real"]  # and a line on kaist
     # --map-seed draws another layout of a built-in campus, and only of one.
     assert main(["maps", "build", "kaist-ring", "--map-seed", "5", "-o", str(tmp_path / "r.geojson")]) == 0
     assert load_map(str(tmp_path / "r.geojson")).stops.num_stops == load_map(
@@ -484,3 +484,16 @@ def test_cli_maps(tmp_path, capsys):
 
 def test_load_map_accepts_map_instance(kaist_like):
     assert garl_warp.load_map(kaist_like) is kaist_like
+
+
+def test_mix_campus_takes_both_kinds_in_turn():
+    """``kaist-mix`` layout N is layout N // 2 of kaist-like (N even) or kaist-ring (N odd)."""
+    for seed, kind in ((0, "kaist-like"), (1, "kaist-ring"), (4, "kaist-like"), (5, "kaist-ring")):
+        mix, same = load_map("kaist-mix", seed=seed), load_map(kind, seed=seed // 2)
+        assert mix.name == "kaist-mix"
+        assert np.array_equal(mix.sensors, same.sensors)
+        assert np.array_equal(mix.stops.pos, same.stops.pos)
+        assert mix.start_stop == same.start_stop
+        assert mix.ugv_reward_factor == same.ugv_reward_factor
+    assert not np.array_equal(load_map("kaist-mix", seed=2).sensors,
+                              load_map("kaist-mix", seed=0).sensors)

@@ -20,10 +20,15 @@ band, so a policy trained on these layouts meets such stops.
 
 ``kaist-ring`` and ``kaist-ring-bands`` (ours, for transfer) are campuses of another kind,
 a ring road around hills (garl_warp/maps/ring.py); :data:`BUILTIN` lists them beside these.
+
+``kaist-mix`` (ours, for transfer): layout N is layout N // 2 of ``kaist-like`` (N even)
+or of ``kaist-ring`` (N odd), so training with ``map_seeds`` meets both kinds in turn and
+its layout 0, where it is evaluated at home, is ``kaist-like``'s.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,7 +70,16 @@ class CampusSpec:
     layout_of: str | None = None  # draw the layout of this campus (same seed, same layout)
 
 
-BUILTIN: dict[str, CampusSpec | RingSpec] = {
+@dataclass(frozen=True)
+class MixSpec:
+    """A campus whose layout ``seed`` is layout ``seed // len(kinds)`` of the built-in
+    campus ``kinds[seed % len(kinds)]`` (campuses with the same agents and reward factor)."""
+
+    name: str
+    kinds: tuple[str, ...]
+
+
+BUILTIN: dict[str, CampusSpec | RingSpec | MixSpec] = {
     "kaist-like": CampusSpec(
         name="kaist-like",
         width=1433.0,
@@ -101,6 +115,7 @@ BUILTIN["kaist-like-bands"] = CampusSpec(
     **{**BUILTIN["kaist-like"].__dict__, "name": "kaist-like-bands", "edge_bands": 3,
        "layout_of": "kaist-like"})
 BUILTIN.update(RING)  # the ring-road campuses (garl_warp/maps/ring.py)
+BUILTIN["kaist-mix"] = MixSpec("kaist-mix", ("kaist-like", "kaist-ring"))
 _EXTRA_COUNT = {"kaist-like": 0, "ucla-like": 3}  # per layout (``layout_of or name``)
 
 
@@ -202,6 +217,10 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     if name not in BUILTIN:
         raise MapError(f"unknown built-in map {name!r}; choose from {sorted(BUILTIN)}")
     spec = BUILTIN[name]
+    if isinstance(spec, MixSpec):
+        n = len(spec.kinds)
+        return dataclasses.replace(builtin_map(spec.kinds[seed % n], options, seed // n),
+                                   name=name)
     if isinstance(spec, RingSpec):
         return ring_map(spec, options, seed)
     layout = spec.layout_of or name
