@@ -249,10 +249,11 @@ class TrainConfig:
     ugv_targets_need_release: bool = False
     """An idle UGV's targets are only stops where UAVs can take off, where it has any in
     reach (ours; False = the env's mask, which allows every stop within
-    ``ugv_max_travel``): a UGV earns only by releasing, so a stop inside an obstacle is a
-    drive to nowhere. Every IPPO method's UGV policy; like ``ugv_stay_needs_release`` it
-    changes nothing on a campus whose stops all let UAVs take off, so a policy trained there
-    may be evaluated with it (``garl-warp eval --set``)."""
+    ``ugv_max_travel``): a UGV earns only by releasing, so a stop inside an obstacle looks
+    like a drive to nowhere (measured at evaluation on ``kaist`` it lowers λ: README).
+    Every IPPO method's UGV policy; like ``ugv_stay_needs_release`` it changes nothing on
+    a campus whose stops all let UAVs take off, so a policy trained there may be evaluated
+    with it (``garl-warp eval --set``)."""
     ugv_stop_positions: bool = True
     """The GARL family's stop features hold each stop's coordinates (eq. 9b; the paper's
     and the authors'); False keeps only the remembered data (ours, for transfer between

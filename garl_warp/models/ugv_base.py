@@ -66,9 +66,10 @@ class UGVActorCritic(nn.Module):
     (``TrainConfig.ugv_stay_needs_release``; ours, off by default)."""
     targets_need_release: bool = False
     """Mask every target stop where UAVs cannot take off (:attr:`release_stops` false),
-    where the UGV has another target in reach: it only earns by releasing, so driving to
-    such a stop spends slots on nothing (``TrainConfig.ugv_targets_need_release``; ours,
-    off by default). Needs the ``release_stops`` (B,) bool buffer
+    where the UGV has another target in reach: it only earns by releasing, so a drive to
+    such a stop looks like slots spent on nothing, though on ``kaist`` the mask lowers λ
+    (README) (``TrainConfig.ugv_targets_need_release``; ours, off by default). Needs the
+    ``release_stops`` (B,) bool buffer that
     :func:`~garl_warp.models.registry.build_ugv_policy` gives every UGV policy."""
 
     def build_heads(self, hidden: int) -> None:
