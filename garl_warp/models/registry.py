@@ -20,8 +20,6 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import torch
-
 from .baselines import (
     AECommPolicy,
     CubicMapPolicy,
@@ -161,12 +159,9 @@ def build_ugv_policy(name: str, graph: UGVGraph, num_ugvs: int, cfg) -> UGVActor
     policy = m.build(graph, num_ugvs, cfg)
     policy.stay_needs_release = cfg.ugv_stay_needs_release
     policy.targets_need_release = cfg.ugv_targets_need_release
-    free = graph.stop_free if graph.stop_free is not None else torch.ones(
-        graph.stop_pos.shape[0], dtype=torch.bool)
     # Not in the state_dict (the campus's, not the run's), so checkpoints keep their keys
     # and a policy evaluated on another campus reads that campus's stops.
-    policy.register_buffer("release_stops", free.bool().to(graph.stop_pos.device),
-                           persistent=False)
+    policy.register_buffer("release_stops", graph.free_stops(), persistent=False)
     return policy
 
 

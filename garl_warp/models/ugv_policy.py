@@ -45,6 +45,12 @@ class UGVGraph:
     relative: bool = False
     stop_free: torch.Tensor | None = None
 
+    def free_stops(self) -> torch.Tensor:
+        """(B,) bool on the graph's device: :attr:`stop_free`, or every stop where None."""
+        if self.stop_free is None:
+            return torch.ones(self.stop_pos.shape[0], dtype=torch.bool, device=self.stop_pos.device)
+        return self.stop_free.bool().to(self.stop_pos.device)
+
     @classmethod
     def from_env(cls, env, memory_scale: str = "mean") -> UGVGraph:
         """``memory_scale`` "mean" (ours): a stop's feature is its remembered data over
@@ -130,12 +136,9 @@ class UGVPolicy(UGVActorCritic):
         self.register_buffer("sp_dist", graph.sp_dist)
         self.register_buffer("laplacian", normalized_laplacian(graph.adjacency))
         self.scale = graph.scale
-        free = graph.stop_free if graph.stop_free is not None else torch.ones(
-            graph.stop_pos.shape[0], dtype=torch.bool)
         # Not in the state_dict: like every buffer it is the campus's, not the run's, and
         # checkpoints written before this input existed keep their exact keys.
-        self.register_buffer("stop_free", free.float().to(graph.stop_pos.device),
-                             persistent=False)
+        self.register_buffer("stop_free", graph.free_stops().float(), persistent=False)
         self.memory = MemoryFeature(graph)
         enc = MCGCN if self.use_mc else GCN
         self.encoder = enc(1 + 2 * stop_positions + stop_free_input, hidden, mc_layers)
