@@ -18,6 +18,17 @@ def _flat(path: str) -> str:
     return " ".join((ROOT / path).read_text().split())
 
 
+def _kaist_raw() -> str:
+    """README and docs/transfer.md, where the real campus's section and its account of
+    every transfer recipe live (a number may sit in either)."""
+    return (ROOT / "README.md").read_text() + "\n" + (ROOT / "docs" / "transfer.md").read_text()
+
+
+def _kaist_flat() -> str:
+    """:func:`_kaist_raw` as :func:`_flat` words it."""
+    return _flat("README.md") + " " + _flat("docs/transfer.md")
+
+
 def _pm(stat: dict) -> str:
     """A summary statistic as the docs print it: "mean ± 95 % half-width", 3 decimals."""
     return f"{stat['mean']:.3f} ± {stat['ci95']:.3f}"
@@ -80,9 +91,9 @@ def _population_transfer(name: str, overrides: dict, then: str = "") -> tuple[di
     assert learn["map"] == name and [r["seed"] for r in learn["runs"]] == [0, 1, 2]
     assert learn["overrides"] == overrides
     table = json.loads((res / f"transfer-cpu-trainsh-{name}.json").read_text())
-    assert format_transfer(table) in (ROOT / "README.md").read_text()
+    assert format_transfer(table) in _kaist_raw()
     assert (f"one population of three runs in one process, {learn['runs'][0]['wall_s']:,.0f} s"
-            f"{then}") in _flat("README.md")
+            f"{then}") in _kaist_flat()
     return learn, table
 
 
@@ -114,7 +125,7 @@ def test_readme_kaist_tables_are_the_results():
 
     from garl_warp.bench.learn_bench import format_paper_table, format_transfer
 
-    readme = (ROOT / "README.md").read_text()
+    readme = _kaist_raw()
     res = ROOT / "benchmarks" / "results"
     learn = json.loads((res / "learn-cpu-trainsh-kaist.json").read_text())
     assert format_paper_table(learn, "kaist") in readme
@@ -162,7 +173,7 @@ def test_readme_release_table_is_the_result():
 
     from garl_warp.bench.behaviour import format_behaviour
 
-    readme = (ROOT / "README.md").read_text()
+    readme = _kaist_raw()
     for name in ("behaviour-cpu-heuristics.json", "behaviour-cpu-maddpg-ugv-entropy.json",
                  "behaviour-cpu-transfer-kaist.json", "behaviour-cpu-transfer-kaist-map-seeds-120.json"):
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
@@ -238,7 +249,7 @@ def test_readme_transfer_diagnosis_is_the_result():
     import json
 
     res = ROOT / "benchmarks" / "results"
-    readme = _flat("README.md")
+    readme = _kaist_flat()
     there = json.loads((res / "behaviour-cpu-transfer-kaist.json").read_text())["policies"]
     home = json.loads((res / "behaviour-cpu-trainsh-kaist-like.json").read_text())["policies"]
     assert (f"flown from greedy's stops they reach λ {there['greedy_ugv+garl_uav']['efficiency']:.3f}, "
@@ -280,7 +291,7 @@ def test_readme_many_layouts_is_the_result():
     from garl_warp.training.evaluation import interval
 
     res = ROOT / "benchmarks" / "results"
-    readme = _flat("README.md")
+    readme = _kaist_flat()
     many = json.loads((res / "learn-cpu-trainsh-map-seeds-120.json").read_text())
     one = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
     assert many["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120}
@@ -353,8 +364,8 @@ def test_readme_relative_memory_and_stay_mask_are_the_results():
     from garl_warp.training.evaluation import interval
 
     res = ROOT / "benchmarks" / "results"
-    readme_raw = (ROOT / "README.md").read_text()
-    readme = _flat("README.md")
+    readme_raw = _kaist_raw()
+    readme = _kaist_flat()
     mean_scale = json.loads((res / "learn-cpu-trainsh-map-seeds-120.json").read_text())
     rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
     assert rel["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120,
@@ -445,7 +456,7 @@ def test_readme_kaist_stops_inside_obstacles():
     assert all(load_map(n).stop_free.all() for n in ("kaist-like", "ucla-like"))
     assert (f"{len(blocked)} of the {m.num_stops} `kaist` stops lie inside obstacles "
             f"({kinds.count('boundary')} of them inside the boundary bands the ring road runs "
-            f"along, {kinds.count('lake')} in the lake)") in _flat("README.md")
+            f"along, {kinds.count('lake')} in the lake)") in _kaist_flat()
 
 
 def test_readme_kaist_like_bands_stops_inside_obstacles():
@@ -489,8 +500,8 @@ def test_readme_bands_runs_are_the_result():
     from garl_warp.bench.behaviour import format_behaviour
 
     res = ROOT / "benchmarks" / "results"
-    readme_raw = (ROOT / "README.md").read_text()
-    readme = _flat("README.md")
+    readme_raw = _kaist_raw()
+    readme = _kaist_flat()
     bands, table = _population_transfer(
         "kaist-like-bands",
         {"hidden": 32, "epochs": 4, "map_seeds": 120, "ugv_memory_scale": "relative",
@@ -523,8 +534,8 @@ def test_readme_ring_runs_are_the_result():
     from garl_warp.bench.behaviour import format_behaviour
 
     res = ROOT / "benchmarks" / "results"
-    readme_raw = (ROOT / "README.md").read_text()
-    readme = _flat("README.md")
+    readme_raw = _kaist_raw()
+    readme = _kaist_flat()
     ring, table = _population_transfer(
         "kaist-ring",
         {"hidden": 32, "epochs": 4, "map_seeds": 120, "ugv_memory_scale": "relative",
@@ -564,7 +575,7 @@ def test_readme_one_layout_relative_is_the_result():
     from garl_warp.training.evaluation import interval
 
     res = ROOT / "benchmarks" / "results"
-    readme = _flat("README.md")
+    readme = _kaist_flat()
     one = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
     rel = json.loads((res / "learn-cpu-trainsh-kaist-like-relative.json").read_text())
     assert rel["overrides"] == {"hidden": 32, "epochs": 4, "ugv_memory_scale": "relative"}
@@ -572,7 +583,7 @@ def test_readme_one_layout_relative_is_the_result():
     assert [r["seed"] for r in rel["runs"]] == [r["seed"] for r in one["runs"]] == [0, 1, 2]
     table = format_transfer(json.loads(
         (res / "transfer-cpu-trainsh-kaist-like-relative.json").read_text()))
-    assert table in (ROOT / "README.md").read_text()
+    assert table in _kaist_raw()
     walls = " / ".join(f"{r['wall_s']:,.0f}" for r in rel["runs"])
     assert f"{walls} s" in readme
     assert (f"Per seed on `kaist` {_per_seed(rel)} against {_per_seed(one)} for the one-layout "
@@ -595,7 +606,7 @@ def test_readme_longer_budget_and_target_mask_are_the_result():
     from garl_warp.training.evaluation import interval
 
     res = ROOT / "benchmarks" / "results"
-    raw, readme, results = (ROOT / "README.md").read_text(), _flat("README.md"), _flat("docs/results.md")
+    raw, readme, results = _kaist_raw(), _kaist_flat(), _flat("docs/results.md")
 
     def load(name: str) -> dict:
         return json.loads((res / name).read_text())
@@ -652,3 +663,75 @@ def test_readme_longer_budget_and_target_mask_are_the_result():
     assert (f"(normalised {s['final_normalised_score']['mean']:.2f}) and no higher on `kaist`: "
             f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f}, "
             f"transfer score {k['transfer_score']:.2f}") in results
+
+
+# The README's summary of every transfer recipe measured on `kaist` (docs/transfer.md has
+# each in full): the row's label, then the transfer table whose `kaist` row it is, or the
+# eval files (seed S) of runs evaluated on `kaist` apart from their training.
+TRANSFER_SUMMARY = [
+    ("`kaist-like`, one layout", "transfer-cpu-trainsh-kaist-like.json"),
+    ("one layout, no stop coordinates (`ugv_stop_positions=false`)",
+     "transfer-cpu-trainsh-kaist-like-nopos.json"),
+    ("one layout, the authors' memory scale (`ugv_memory_scale=max`)",
+     "transfer-cpu-trainsh-kaist-like-memory-max.json"),
+    ("8 layouts (`map_seeds=8`; 2 seeds)", "transfer-cpu-trainsh-map-seeds-8.json"),
+    ("`ucla-like`, one layout", "transfer-cpu-trainsh-ucla-like.json"),
+    ("a new layout every iteration (`map_seeds=120`)", "transfer-cpu-trainsh-map-seeds-120.json"),
+    ("one layout, relative memory scale", "transfer-cpu-trainsh-kaist-like-relative.json"),
+    ("a new layout every iteration, relative scale",
+     "transfer-cpu-trainsh-map-seeds-120-relative.json"),
+    ("the same, evaluated with the stay mask (**the best so far**)",
+     "eval-kaist-map-seeds-120-relative-seedS-stay.json"),
+    ("`kaist-like-bands` layouts, stop-free input, relative scale, stay mask",
+     "transfer-cpu-trainsh-kaist-like-bands.json"),
+    ("`kaist-ring` layouts, relative scale, stay mask", "transfer-cpu-trainsh-kaist-ring.json"),
+    ("a new layout every iteration, relative scale, stay mask, twice the budget",
+     "transfer-cpu-2x-trainsh-map-seeds-240-relative-stay.json"),
+    ("the best so far evaluated with both masks (`ugv_targets_need_release=true`)",
+     "eval-kaist-map-seeds-120-relative-seedS-targets.json"),
+]
+
+
+def _transfer_summary_row(label: str, name: str) -> str:
+    """One row of the README's transfer summary, from its result files."""
+    import json
+
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    there = json.loads((res / "learn-cpu-trainsh-kaist.json").read_text())["summary"]["garl"]
+    there = there["best_efficiency"]["mean"]
+    if "seedS" in name:
+        lam = [json.loads((res / name.replace("seedS", f"seed{s}")).read_text())
+               ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
+        mean, half = interval(lam)
+        steps, score = 192000, mean / there
+    else:
+        table = json.loads((res / name).read_text())
+        (row,) = [r for r in table["rows"] if r["evaluated_on"] == "kaist"]
+        lam = [None] * row["lambda_transferred"]["n"]
+        mean, half = row["lambda_transferred"]["mean"], row["lambda_transferred"]["ci95"]
+        steps, score = table["source"]["world_steps"], row["transfer_score"]
+    return (f"| {label} | {len(lam)} | {steps:.1e} | {mean:.3f} ± {half:.3f} | {score:.3f} | "
+            f"`{name}` |")
+
+
+def test_readme_transfer_summary_is_the_result_files():
+    """README's summary of every transfer recipe: each row's runs, budget, λ on `kaist` and
+    transfer score are its result files' (λ trained there: the `kaist` runs' best.pt)."""
+    import json
+
+    readme = (ROOT / "README.md").read_text()
+    for label, name in TRANSFER_SUMMARY:
+        assert _transfer_summary_row(label, name) in readme, name
+    res = ROOT / "benchmarks" / "results"
+    there = json.loads((res / "learn-cpu-trainsh-kaist.json").read_text())
+    ev = json.loads((res / "transfer-cpu-trainsh-kaist-like.json").read_text())
+    (row,) = [r for r in ev["rows"] if r["evaluated_on"] == "kaist"]
+    learn = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
+    base = learn["transfer"]["kaist"]
+    assert (f"the transfer score its mean over the `kaist` runs' "
+            f"{there['summary']['garl']['best_efficiency']['mean']:.3f}; greedy reaches "
+            f"{base['greedy']['efficiency']['mean']:.3f} there, random "
+            f"{base['random']['efficiency']['mean']:.3f}") in _flat("README.md")
+    assert row["lambda_trained_there"]["mean"] == there["summary"]["garl"]["best_efficiency"]["mean"]
