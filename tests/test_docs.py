@@ -689,6 +689,8 @@ TRANSFER_SUMMARY = [
      "transfer-cpu-2x-trainsh-map-seeds-240-relative-stay.json"),
     ("the best so far evaluated with both masks (`ugv_targets_need_release=true`)",
      "eval-kaist-map-seeds-120-relative-seedS-targets.json"),
+    ("`kaist-mix` layouts (street grids and ring roads in turn), relative scale, stay mask",
+     "transfer-cpu-trainsh-kaist-mix.json"),
 ]
 
 
@@ -735,3 +737,42 @@ def test_readme_transfer_summary_is_the_result_files():
             f"{base['greedy']['efficiency']['mean']:.3f} there, random "
             f"{base['random']['efficiency']['mean']:.3f}") in _flat("README.md")
     assert row["lambda_trained_there"]["mean"] == there["summary"]["garl"]["best_efficiency"]["mean"]
+
+
+def test_transfer_doc_mix_runs_are_the_result():
+    """docs/transfer.md's runs on street grids and ring roads in turn (``kaist-mix``): its
+    transfer table, the per-seed comparison with the relative-scale runs and the home score."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_transfer
+
+    res = ROOT / "benchmarks" / "results"
+    doc = _flat("docs/transfer.md")
+    learn = json.loads((res / "learn-cpu-trainsh-kaist-mix.json").read_text())
+    assert learn["map"] == "kaist-mix" and [r["seed"] for r in learn["runs"]] == [0, 1, 2]
+    assert learn["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120,
+                                  "ugv_memory_scale": "relative", "ugv_stay_needs_release": True}
+    table = json.loads((res / "transfer-cpu-trainsh-kaist-mix.json").read_text())
+    assert format_transfer(table) in (ROOT / "docs" / "transfer.md").read_text()
+    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in learn["runs"])
+    assert f"each alone on the box, {walls} s;" in doc
+    text, mean, half = _against_relative_stay(learn)
+    assert f"{text} (seed-paired {mean:+.3f} ± {half:.3f} λ, an interval that includes zero)" in doc
+    assert abs(mean) < half
+    relt = json.loads((res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    ru, mu = (next(r for r in tab["rows"] if r["evaluated_on"] == "ucla-like")["lambda_transferred"]
+              for tab in (relt, table))
+    assert f"`ucla-like` λ {_pm(mu)} against {_pm(ru)} for the relative runs" in doc
+    s, ev = learn["summary"]["garl"], learn["eval"]
+    rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    assert (f"At home (greedy {ev['greedy']['efficiency']['mean']:.3f}, random "
+            f"{ev['random']['efficiency']['mean']:.3f}) final λ {_pm(s['final_efficiency'])}, "
+            f"`best.pt` {_pm(s['best_efficiency'])}, normalised {_pm(s['final_normalised_score'])} "
+            f"(the relative `kaist-like` runs: normalised "
+            f"{_pm(rel['summary']['garl']['final_normalised_score'])})") in doc
+    # Layout 0 of kaist-mix is kaist-like's: the home episodes are the kaist-like runs'.
+    assert ev["greedy"] == rel["eval"]["greedy"]
+    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
+    assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
+            f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
+    assert f"normalised {s['final_normalised_score']['mean']:.2f} at home" in _flat("docs/results.md")
