@@ -691,6 +691,7 @@ TRANSFER_SUMMARY = [
      "eval-kaist-map-seeds-120-relative-seedS-targets.json"),
     ("`kaist-mix` layouts (street grids and ring roads in turn), relative scale, stay mask",
      "transfer-cpu-trainsh-kaist-mix.json"),
+    ("`ucla-like`, one layout, relative scale, stay mask", "transfer-cpu-trainsh-ucla-like-relative.json"),
 ]
 
 
@@ -776,3 +777,50 @@ def test_transfer_doc_mix_runs_are_the_result():
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
     assert f"normalised {s['final_normalised_score']['mean']:.2f} at home" in _flat("docs/results.md")
+
+
+def _ucla_relative_text(learn: dict, base: dict, table: dict) -> str:
+    """docs/transfer.md's sentence on the relative-scale `ucla-like` runs (``learn``) beside
+    the mean-scale ones (``base``): per seed on `kaist`, their seed-paired difference, and
+    the home scores of both."""
+    from garl_warp.training.evaluation import interval
+
+    mine, theirs = _on_kaist(learn), _on_kaist(base)
+    mean, half = interval([a - b for a, b in zip(mine, theirs, strict=True)])
+    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist-like")
+    s, b = learn["summary"]["garl"], base["summary"]["garl"]
+    return (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
+            f"{' / '.join(f'{x:.3f}' for x in theirs)} with the mean scale (seed-paired "
+            f"{mean:+.3f} ± {half:.3f} λ); on `kaist-like` {_pm(k['lambda_transferred'])}, transfer "
+            f"score {k['transfer_score']:.3f}. At home final λ {_pm(s['final_efficiency'])}, "
+            f"`best.pt` {_pm(s['best_efficiency'])} (mean scale: {_pm(b['final_efficiency'])}, "
+            f"{_pm(b['best_efficiency'])})")
+
+
+def test_transfer_doc_ucla_relative_runs_are_the_result():
+    """docs/transfer.md's `ucla-like` runs with the relative scale: its transfer table and
+    its sentence beside the mean-scale `ucla-like` runs."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_transfer
+
+    res = ROOT / "benchmarks" / "results"
+    learn = json.loads((res / "learn-cpu-trainsh-ucla-like-relative.json").read_text())
+    base = json.loads((res / "learn-cpu-trainsh-ucla-like.json").read_text())
+    assert learn["map"] == "ucla-like" and [r["seed"] for r in learn["runs"]] == [0, 1, 2]
+    assert learn["overrides"] == {"hidden": 32, "epochs": 4, "ugv_memory_scale": "relative",
+                                  "ugv_stay_needs_release": True}
+    assert learn["eval"]["greedy"] == base["eval"]["greedy"]
+    table = json.loads((res / "transfer-cpu-trainsh-ucla-like-relative.json").read_text())
+    assert format_transfer(table) in (ROOT / "docs" / "transfer.md").read_text()
+    doc = _flat("docs/transfer.md")
+    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in learn["runs"])
+    assert f"each alone on the box, {walls} s;" in doc
+    assert _ucla_relative_text(learn, base, table) in doc
+    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
+    then = json.loads((res / "transfer-cpu-trainsh-ucla-like.json").read_text())
+    k0 = next(r for r in then["rows"] if r["evaluated_on"] == "kaist")
+    assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
+            f"`kaist`, transfer score {k['transfer_score']:.2f} "
+            f"(`transfer-cpu-trainsh-ucla-like-relative.json`; the mean scale's "
+            f"{k0['transfer_score']:.2f})") in _flat("docs/results.md")
