@@ -725,8 +725,9 @@ def test_readme_transfer_summary_is_the_result_files():
     import json
 
     readme = (ROOT / "README.md").read_text()
-    for label, name in TRANSFER_SUMMARY:
-        assert _transfer_summary_row(label, name) in readme, name
+    head = "| trained on, with | runs | world-steps per run | λ on `kaist` | transfer score |"
+    rows = readme[readme.index(head):].split("\n\n")[0].splitlines()[2:]
+    assert rows == [_transfer_summary_row(label, name) for label, name in TRANSFER_SUMMARY]
     res = ROOT / "benchmarks" / "results"
     there = json.loads((res / "learn-cpu-trainsh-kaist.json").read_text())
     ev = json.loads((res / "transfer-cpu-trainsh-kaist-like.json").read_text())
