@@ -29,6 +29,12 @@ def _kaist_flat() -> str:
     return _flat("README.md") + " " + _flat("docs/transfer.md")
 
 
+def _row_on(table: dict, campus: str) -> dict:
+    """The one row of a transfer table (``learn_bench --transfer``) evaluated on ``campus``."""
+    (row,) = [r for r in table["rows"] if r["evaluated_on"] == campus]
+    return row
+
+
 def _pm(stat: dict) -> str:
     """A summary statistic as the docs print it: "mean ± 95 % half-width", 3 decimals."""
     return f"{stat['mean']:.3f} ± {stat['ci95']:.3f}"
@@ -94,6 +100,26 @@ def _population_transfer(name: str, overrides: dict, then: str = "") -> tuple[di
     assert format_transfer(table) in _kaist_raw()
     assert (f"one population of three runs in one process, {learn['runs'][0]['wall_s']:,.0f} s"
             f"{then}") in _kaist_flat()
+    return learn, table
+
+
+def _lone_transfer(name: str, campus: str, overrides: dict) -> tuple[dict, dict]:
+    """As :func:`_population_transfer`, for three seeds each trained alone on ``campus``:
+    NAME's learning and transfer results, checked against docs/transfer.md (its transfer
+    table and the runs' wall times)."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_transfer
+
+    res = ROOT / "benchmarks" / "results"
+    learn = json.loads((res / f"learn-cpu-trainsh-{name}.json").read_text())
+    assert learn["map"] == campus
+    assert [r["seed"] for r in learn["runs"]] == [0, 1, 2]
+    assert learn["overrides"] == overrides
+    table = json.loads((res / f"transfer-cpu-trainsh-{name}.json").read_text())
+    assert format_transfer(table) in (ROOT / "docs" / "transfer.md").read_text()
+    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in learn["runs"])
+    assert f"each alone on the box, {walls} s;" in _flat("docs/transfer.md")
     return learn, table
 
 
@@ -401,7 +427,7 @@ def test_readme_relative_memory_and_stay_mask_are_the_results():
     assert min(diffs) > 0
     assert "{:+.2f}, {:+.2f} and {:+.2f})".format(*diffs) in readme
     there = json.loads((res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
-    trained = next(r for r in there["rows"] if r["evaluated_on"] == "kaist")["lambda_trained_there"]
+    trained = _row_on(there, "kaist")["lambda_trained_there"]
     best = interval(stay["map-seeds-120-relative"])[0]
     assert (f"reaches {best:.3f} on `kaist`, transfer score {best / trained['mean']:.2f}"
             in readme)
@@ -423,7 +449,7 @@ def test_readme_relative_memory_and_stay_mask_are_the_results():
             f"(mean scale {b[ug]['drive_slots_per_ugv']:.1f}, greedy "
             f"{w['greedy']['drive_slots_per_ugv']:.1f})") in readme
     docs = _flat("docs/results.md")
-    k = next(r for r in there["rows"] if r["evaluated_on"] == "kaist")
+    k = _row_on(there, "kaist")
     assert (f"reach λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} "
             f"on `kaist`, transfer score {k['transfer_score']:.2f}") in docs
     assert f"seed-paired {mean:+.2f} ± {half:.2f}), and {best:.2f} with the UGVs' own stop" in docs
@@ -509,7 +535,7 @@ def test_readme_bands_runs_are_the_result():
     text, mean, half = _against_relative_stay(bands)
     assert text in readme
     assert f"(seed-paired {mean:+.3f} ± {half:.3f} λ)" in readme and mean < 0
-    kl = next(r for r in table["rows"] if r["evaluated_on"] == "kaist-like")
+    kl = _row_on(table, "kaist-like")
     assert (f"{kl['lambda_transferred']['mean']:.3f} against "
             f"{kl['lambda_trained_there']['mean']:.3f} for runs trained there") in readme
     s = bands["summary"]["garl"]
@@ -520,7 +546,7 @@ def test_readme_bands_runs_are_the_result():
     assert format_behaviour(beh) in readme_raw
     text, mine, _ = _swaps_against_relative(beh)
     assert text in readme
-    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
+    k = _row_on(table, "kaist")
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
     assert f"their UGVs beside greedy UAVs {mine['ugv']['efficiency']:.3f}," in _flat("docs/results.md")
@@ -559,7 +585,7 @@ def test_readme_ring_runs_are_the_result():
     text, mine, rel = _swaps_against_relative(beh)
     assert f"{text}: both agent types lose" in readme
     assert all(mine[a]["efficiency"] < rel[a]["efficiency"] for a in ("ugv", "uav"))
-    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
+    k = _row_on(table, "kaist")
     results = _flat("docs/results.md")
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in results
@@ -708,14 +734,14 @@ def _transfer_summary_row(label: str, name: str) -> str:
         lam = [json.loads((res / name.replace("seedS", f"seed{s}")).read_text())
                ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
         mean, half = interval(lam)
-        steps, score = 192000, mean / there
+        runs, steps, score = len(lam), 192000, mean / there
     else:
         table = json.loads((res / name).read_text())
-        (row,) = [r for r in table["rows"] if r["evaluated_on"] == "kaist"]
-        lam = [None] * row["lambda_transferred"]["n"]
+        row = _row_on(table, "kaist")
+        runs = row["lambda_transferred"]["n"]
         mean, half = row["lambda_transferred"]["mean"], row["lambda_transferred"]["ci95"]
         steps, score = table["source"]["world_steps"], row["transfer_score"]
-    return (f"| {label} | {len(lam)} | {steps:.1e} | {mean:.3f} ± {half:.3f} | {score:.3f} | "
+    return (f"| {label} | {runs} | {steps:.1e} | {mean:.3f} ± {half:.3f} | {score:.3f} | "
             f"`{name}` |")
 
 
@@ -731,7 +757,7 @@ def test_readme_transfer_summary_is_the_result_files():
     res = ROOT / "benchmarks" / "results"
     there = json.loads((res / "learn-cpu-trainsh-kaist.json").read_text())
     ev = json.loads((res / "transfer-cpu-trainsh-kaist-like.json").read_text())
-    (row,) = [r for r in ev["rows"] if r["evaluated_on"] == "kaist"]
+    row = _row_on(ev, "kaist")
     learn = json.loads((res / "learn-cpu-trainsh-kaist-like-transfer.json").read_text())
     base = learn["transfer"]["kaist"]
     assert (f"the transfer score its mean over the `kaist` runs' "
@@ -746,24 +772,16 @@ def test_transfer_doc_mix_runs_are_the_result():
     transfer table, the per-seed comparison with the relative-scale runs and the home score."""
     import json
 
-    from garl_warp.bench.learn_bench import format_transfer
-
     res = ROOT / "benchmarks" / "results"
     doc = _flat("docs/transfer.md")
-    learn = json.loads((res / "learn-cpu-trainsh-kaist-mix.json").read_text())
-    assert learn["map"] == "kaist-mix" and [r["seed"] for r in learn["runs"]] == [0, 1, 2]
-    assert learn["overrides"] == {"hidden": 32, "epochs": 4, "map_seeds": 120,
-                                  "ugv_memory_scale": "relative", "ugv_stay_needs_release": True}
-    table = json.loads((res / "transfer-cpu-trainsh-kaist-mix.json").read_text())
-    assert format_transfer(table) in (ROOT / "docs" / "transfer.md").read_text()
-    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in learn["runs"])
-    assert f"each alone on the box, {walls} s;" in doc
+    learn, table = _lone_transfer(
+        "kaist-mix", "kaist-mix", {"hidden": 32, "epochs": 4, "map_seeds": 120,
+                                   "ugv_memory_scale": "relative", "ugv_stay_needs_release": True})
     text, mean, half = _against_relative_stay(learn)
     assert f"{text} (seed-paired {mean:+.3f} ± {half:.3f} λ, an interval that includes zero)" in doc
     assert abs(mean) < half
     relt = json.loads((res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
-    ru, mu = (next(r for r in tab["rows"] if r["evaluated_on"] == "ucla-like")["lambda_transferred"]
-              for tab in (relt, table))
+    ru, mu = (_row_on(tab, "ucla-like")["lambda_transferred"] for tab in (relt, table))
     assert f"`ucla-like` λ {_pm(mu)} against {_pm(ru)} for the relative runs" in doc
     s, ev = learn["summary"]["garl"], learn["eval"]
     rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
@@ -774,7 +792,7 @@ def test_transfer_doc_mix_runs_are_the_result():
             f"{_pm(rel['summary']['garl']['final_normalised_score'])})") in doc
     # Layout 0 of kaist-mix is kaist-like's: the home episodes are the kaist-like runs'.
     assert ev["greedy"] == rel["eval"]["greedy"]
-    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
+    k = _row_on(table, "kaist")
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
     assert f"normalised {s['final_normalised_score']['mean']:.2f} at home" in _flat("docs/results.md")
@@ -788,7 +806,7 @@ def _ucla_relative_text(learn: dict, base: dict, table: dict) -> str:
 
     mine, theirs = _on_kaist(learn), _on_kaist(base)
     mean, half = interval([a - b for a, b in zip(mine, theirs, strict=True)])
-    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist-like")
+    k = _row_on(table, "kaist-like")
     s, b = learn["summary"]["garl"], base["summary"]["garl"]
     return (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
             f"{' / '.join(f'{x:.3f}' for x in theirs)} with the mean scale (seed-paired "
@@ -803,24 +821,16 @@ def test_transfer_doc_ucla_relative_runs_are_the_result():
     its sentence beside the mean-scale `ucla-like` runs."""
     import json
 
-    from garl_warp.bench.learn_bench import format_transfer
-
     res = ROOT / "benchmarks" / "results"
-    learn = json.loads((res / "learn-cpu-trainsh-ucla-like-relative.json").read_text())
+    learn, table = _lone_transfer(
+        "ucla-like-relative", "ucla-like",
+        {"hidden": 32, "epochs": 4, "ugv_memory_scale": "relative", "ugv_stay_needs_release": True})
     base = json.loads((res / "learn-cpu-trainsh-ucla-like.json").read_text())
-    assert learn["map"] == "ucla-like" and [r["seed"] for r in learn["runs"]] == [0, 1, 2]
-    assert learn["overrides"] == {"hidden": 32, "epochs": 4, "ugv_memory_scale": "relative",
-                                  "ugv_stay_needs_release": True}
     assert learn["eval"]["greedy"] == base["eval"]["greedy"]
-    table = json.loads((res / "transfer-cpu-trainsh-ucla-like-relative.json").read_text())
-    assert format_transfer(table) in (ROOT / "docs" / "transfer.md").read_text()
-    doc = _flat("docs/transfer.md")
-    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in learn["runs"])
-    assert f"each alone on the box, {walls} s;" in doc
-    assert _ucla_relative_text(learn, base, table) in doc
-    k = next(r for r in table["rows"] if r["evaluated_on"] == "kaist")
+    assert _ucla_relative_text(learn, base, table) in _flat("docs/transfer.md")
+    k = _row_on(table, "kaist")
     then = json.loads((res / "transfer-cpu-trainsh-ucla-like.json").read_text())
-    k0 = next(r for r in then["rows"] if r["evaluated_on"] == "kaist")
+    k0 = _row_on(then, "kaist")
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f} "
             f"(`transfer-cpu-trainsh-ucla-like-relative.json`; the mean scale's "
