@@ -769,8 +769,11 @@ def test_readme_transfer_summary_is_the_result_files():
 
 def test_transfer_doc_mix_runs_are_the_result():
     """docs/transfer.md's runs on street grids and ring roads in turn (``kaist-mix``): its
-    transfer table, the per-seed comparison with the relative-scale runs and the home score."""
+    transfer table, the per-seed comparison with the relative-scale runs, the home score and
+    seed 0's swaps."""
     import json
+
+    from garl_warp.bench.behaviour import format_behaviour
 
     res = ROOT / "benchmarks" / "results"
     doc = _flat("docs/transfer.md")
@@ -796,6 +799,19 @@ def test_transfer_doc_mix_runs_are_the_result():
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
     assert f"normalised {s['final_normalised_score']['mean']:.2f} at home" in _flat("docs/results.md")
+    # Seed 0's swaps on kaist beside the relative run's seed 0.
+    beh = json.loads((res / "behaviour-cpu-transfer-kaist-mix.json").read_text())
+    assert beh["map"] == "kaist" and beh["episodes"] == 50 and beh["trained_map"] == "kaist-mix"
+    assert beh["acting"] == {"ugv_stay_needs_release": True}
+    assert "kaist-mix__garl__0__" in beh["checkpoint"]
+    assert format_behaviour(beh) in (ROOT / "docs" / "transfer.md").read_text()
+    # The same best.pt on the same episodes as the run's transfer evaluation (float32 there).
+    assert abs(beh["policies"]["garl"]["efficiency"]
+               - learn["runs"][0]["transfer"]["kaist"]["efficiency"]) < 1e-6
+    text, mine, rel = _swaps_against_relative(beh)
+    assert f"{text}: both agent types lose against the relative run's seed 0, by similar amounts" in doc
+    loss = [rel[a]["efficiency"] - mine[a]["efficiency"] for a in ("ugv", "uav")]
+    assert min(loss) > 0 and max(loss) < 1.5 * min(loss)
 
 
 def _ucla_relative_text(learn: dict, base: dict, table: dict) -> str:
