@@ -108,6 +108,41 @@ def test_learn_transfer_maps_and_the_transfer_table(tmp_path):
     assert main([*common, "--transfer-maps", "no-such-campus", "--out", str(a)]) != 0
 
 
+
+def test_add_transfer_is_what_transfer_maps_gives(tmp_path):
+    """``learn_bench --add-transfer MAP`` evaluates a finished result's kept ``best.pt`` on
+    MAP afterwards (a result trained where MAP's data is not): the same numbers as
+    ``--transfer-maps MAP`` during the benchmark; a checkpoint of another run, a count that
+    is not one per run and a campus the result already has are refused."""
+    from garl_warp.bench import learn_bench
+
+    a, runs = tmp_path / "a.json", tmp_path / "runs"
+    assert main(["bench", "learn", *TINY, "--seeds", "2", "--methods", "garl-no-mc-e",
+                 "--map", "kaist-like", "--transfer-maps", "ucla-like", "--run-dir", str(runs),
+                 "--out", str(a)]) == 0
+    full = json.loads(a.read_text())
+    # One population of both seeds; a run shorter than the best window keeps no best.pt,
+    # and the benchmark evaluated its last checkpoint instead.
+    ckpts = [str(d / "best.pt") if (d / "best.pt").is_file() else str(d / "checkpoint.pt")
+             for d in sorted(runs.glob("*/seed-*"))]
+    bare = {**full, "transfer_maps": [], "transfer": {},
+            "runs": [{**r, "transfer": {}} for r in full["runs"]]}
+    (tmp_path / "bare.json").write_text(json.dumps(bare))
+    learn_bench.main(["--add-transfer", "ucla-like", str(tmp_path / "b.json"),
+                      str(tmp_path / "bare.json"), *ckpts])
+    added = json.loads((tmp_path / "b.json").read_text())
+    assert added["transfer_maps"] == ["ucla-like"]
+    assert added["transfer"] == full["transfer"]
+    assert [r["transfer"] for r in added["runs"]] == [r["transfer"] for r in full["runs"]]
+    assert added["summary"] == full["summary"]
+    assert added["transfer_added"]["ucla-like"]["device"] == "cpu"
+    with pytest.raises(ValueError, match="seed 1, where the result's run is 'garl-no-mc-e' seed 0"):
+        learn_bench.add_transfer(bare, "ucla-like", ckpts[::-1])
+    with pytest.raises(ValueError, match="1 checkpoint"):
+        learn_bench.add_transfer(bare, "ucla-like", ckpts[:1])
+    with pytest.raises(ValueError, match="already evaluated there"):
+        learn_bench.add_transfer(full, "ucla-like", ckpts)
+
 def test_maddpg_registry_setting_keeps_the_fixes_its_sweep_ran_with():
     """MADDPG's registry entry is its chosen setting plus the sweep's maddpg.* fields; an
     IPPO method's is its chosen setting only."""

@@ -167,15 +167,60 @@ def _record(method: str, seed: int, hist: list[dict], cfg, run_dir: Path, wall: 
         if which == "final":
             rec["swap"] = {n: pol[n]["efficiency"]["mean"] for n in pol if n != "learned"}
     best = ckpts["best"] if ckpts["best"].is_file() else ckpts["final"]
-    rec["transfer"] = {}
-    for name, held in (transfer or {}).items():
-        make, _ = checkpoint_policy(best, held.env, target=f"map {name}")
-        pol = compare(held.env, held.per_world, {"learned": make}, baselines=False,
-                      swaps=False)["policies"]["learned"]
-        rec["transfer"][name] = {m: pol[m]["mean"] for m in METRICS}
-        rec["transfer"][name]["normalised_score"] = normalised_score(
-            pol["efficiency"]["mean"], held.lam_random, held.lam_greedy)
+    rec["transfer"] = {name: _transferred(best, name, held)
+                       for name, held in (transfer or {}).items()}
     return rec
+
+
+def _transferred(checkpoint: Path, name: str, held: Held) -> dict:
+    """A checkpoint's metrics (and normalised score) on the held-out episodes ``held`` of
+    the campus ``name``."""
+    from garl_warp.training.evaluation import checkpoint_policy, compare, normalised_score
+
+    make, _ = checkpoint_policy(checkpoint, held.env, target=f"map {name}")
+    pol = compare(held.env, held.per_world, {"learned": make}, baselines=False,
+                  swaps=False)["policies"]["learned"]
+    out = {m: pol[m]["mean"] for m in METRICS}
+    out["normalised_score"] = normalised_score(pol["efficiency"]["mean"], held.lam_random,
+                                               held.lam_greedy)
+    return out
+
+
+def add_transfer(result: dict, map_name: str, checkpoints: list[str | Path],
+                 device: str = "cpu") -> dict:
+    """``result`` (a ``bench learn`` result) with its runs' ``best.pt`` evaluated on one
+    more campus, ``map_name``, as ``--transfer-maps`` would have done during the benchmark:
+    the same held-out episodes (their count is the result's), random and greedy on them,
+    each run's metrics there, the summary recomputed. ``checkpoints``: one per run, in the
+    result's run order, each that run's (its method and seed are checked). For a result
+    trained where the campus's data is not (a card without the real maps): evaluate its
+    kept checkpoints later where it is. ``result["transfer_added"][map_name]`` records
+    where this evaluation ran."""
+    from garl_warp.training.checkpoint import load_checkpoint
+
+    runs = result["runs"]
+    if len(checkpoints) != len(runs):
+        raise ValueError(f"--add-transfer: {len(checkpoints)} checkpoint(s) for the result's "
+                         f"{len(runs)} run(s); give one per run, in its order")
+    if map_name in result.get("transfer_maps", []):
+        raise ValueError(f"--add-transfer {map_name}: the result was already evaluated there")
+    for rec, path in zip(runs, checkpoints, strict=True):
+        cfg = load_checkpoint(path)["config"]
+        if (cfg.get("method"), cfg.get("seed")) != (rec["method"], rec["seed"]):
+            raise ValueError(f"{path}: a checkpoint of {cfg.get('method')!r} seed "
+                             f"{cfg.get('seed')}, where the result's run is {rec['method']!r} "
+                             f"seed {rec['seed']}")
+    held = held_out(map_name, result.get("env_overrides", {}), result["eval"]["episodes"],
+                    device)
+    out = {**result, "runs": [dict(r) for r in runs]}
+    for rec, path in zip(out["runs"], checkpoints, strict=True):
+        rec["transfer"] = {**rec.get("transfer", {}), map_name: _transferred(Path(path),
+                                                                             map_name, held)}
+    out["transfer_maps"] = [*result.get("transfer_maps", []), map_name]
+    out["transfer"] = {**result.get("transfer", {}), map_name: held.baselines}
+    out["transfer_added"] = {**result.get("transfer_added", {}),
+                             map_name: {"device": device, "machine": machine_info()}}
+    return summarise_runs(out)
 
 
 @dataclass
@@ -694,7 +739,8 @@ def main(argv: list[str] | None = None) -> None:
     THERE.json ...: the transfer table (:func:`transfer_table`) of a result trained with
     ``--transfer-maps`` beside results trained on those campuses. ``--paper-table CAMPUS
     RESULT.json``: :func:`format_paper_table` of a result. ``--brief METHOD RESULT.json``:
-    :func:`format_brief`."""
+    :func:`format_brief`. ``--add-transfer MAP OUT.json RESULT.json CKPT ...``:
+    :func:`add_transfer`."""
     import argparse
     import json
 
@@ -705,6 +751,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--transfer", action="store_true")
     ap.add_argument("--brief", metavar="METHOD",
                     help="print one line of METHOD's runs in the one file given")
+    ap.add_argument("--add-transfer", metavar="MAP",
+                    help="evaluate the runs of the one result given (IN: its runs' best.pt, "
+                         "one per run in its order) on MAP's held-out episodes and write the "
+                         "result with MAP among its transfer maps to OUT")
+    ap.add_argument("--device", default="cpu", help="--add-transfer: evaluation device")
     ap.add_argument("--paper-table", metavar="CAMPUS",
                     help="print the garl runs of the one file given (a bench learn result) "
                          "beside the paper's Table III on CAMPUS (kaist or ucla) and the "
@@ -720,6 +771,18 @@ def main(argv: list[str] | None = None) -> None:
         return
     if not a.inputs:
         ap.error("give the output file and at least one input")
+    if a.add_transfer:
+        src, *ckpts = a.inputs
+        if not ckpts:
+            ap.error("--add-transfer: give OUT.json RESULT.json and one checkpoint per run")
+        try:
+            res = add_transfer(json.loads(Path(src).read_text()), a.add_transfer, ckpts,
+                               a.device)
+        except (ValueError, OSError) as e:
+            ap.error(str(e))
+        print(format_summary(res))
+        print(f"wrote {write_json(a.out, res)}")
+        return
     if a.transfer:
         src, *others = (json.loads(Path(p).read_text()) for p in a.inputs)
         table = transfer_table(src, others)
