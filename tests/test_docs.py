@@ -851,3 +851,29 @@ def test_transfer_doc_ucla_relative_runs_are_the_result():
             f"`kaist`, transfer score {k['transfer_score']:.2f} "
             f"(`transfer-cpu-trainsh-ucla-like-relative.json`; the mean scale's "
             f"{k0['transfer_score']:.2f})") in _flat("docs/results.md")
+
+
+def test_readme_gpu_numbers_are_the_h200_record():
+    """README's H200 numbers (Benchmarks, Reliability) are those of its record."""
+    import json
+
+    rec = json.loads((ROOT / "benchmarks" / "results" / "h200-2026-12-15.json").read_text())
+    readme = _flat("README.md")
+    env = {(r["backend"], r["worlds"]): r["world_steps_per_s"] for r in rec["env"]}
+    graph = env[("warp+graph", 65536)]
+    assert f"steps {graph:.1e} world-steps/s at 65,536 worlds".replace("e+07", "e7") in readme
+    assert (f"({graph / env[('torch', 65536)]:.0f}× the torch backend at 65,536 worlds, "
+            f"{graph / env[('numpy', 1)]:.1e}× the NumPy reference at the one world it was run "
+            "with)").replace("e+05", "e5") in readme
+    assert f"{1024 / env[('warp+graph', 1024)] * 1e6:.0f} µs per step at 1,024 worlds" in readme
+    (garl,) = [r for r in rec["train"] if r["method"] == "garl"]
+    assert (f"one GARL training run {garl['world_steps_per_s']:.1e} world-steps/s at "
+            f"{garl['worlds']:,} worlds").replace("e+04", "e4") in readme
+    (soak,) = rec["soak"]
+    assert soak["ok"] and soak["resident"]["flat"]
+    assert not any(soak["violations"].values())
+    assert (f"--soak-worlds {soak['worlds']}`; `benchmarks/results/h200-2026-12-15.json`): "
+            f"{soak['world_steps']:,} world-steps ({soak['episodes']} episodes, "
+            f"{soak['episodes_finished']:,} finished world-episodes) in {soak['seconds']:.1f} s, "
+            f"0 violations of every check, resident memory drift "
+            f"+{soak['resident']['drift_bytes'] // 1024} KiB (flat)") in readme
