@@ -10,6 +10,10 @@
 #   population  one run alone vs populations of POPULATIONS runs in one process        -> population.json
 #   probe    one run alone vs PROBE_JOBS runs side by side on the card                 -> probe-*.json
 #   learn    the Table III learning benchmark on each map                              -> learn-MAP.json
+#   transfer the best transfer recipe at the card's budget: trained on kaist-like layouts,
+#            evaluated on kaist (where the real data is beside the checkout) and ucla-like,
+#            beside GARL trained on kaist at the same budget  -> learn-transfer-MAP.json,
+#            transfer.json, transfer-runs.tgz (every run's folder, for --add-transfer)
 #   maddpg   MADDPG's fixes for its collapse, each measured: the reference behaviour, all
 #            fixes, all but one, all with 4x and 10x the replay ratio and with the UGV entropy
 #            bonus, MADDPG_SEEDS seeds each at the train.sh budget (MADDPG_VARIANTS picks
@@ -19,7 +23,7 @@
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
 # Expects garl_warp and warp-lang importable (an installed .venv, or PYTHONPATH set to a
 # source checkout); GARL_WARP_COMMIT names the commit that runs (`git rev-parse --short HEAD`
-# of the tree shipped; it wins over a .git found there, which may be stale). Afterwards:
+# of the tree that runs; it wins over a .git found there, which may be stale). Afterwards:
 #   python -m garl_warp.bench.gpu_record OUT... --commit SHA --out benchmarks/results/NAME.json
 set -uo pipefail
 out="${1:-gpu-results}"
@@ -128,6 +132,38 @@ if has learn; then
         stamp "learn-${m%:*}" "${PIPESTATUS[0]}" $((SECONDS - t0))
     done
 fi
+if has transfer; then
+    # README "The real campus kaist": many kaist-like layouts (one per iteration), the
+    # relative memory scale and the stay mask, the recipe that transferred best at
+    # scripts/train.sh's budget, here with TRANSFER_WORLDS worlds per run (16 there) over the
+    # same 120 iterations; then GARL on kaist itself (the train.sh runs' settings) at the same
+    # budget, the transfer score's denominator. Without the real data (../shared/maps) the
+    # kaist runs are skipped and the kept runs get kaist later:
+    #   python -m garl_warp.bench.learn_bench --add-transfer kaist OUT.json RESULT.json CKPT...
+    w="${TRANSFER_WORLDS:-256}"
+    steps=$((w * 100 * 120))
+    has_kaist=$("$py" -c "from garl_warp.maps.real import REAL; print(int(REAL['kaist'].path.exists()))")
+    maps="ucla-like"; [[ "$has_kaist" == 1 ]] && maps="kaist,ucla-like"
+    declare -A tset=(
+        [kaist-like]="--set map_seeds=120 --set ugv_memory_scale=relative --set ugv_stay_needs_release=true --transfer-maps $maps"
+        [kaist]="--transfer-maps kaist-like,ucla-like")
+    for m in ${TRANSFER_TRAIN:-kaist-like kaist}; do
+        t0=$SECONDS
+        [[ "$m" == kaist && "$has_kaist" != 1 ]] && { echo "transfer: no kaist data, kaist runs skipped" | tee -a "$out/transfer.log"; continue; }
+        timeout "${TRANSFER_TIMEOUT:-560}" "$py" -m garl_warp bench learn --device cuda --map "$m" \
+            --learn-worlds "$w" --seeds "${TRANSFER_SEEDS:-3}" --world-steps "$steps" --methods garl \
+            --set hidden=32 --set epochs=4 --set max_minutes="${TRANSFER_MINUTES:-6}" ${tset[$m]} \
+            --eval-episodes 50 --run-dir "$out/transfer-runs" --out "$out/learn-transfer-$m.json" \
+            2>&1 | grep -v "^Module " | tee -a "$out/transfer.log"
+        stamp "transfer-$m" "${PIPESTATUS[0]}" $((SECONDS - t0))
+    done
+    if [[ -f "$out/learn-transfer-kaist-like.json" && -f "$out/learn-transfer-kaist.json" ]]; then
+        "$py" -m garl_warp.bench.learn_bench --transfer "$out/transfer.json" \
+            "$out/learn-transfer-kaist-like.json" "$out/learn-transfer-kaist.json" 2>&1 | tee -a "$out/transfer.log"
+    fi
+    # Only a few files come back from a lent machine: the run folders travel as one archive.
+    tar -C "$out" -czf "$out/transfer-runs.tgz" transfer-runs && rm -rf "$out/transfer-runs"
+fi
 if has maddpg; then
     t0=$SECONDS
     mkdir -p "$out/maddpg"
@@ -156,7 +192,7 @@ if has maddpg; then
         [no-own-action]="${all[*]/maddpg.critic_own_action=true/maddpg.critic_own_action=false}"
         [no-epsilon]="$(echo "${all[*]}" | sed 's/--set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05//')")
     # MADDPG_VARIANTS picks some of them by name (default: all); MADDPG_SET adds settings to
-    # every variant (e.g. `--set max_minutes=4`, so that a short lease still ends in an evaluation).
+    # every variant (e.g. `--set max_minutes=4`, so that a short time on the card still ends in an evaluation).
     for v in ${MADDPG_VARIANTS:-"${!variants[@]}"}; do
         timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench learn "${common[@]}" ${variants[$v]} \
             --out "$out/maddpg/$v.json" > "$out/maddpg/$v.log" 2>&1 &
