@@ -126,7 +126,7 @@ class BatchedEnvBase:
                 raise ValueError(f"action[{key!r}] must be a torch.Tensor, got {type(x).__name__}")
             if tuple(x.shape) != shape:
                 raise ValueError(f"action[{key!r}] has shape {tuple(x.shape)}, expected {shape}")
-            if x.device != self.device:
+            if not same_device(x.device, self.device):
                 raise ValueError(
                     f"action[{key!r}] is on {x.device}, the env is on {self.device}"
                 )
@@ -180,6 +180,17 @@ class BatchedEnvBase:
         return {"backend": self.backend, "device": str(self.device), "worlds": self.num_worlds,
                 "map": self.map.name, "stops": self.num_stops, "sensors": self.num_sensors,
                 **self.cfg.to_dict()}
+
+
+def same_device(a: torch.device, b: torch.device) -> bool:
+    """Whether two torch devices are one: ``cuda`` (no index) is the current CUDA device,
+    so a tensor on ``cuda:0`` belongs to an env made on ``cuda`` when 0 is current."""
+    if a.type != b.type:
+        return False
+    if a.type != "cuda" or a.index == b.index:
+        return True
+    current = torch.cuda.current_device()
+    return (current if a.index is None else a.index) == (current if b.index is None else b.index)
 
 
 def as_numpy(x) -> np.ndarray:
