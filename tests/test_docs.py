@@ -718,6 +718,8 @@ TRANSFER_SUMMARY = [
     ("`kaist-mix` layouts (street grids and ring roads in turn), relative scale, stay mask",
      "transfer-cpu-trainsh-kaist-mix.json"),
     ("`ucla-like`, one layout, relative scale, stay mask", "transfer-cpu-trainsh-ucla-like-relative.json"),
+    ("a new layout every iteration, relative scale, stay mask, 256 worlds per run on an H100 "
+     "(21 iterations: its 4-minute cap)", "transfer-h100-transfer-kaist-like.json"),
 ]
 
 
@@ -740,7 +742,9 @@ def _transfer_summary_row(label: str, name: str) -> str:
         row = _row_on(table, "kaist")
         runs = row["lambda_transferred"]["n"]
         mean, half = row["lambda_transferred"]["mean"], row["lambda_transferred"]["ci95"]
-        steps, score = table["source"]["world_steps"], row["transfer_score"]
+        # What the runs trained (a run stopped by max_minutes trains less than its budget).
+        src = table["source"]
+        steps, score = src.get("world_steps_trained", src["world_steps"]), row["transfer_score"]
     return (f"| {label} | {runs} | {steps:.1e} | {mean:.3f} ± {half:.3f} | {score:.3f} | "
             f"`{name}` |")
 
@@ -877,3 +881,57 @@ def test_readme_gpu_numbers_are_the_h200_record():
             f"{soak['episodes_finished']:,} finished world-episodes) in {soak['seconds']:.1f} s, "
             f"0 violations of every check, resident memory drift "
             f"+{soak['resident']['drift_bytes'] // 1024} KiB (flat)") in readme
+
+
+def test_transfer_doc_h100_runs_are_the_result():
+    """docs/transfer.md's runs on an H100 (the best recipe with 256 worlds per run): the
+    transfer table, the iterations the cap left, the per-seed comparison, home and swaps."""
+    import json
+
+    from garl_warp.bench.behaviour import format_behaviour
+    from garl_warp.bench.learn_bench import format_transfer
+    from garl_warp.training.evaluation import interval
+
+    res = ROOT / "benchmarks" / "results"
+    raw = (ROOT / "docs" / "transfer.md").read_text()
+    doc = _flat("docs/transfer.md")
+    learn = json.loads((res / "learn-h100-transfer-kaist-like.json").read_text())
+    assert learn["device"] == "cuda" and learn["worlds"] == 256 and learn["map"] == "kaist-like"
+    assert "H100" in learn["runs"][0]["device"]
+    assert learn["overrides"] == {"hidden": 32, "epochs": 4, "max_minutes": 4.0, "map_seeds": 120,
+                                  "ugv_memory_scale": "relative", "ugv_stay_needs_release": True}
+    assert [r["seed"] for r in learn["runs"]] == [0, 1, 2] and learn["transfer_maps"] == [
+        "kaist", "ucla-like"]
+    table = json.loads((res / "transfer-h100-transfer-kaist-like.json").read_text())
+    assert format_transfer(table) in raw
+    r0 = learn["runs"][0]
+    it = r0["iterations"]
+    assert all(r["iterations"] == it < learn["iterations"] for r in learn["runs"])
+    assert table["source"]["world_steps_trained"] == r0["world_steps"] == it * 256 * 100
+    assert (f"after {it} of the 120 iterations ({r0['world_steps']:,} world-steps each, "
+            f"{r0['wall_s'] / it:.1f} s an iteration), so they met {it} layouts") in doc
+    assert f"(about {120 * r0['wall_s'] / it / 60:.0f} minutes at this speed: 120 × " \
+           f"{r0['wall_s'] / it:.1f} s)" in doc
+    text, mean, half = _against_relative_stay(learn)
+    assert f"{text} (seed-paired {mean:+.3f} ± {half:.3f} λ, an interval that includes zero)" in doc
+    assert abs(mean) < half
+    stay = [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
+            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
+    k = _row_on(table, "kaist")["lambda_transferred"]
+    assert f"(± {k['ci95']:.3f} against the CPU runs' ± {interval(stay)[1]:.3f})" in doc
+    s, ev = learn["summary"]["garl"], learn["eval"]
+    rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    assert (f"At home (greedy {ev['greedy']['efficiency']['mean']:.3f}, random "
+            f"{ev['random']['efficiency']['mean']:.3f} on the card) final λ "
+            f"{_pm(s['final_efficiency'])}, normalised {_pm(s['final_normalised_score'])} (the CPU "
+            f"runs at 120 iterations: normalised "
+            f"{_pm(rel['summary']['garl']['final_normalised_score'])})") in doc
+    beh = json.loads((res / "behaviour-h100-transfer-kaist-like.json").read_text())
+    assert beh["map"] == "kaist" and beh["episodes"] == 50 and "seed-0/best.pt" in beh["checkpoint"]
+    assert format_behaviour(beh) in raw
+    assert (f"the policy's λ there {beh['policies']['garl']['efficiency']:.3f}, where the card's "
+            f"evaluation gave {r0['transfer']['kaist']['efficiency']:.3f}") in doc
+    stext, mine, relb = _swaps_against_relative(beh)
+    assert f"{stext}: its UGVs do better than the CPU run's, its UAVs worse" in doc
+    assert mine["ugv"]["efficiency"] > relb["ugv"]["efficiency"]
+    assert mine["uav"]["efficiency"] < relb["uav"]["efficiency"]

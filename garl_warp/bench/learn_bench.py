@@ -643,8 +643,10 @@ def transfer_table(source: dict, others: list[dict]) -> dict:
                    "transfer_score": float(np.mean(lt) / np.mean(lh)) if np.mean(lh) else None,
                    "transfer_score_paired": _interval_dict(paired)}
             rows.append(row)
+    # The budget, and what the runs trained of it (less where max_minutes stopped them).
+    trained = float(np.mean([r["world_steps"] for r in source["runs"]]))
     return {"source": {"map": source["map"], "world_steps": source["world_steps"],
-                       "seeds": source["seeds"]},
+                       "world_steps_trained": trained, "seeds": source["seeds"]},
             "trained_there": {o["map"]: {"world_steps": o["world_steps"], "seeds": o["seeds"]}
                               for o in others}, "rows": rows}
 
