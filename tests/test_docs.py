@@ -935,3 +935,46 @@ def test_transfer_doc_h100_runs_are_the_result():
     assert f"{stext}: its UGVs do better than the CPU run's, its UAVs worse" in doc
     assert mine["ugv"]["efficiency"] > relb["ugv"]["efficiency"]
     assert mine["uav"]["efficiency"] < relb["uav"]["efficiency"]
+
+
+def test_benchmarks_doc_h100_population_is_the_record():
+    """docs/benchmarks.md's reading of the H100 population record: aggregate, ratio, update
+    shares, memory per world beside the trainer's estimate, the lone run and the CPU check."""
+    import json
+
+    from garl_warp.maps import load_map
+    from garl_warp.training import run
+    from garl_warp.training.config import TrainConfig
+
+    res = ROOT / "benchmarks" / "results"
+    doc = _flat("docs/benchmarks.md")
+    rec = json.loads((res / "h100-2026-12-21.json").read_text())
+    pop = {r["population"]: r for r in rec["population"] if r["runner"] == "population"}
+    (alone,) = [r for r in rec["population"] if r["runner"] == "alone"]
+    assert all(r["worlds_per_run"] == 1024 and r["method"] == "garl" for r in rec["population"])
+    e = lambda x, d: f"{x:.{d}e}".replace("e+0", "e")  # noqa: E731
+    r8 = pop[8]
+    assert (f"8 runs of 1,024 worlds train at {e(r8['aggregate_world_steps_per_s'], 1)} world-steps/s "
+            f"in all, {r8['aggregate_world_steps_per_s'] / alone['aggregate_world_steps_per_s']:.1f}× "
+            f"one run alone, in {r8['wall_ratio_vs_one']:.2f}× its wall time per iteration") in doc
+    assert (f"The update is {r8['update_share'] * 100:.0f} % of an iteration in a population "
+            f"({alone['update_share'] * 100:.0f} % alone)") in doc
+    m = load_map("kaist-like")
+    est = run.bytes_per_world(TrainConfig(), m.num_stops, m.num_sensors, True)
+    assert (f"peaks at {pop[1]['peak_mem_bytes'] / 1e9:.1f} GB, about "
+            f"{pop[1]['peak_mem_bytes'] / 1024 / 1e6:.1f} MB per world, where "
+            f"`training.run.bytes_per_world` estimates {est / 1e6:.1f} MB") in doc
+    assert f"**One run alone**: {e(alone['aggregate_world_steps_per_s'], 2)} world-steps/s" in doc
+    old, new = (json.loads((res / f"train-cpu-64w-{c}.json").read_text()) for c in ("78bc609", "4b385c1"))
+    assert old["machine"]["git_commit"].startswith("78bc609")
+    assert new["machine"]["git_commit"].startswith("4b385c1")
+    (o,), (n,) = old["records"], new["records"]
+    assert o["worlds"] == n["worlds"] == 64 and n["world_steps_per_s"] > o["world_steps_per_s"]
+    assert (f"{n['world_steps_per_s']:.0f} world-steps/s against {o['world_steps_per_s']:.0f}") in doc
+    t = rec["tests"]
+    assert len(t["cuda_passed"]) == 3 and len(t["failed"]) == 5
+    readme = _flat("README.md")
+    assert (f"GARL at 1,024 worlds per run: {e(alone['aggregate_world_steps_per_s'], 2)} world-steps/s "
+            f"alone, {e(r8['aggregate_world_steps_per_s'], 1)} in all for 8 runs in one process "
+            f"({r8['wall_ratio_vs_one']:.2f}× one run's wall time per iteration, "
+            f"{r8['update_share'] * 100:.0f} % of it in the update)") in readme
