@@ -941,6 +941,7 @@ def test_benchmarks_doc_h100_population_is_the_record():
     """docs/benchmarks.md's reading of the H100 population record: aggregate, ratio, update
     shares, memory per world beside the trainer's estimate, the lone run and the CPU check."""
     import json
+    import math
 
     from garl_warp.maps import load_map
     from garl_warp.training import run
@@ -960,10 +961,17 @@ def test_benchmarks_doc_h100_population_is_the_record():
     assert (f"The update is {r8['update_share'] * 100:.0f} % of an iteration in a population "
             f"({alone['update_share'] * 100:.0f} % alone)") in doc
     m = load_map("kaist-like")
-    est = run.bytes_per_world(TrainConfig(), m.num_stops, m.num_sensors, True)
+    counted = run.bytes_per_world(TrainConfig(), m.num_stops, m.num_sensors, True) / run.PEAK_OVER_BUFFERS
     assert (f"peaks at {pop[1]['peak_mem_bytes'] / 1e9:.1f} GB, about "
             f"{pop[1]['peak_mem_bytes'] / 1024 / 1e6:.1f} MB per world, where "
-            f"`training.run.bytes_per_world` estimates {est / 1e6:.1f} MB") in doc
+            f"`training.run.bytes_per_world` counted {counted / 1e6:.1f} MB") in doc
+    ratios = {r["runner"] + str(r["population"]): r["peak_mem_bytes"] / (
+        r["worlds_per_run"] * r["population"]) / counted for r in rec["population"]}
+    # The estimate covers every peak measured, and by no more than the largest of them.
+    assert run.PEAK_OVER_BUFFERS == math.ceil(max(ratios.values()) * 10) / 10
+    lo = min(v for k, v in ratios.items() if k.startswith("pop"))
+    assert (f"(`training.run.PEAK_OVER_BUFFERS`, {run.PEAK_OVER_BUFFERS}: "
+            f"{ratios['alone1']:.1f} alone, {lo:.1f}-{max(ratios.values()):.1f} in populations)") in doc
     assert f"**One run alone**: {e(alone['aggregate_world_steps_per_s'], 2)} world-steps/s" in doc
     old, new = (json.loads((res / f"train-cpu-64w-{c}.json").read_text()) for c in ("78bc609", "4b385c1"))
     assert old["machine"]["git_commit"].startswith("78bc609")

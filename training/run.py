@@ -283,10 +283,18 @@ def exit_code(signum: int) -> int:
 
 
 # --------------------------------------------------------------------------- memory
+PEAK_OVER_BUFFERS = 2.7
+"""A training run's peak memory over what :func:`bytes_per_world` counts item by item
+(the buffers and the env): the update's per-run copies, minibatch activations and
+gradients on top. Measured, GARL at 1,024 worlds per run on an H100
+(``benchmarks/results/h100-2026-12-21.json``): 1.8 alone, 2.3-2.6 in populations of 1-8
+runs; the largest, rounded up, so that a run refused is one that would not fit."""
+
+
 def bytes_per_world(cfg: TrainConfig, num_stops: int, num_sensors: int, cuda: bool) -> int:
-    """About how many bytes one world of an IPPO run takes: the rollout buffer of
-    ``IPPO._alloc`` twice (the update gathers a copy of the samples) plus the env's
-    state and observations."""
+    """About how many bytes one world of an IPPO run takes at its peak: the rollout buffer
+    of ``IPPO._alloc`` twice (the update gathers a copy of the samples) plus the env's
+    state and observations, times :data:`PEAK_OVER_BUFFERS`."""
     e = cfg.env
     T, U, N, S, B = e.episode_slots, e.num_ugvs, e.num_uavs, e.crop_cells, num_stops
     crop = 2 if cuda else 4
@@ -294,7 +302,7 @@ def bytes_per_world(cfg: TrainConfig, num_stops: int, num_sensors: int, cuda: bo
                                                                   + 4 * 3 + 1)
     obs = 4 * (U * B + U * 3 + N * (3 * S * S + 6))
     env = 3 * obs + 24 * num_sensors + 8 * U * B
-    return 2 * T * per_slot + env
+    return int(PEAK_OVER_BUFFERS * (2 * T * per_slot + env))
 
 
 def free_memory(device: str) -> int | None:
