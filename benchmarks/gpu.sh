@@ -93,11 +93,12 @@ if has train; then
     stamp train "${PIPESTATUS[0]}" $((SECONDS - t0))
 fi
 if has population; then
-    # R runs of POP_WORLDS worlds each in one process against one run alone (issue: aggregate
-    # training world-steps/s of a population).
+    # R runs of POP_WORLDS worlds each in one process against one run alone: the aggregate
+    # training world-steps/s of a population. At about 7.5 MB per world (GARL, hidden 64;
+    # docs/benchmarks.md) 8 x 1,024 worlds fit an 80 GB card, 20 x 1,024 fit none here.
     t0=$SECONDS
     timeout "${POP_TIMEOUT:-300}" "$py" -m garl_warp bench train --methods "${POP_METHOD:-garl}" \
-        --populations "${POPULATIONS:-1,5,20,40}" --train-worlds "${POP_WORLDS:-1024}" \
+        --populations "${POPULATIONS:-1,4,8}" --train-worlds "${POP_WORLDS:-1024}" \
         --train-iterations "${POP_ITERATIONS:-3}" --device cuda ${POP_SET:-} \
         --out "$out/population.json" 2>&1 | grep -v "^Module " | tee "$out/population.log"
     stamp population "${PIPESTATUS[0]}" $((SECONDS - t0))
