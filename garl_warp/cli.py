@@ -437,9 +437,11 @@ def build_parser() -> argparse.ArgumentParser:
     lg.add_argument("--seeds", type=int, default=None, help="runs per method (learn, default "
                     f"{LEARN_SEEDS}) or per setting (tune, default {TUNE_SEEDS}): seeds "
                     "seed-start ... seed-start + N - 1")
-    lg.add_argument("--seed-start", type=int, default=0)
+    lg.add_argument("--seed-start", type=int, default=0,
+                    help="the first seed of --seeds (a piece of a benchmark run apart)")
     lg.add_argument("--learn-worlds", type=int, default=LEARN_WORLDS, help="worlds per training run")
-    lg.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES)
+    lg.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES,
+                    help="held-out episodes each run is evaluated on, with random and greedy")
     lg.add_argument("--set", action="append", metavar="FIELD=VALUE",
                     help="a TrainConfig field for every run of learn, tune and train "
                          "(repeatable), e.g. hidden=32 or maddpg.reward_norm=true")
