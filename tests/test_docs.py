@@ -986,3 +986,35 @@ def test_benchmarks_doc_h100_population_is_the_record():
             f"alone, {e(r8['aggregate_world_steps_per_s'], 1)} in all for 8 runs in one process "
             f"({r8['wall_ratio_vs_one']:.2f}× one run's wall time per iteration, "
             f"{r8['update_share'] * 100:.0f} % of it in the update)") in readme
+
+
+def test_benchmarks_doc_lone_direct_is_its_result():
+    """docs/benchmarks.md's `lone_direct` numbers are its result file's, and the rollout's
+    slot times beside it are the H100 and H200 records'."""
+    import json
+
+    res = ROOT / "benchmarks" / "results"
+    doc = _flat("docs/benchmarks.md")
+    d = json.loads((res / "lone-direct-cpu-2core.json").read_text())
+    assert all(r["overrides"].get("lone_direct") == "True" for r in d["direct"])
+    assert not any("lone_direct" in r["overrides"] for r in d["vmap"])
+    assert all(r["worlds"] == 16 and r["iterations"] == 4 for r in d["direct"] + d["vmap"])
+
+    def two(k, key, fmt):
+        return " and ".join(format(r[key], fmt) for r in d[k])
+
+    assert (f"the rollout takes {two('direct', 'rollout_s', '.2f')} s where vmap takes "
+            f"{two('vmap', 'rollout_s', '.2f')} s, {two('direct', 'world_steps_per_s', '.0f')} "
+            f"world-steps/s against {two('vmap', 'world_steps_per_s', '.0f')}") in doc
+    assert max(r["rollout_s"] for r in d["direct"]) < min(r["rollout_s"] for r in d["vmap"])
+    h100 = json.loads((res / "h100-2026-12-21.json").read_text())
+    (alone,) = [r for r in h100["population"] if r["runner"] == "alone"]
+    h200 = [r for r in json.loads((res / "h200-2026-12-15.json").read_text())["train"]
+            if r["method"] == "garl"][0]
+    # Seconds per slot of the rollout: the H100's lone run (share of its iteration) and the
+    # H200's (bench train's rollout_s is per iteration), 100 slots an iteration.
+    slot = alone["wall_s_per_iteration"] * alone["rollout_share"] / 100
+    assert alone["worlds_per_run"] == 1024 and h200["worlds"] == 2048
+    assert (f"(21 ms at 1,024 worlds here, {h200['rollout_s'] / 100 * 1e3:.1f} ms at 2,048 on "
+            "the H200)") in doc
+    assert f"{slot * 1e3:.0f} ms" == "21 ms"

@@ -224,3 +224,22 @@ def test_population_on_several_layouts_resumes_exactly(tmp_path):
 def test_map_seeds_refuses_what_has_one_layout(kw, match):
     with pytest.raises(ValueError, match=match):
         TrainConfig(**kw).resolved()
+
+
+def test_lone_direct_calls_the_networks_without_vmap(tmp_path):
+    """``lone_direct``: a lone run calls its networks directly (a population ignores it);
+    its first episode is the vmapped run's bit for bit, and its parameters stay within
+    float32 rounding amplified by Adam of the vmapped run's (and of its seed in a
+    population), the bound its docstring states."""
+    direct = make_trainer(tiny(tmp_path / "direct", lone_direct=True))
+    assert direct.learner.ugv_net._direct and direct.learner.uav_net._direct
+    hist = direct.train(progress=False)
+    vm = make_trainer(tiny(tmp_path / "vmap"))
+    assert not vm.learner.ugv_net._direct
+    vm_hist = vm.train(progress=False)
+    assert hist[0]["efficiency"] == vm_hist[0]["efficiency"]
+    got, want = _params(direct.state()), _params(vm.state())
+    diff = max((got[k] - v).abs().max().item() for k, v in want.items())
+    assert 0 < diff < 1e-4
+    pop = PopulationTrainer(tiny(tmp_path / "pop", lone_direct=True), SEEDS)
+    assert not pop.learner.ugv_net._direct

@@ -273,6 +273,12 @@ class TrainConfig:
     and greedy on the same ones (``garl-warp eval``), into ``eval.json``; 0 = skip."""
     amp: bool = True
     """bfloat16 autocast for the forward passes on CUDA (ignored on the CPU)."""
+    lone_direct: bool = False
+    """A lone run calls its networks directly instead of under vmap as a population's runs
+    do (ours, off by default): cheaper where calls are small (the rollout's per-slot calls,
+    docs/benchmarks.md), but the run then matches the same seed trained in a population to
+    float32 rounding amplified by Adam (about 1e-5 after two iterations) rather than 1e-7.
+    Ignored in a population."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """World parameters (SPEC §1 defaults), the rewards' costs of ours included
     (``env.release_cost``, ``env.uav_energy_cost``; both 0 = the authors' reward)."""

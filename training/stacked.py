@@ -34,12 +34,14 @@ class StackedModule:
     Args:
         modules: R modules of one architecture (built with each run's seed); the first
             keeps the structure and the buffers, which the runs share (the stop graph).
+        direct: with R = 1, call the module directly rather than under vmap
+            (``TrainConfig.lone_direct``).
 
     Attributes:
         params: name -> (R, *shape) leaf tensors, trained in place.
     """
 
-    def __init__(self, modules: list[nn.Module]):
+    def __init__(self, modules: list[nn.Module], direct: bool = False):
         self.base = modules[0]
         self.runs = len(modules)
         self.names = [n for n, _ in self.base.named_parameters()]
@@ -47,12 +49,13 @@ class StackedModule:
                                        for m in modules]).clone().requires_grad_(True)
                        for n in self.names}
         self._calls: dict[str, _Method] = {}
-        self._direct = False
+        self._direct = direct and self.runs == 1
 
     def call(self, name: str, *args):
         """``base.<name>(*args)`` for every run. Shapes: every tensor of ``args`` (and of
-        the output) has the run dim first, (R, ...). A lone run (R = 1) is vmapped too:
-        the same kernels for every R keep a population's runs bit-equal to lone ones."""
+        the output) has the run dim first, (R, ...). A lone run (R = 1) is vmapped too
+        (unless built ``direct``): the same kernels for every R keep a population's runs
+        closest to lone ones."""
         if name not in self._calls:
             self._calls[name] = _Method(self.base, name)
         wrapper = self._calls[name]
