@@ -50,16 +50,22 @@ def _per_seed(learn: dict) -> str:
     return ", ".join(f"{x:.3f}" for x in _on_kaist(learn))
 
 
+def _relative_stay_on_kaist() -> list[float]:
+    """λ on `kaist` of the relative-scale many-layout runs (seeds 0-2) evaluated with the
+    stay mask: the best recipe so far, which later recipes are set beside."""
+    import json
+
+    res = ROOT / "benchmarks" / "results"
+    return [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
+            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
+
+
 def _against_relative_stay(learn: dict) -> tuple[str, float, float]:
     """A run set's λ on `kaist` beside the relative-scale many-layout runs evaluated with the
     stay mask, as the README words it, and their seed-paired difference (mean, 95 % half)."""
-    import json
-
     from garl_warp.training.evaluation import interval
 
-    res = ROOT / "benchmarks" / "results"
-    stay = [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
-            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
+    stay = _relative_stay_on_kaist()
     mine = _on_kaist(learn)
     mean, half = interval([a - b for a, b in zip(mine, stay, strict=True)])
     return (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
@@ -660,7 +666,7 @@ def test_readme_longer_budget_and_target_mask_are_the_result():
             f"normalised {_pm(s['final_normalised_score'])}, against "
             f"{_pm(rel['final_efficiency'])}, normalised {_pm(rel['final_normalised_score'])} "
             "for the relative-scale runs at 120 iterations)") in readme
-    stay = [lam(f"eval-kaist-map-seeds-120-relative-seed{k}-stay.json") for k in range(3)]
+    stay = _relative_stay_on_kaist()
     mine = _on_kaist(long)
     assert (f"per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
             f"{' / '.join(f'{x:.3f}' for x in stay)} at 120 iterations with the mask "
@@ -915,10 +921,9 @@ def test_transfer_doc_h100_runs_are_the_result():
     text, mean, half = _against_relative_stay(learn)
     assert f"{text} (seed-paired {mean:+.3f} ± {half:.3f} λ, an interval that includes zero)" in doc
     assert abs(mean) < half
-    stay = [json.loads((res / f"eval-kaist-map-seeds-120-relative-seed{s}-stay.json").read_text())
-            ["policies"]["garl"]["efficiency"]["mean"] for s in range(3)]
     k = _row_on(table, "kaist")["lambda_transferred"]
-    assert f"(± {k['ci95']:.3f} against the CPU runs' ± {interval(stay)[1]:.3f})" in doc
+    assert (f"(± {k['ci95']:.3f} against the CPU runs' ± "
+            f"{interval(_relative_stay_on_kaist())[1]:.3f})") in doc
     s, ev = learn["summary"]["garl"], learn["eval"]
     rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
     assert (f"At home (greedy {ev['greedy']['efficiency']['mean']:.3f}, random "
@@ -1015,6 +1020,5 @@ def test_benchmarks_doc_lone_direct_is_its_result():
     # H200's (bench train's rollout_s is per iteration), 100 slots an iteration.
     slot = alone["wall_s_per_iteration"] * alone["rollout_share"] / 100
     assert alone["worlds_per_run"] == 1024 and h200["worlds"] == 2048
-    assert (f"(21 ms at 1,024 worlds here, {h200['rollout_s'] / 100 * 1e3:.1f} ms at 2,048 on "
-            "the H200)") in doc
-    assert f"{slot * 1e3:.0f} ms" == "21 ms"
+    assert (f"({slot * 1e3:.0f} ms at 1,024 worlds here, {h200['rollout_s'] / 100 * 1e3:.1f} ms "
+            "at 2,048 on the H200)") in doc

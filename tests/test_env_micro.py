@@ -253,7 +253,6 @@ def test_bad_actions_and_config(micro, backend):
             make_env(micro, device="cuda", backend=backend)
 
 
-
 def test_same_device_reads_cuda_as_the_current_card(monkeypatch):
     """An action on ``cuda:0`` belongs to an env made on ``cuda`` while card 0 is current
     (on a card the parity tests' actions are such tensors); another card or type does not."""
@@ -265,6 +264,7 @@ def test_same_device_reads_cuda_as_the_current_card(monkeypatch):
     assert same_device(d("cpu"), d("cpu")) and same_device(d("cuda:1"), d("cuda:1"))
     assert not same_device(d("cuda:1"), d("cuda"))
     assert not same_device(d("cpu"), d("cuda")) and not same_device(d("cuda:0"), d("cpu"))
+
 
 def test_adapters():
     from pettingzoo.test import parallel_api_test

@@ -108,7 +108,6 @@ def test_learn_transfer_maps_and_the_transfer_table(tmp_path):
     assert main([*common, "--transfer-maps", "no-such-campus", "--out", str(a)]) != 0
 
 
-
 def test_add_transfer_is_what_transfer_maps_gives(tmp_path):
     """``learn_bench --add-transfer MAP`` evaluates a finished result's kept ``best.pt`` on
     MAP afterwards (a result trained where MAP's data is not): the same numbers as
@@ -142,6 +141,7 @@ def test_add_transfer_is_what_transfer_maps_gives(tmp_path):
         learn_bench.add_transfer(bare, "ucla-like", ckpts[:1])
     with pytest.raises(ValueError, match="already evaluated there"):
         learn_bench.add_transfer(full, "ucla-like", ckpts)
+
 
 def test_maddpg_registry_setting_keeps_the_fixes_its_sweep_ran_with():
     """MADDPG's registry entry is its chosen setting plus the sweep's maddpg.* fields; an

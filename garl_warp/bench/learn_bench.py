@@ -172,12 +172,12 @@ def _record(method: str, seed: int, hist: list[dict], cfg, run_dir: Path, wall: 
     return rec
 
 
-def _transferred(checkpoint: Path, name: str, held: Held) -> dict:
+def _transferred(checkpoint: Path, name: str, held: Held, state: dict | None = None) -> dict:
     """A checkpoint's metrics (and normalised score) on the held-out episodes ``held`` of
-    the campus ``name``."""
+    the campus ``name``; ``state``: the checkpoint already loaded, if it is."""
     from garl_warp.training.evaluation import checkpoint_policy, compare, normalised_score
 
-    make, _ = checkpoint_policy(checkpoint, held.env, target=f"map {name}")
+    make, _ = checkpoint_policy(checkpoint, held.env, target=f"map {name}", state=state)
     pol = compare(held.env, held.per_world, {"learned": make}, baselines=False,
                   swaps=False)["policies"]["learned"]
     out = {m: pol[m]["mean"] for m in METRICS}
@@ -204,8 +204,9 @@ def add_transfer(result: dict, map_name: str, checkpoints: list[str | Path],
                          f"{len(runs)} run(s); give one per run, in its order")
     if map_name in result.get("transfer_maps", []):
         raise ValueError(f"--add-transfer {map_name}: the result was already evaluated there")
-    for rec, path in zip(runs, checkpoints, strict=True):
-        cfg = load_checkpoint(path)["config"]
+    states = [load_checkpoint(path, device) for path in checkpoints]
+    for rec, path, state in zip(runs, checkpoints, states, strict=True):
+        cfg = state["config"]
         if (cfg.get("method"), cfg.get("seed")) != (rec["method"], rec["seed"]):
             raise ValueError(f"{path}: a checkpoint of {cfg.get('method')!r} seed "
                              f"{cfg.get('seed')}, where the result's run is {rec['method']!r} "
@@ -213,9 +214,9 @@ def add_transfer(result: dict, map_name: str, checkpoints: list[str | Path],
     held = held_out(map_name, result.get("env_overrides", {}), result["eval"]["episodes"],
                     device)
     out = {**result, "runs": [dict(r) for r in runs]}
-    for rec, path in zip(out["runs"], checkpoints, strict=True):
-        rec["transfer"] = {**rec.get("transfer", {}), map_name: _transferred(Path(path),
-                                                                             map_name, held)}
+    for rec, path, state in zip(out["runs"], checkpoints, states, strict=True):
+        rec["transfer"] = {**rec.get("transfer", {}),
+                           map_name: _transferred(Path(path), map_name, held, state)}
     out["transfer_maps"] = [*result.get("transfer_maps", []), map_name]
     out["transfer"] = {**result.get("transfer", {}), map_name: held.baselines}
     out["transfer_added"] = {**result.get("transfer_added", {}),
