@@ -279,6 +279,14 @@ class TrainConfig:
     docs/benchmarks.md), but the run then matches the same seed trained in a population to
     float32 rounding amplified by Adam (about 1e-5 after two iterations) rather than 1e-7.
     Ignored in a population."""
+    minibatch_width: str = "fixed"
+    """How wide a minibatch's padded tensors are (ours): ``fixed`` = a width from the
+    configuration alone (``ceil(rows / max_minibatches)``, at least the minibatch size),
+    so a run's sums see the same shapes alone and in any population and its parameters
+    match bit for bit up to the batched backward's order; ``tight`` = the widest run's
+    minibatch of this update, which skips the rows no agent decided in (half the UGV rows
+    at the default settings) at the price of matching a population's run to float32
+    rounding amplified by Adam. The loss is the same either way (padding has weight 0)."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """World parameters (SPEC §1 defaults), the rewards' costs of ours included
     (``env.release_cost``, ``env.uav_energy_cost``; both 0 = the authors' reward)."""
@@ -317,6 +325,9 @@ class TrainConfig:
         if self.ugv_memory_scale not in MEMORY_SCALES:
             raise ValueError(f"TrainConfig.ugv_memory_scale {self.ugv_memory_scale!r} is not "
                              f"one of {MEMORY_SCALES}")
+        if self.minibatch_width not in MINIBATCH_WIDTHS:
+            raise ValueError(f"TrainConfig.minibatch_width {self.minibatch_width!r} is not "
+                             f"one of {MINIBATCH_WIDTHS}")
         if not self.ugv_stop_positions and self.method not in METHODS:
             raise ValueError(f"TrainConfig.ugv_stop_positions False: method {self.method!r} "
                              f"has its own stop features; only {', '.join(METHODS)} drop them")
@@ -371,6 +382,10 @@ def upgrade_config(saved: dict) -> dict:
         if env.get(MOVED_TO_ENV[k]) is None:
             env[MOVED_TO_ENV[k]] = v
     return {**{k: v for k, v in saved.items() if k not in MOVED_TO_ENV}, "env": env}
+
+
+MINIBATCH_WIDTHS = ("fixed", "tight")
+"""The values of ``TrainConfig.minibatch_width``."""
 
 
 # Allowed ranges of the numeric fields: name -> (low, high, low_open, high_open); a field

@@ -129,9 +129,9 @@ class IPPO(Learner):
             raise ValueError(f"IPPO: method {cfg.method!r} has an auxiliary loss over whole "
                              "minibatches, which a population cannot keep per run; train its "
                              "seeds one by one")
-        self.opt_ugv = StackedAdam(self.ugv_net.params, lr=[h["lr_ugv"] for h in hyper],
+        self.opt_ugv = StackedAdam(self.ugv_net, lr=[h["lr_ugv"] for h in hyper],
                                    eps=1e-5, weight_decay=cfg.weight_decay)
-        self.opt_uav = StackedAdam(self.uav_net.params, lr=[h["lr_uav"] for h in hyper],
+        self.opt_uav = StackedAdam(self.uav_net, lr=[h["lr_uav"] for h in hyper],
                                    eps=1e-5, weight_decay=cfg.weight_decay)
         # Each run's c_2 in the loss's dtype (a lone run's python float is cast alike).
         self.ent_coef = torch.tensor([h["ent_coef"] for h in hyper], dtype=torch.float32,
@@ -337,9 +337,8 @@ class IPPO(Learner):
         (each run's gradient is its own loss's); returns the norms before clipping (R,)."""
         net.zero_grad()
         loss.backward()
-        params = list(net.params.values())
-        ddp.average_gradients(params)
-        norm = clip_grad_norm(params, self.cfg.max_grad_norm)
+        ddp.average_gradients([net.flat])
+        norm = clip_grad_norm([net.flat], self.cfg.max_grad_norm)
         opt.step(active)
         return norm
 
@@ -363,11 +362,14 @@ class IPPO(Learner):
         stopped = ~any_rows
         sums: dict[str, torch.Tensor] = {}
         rows = valid.shape[1]
-        # Every minibatch is padded to one width that depends on the configuration alone
-        # (no run's minibatch is wider), so that a run's sums see the same shapes in any
-        # population: the kernels' summation order, and so the bits, are a lone run's.
-        width = min(rows, max(size_cfg, math.ceil(rows / cfg.max_minibatches)))
-        sync_free = dev.type == "cuda"
+        if cfg.minibatch_width == "fixed":
+            # One width from the configuration alone (no run's minibatch is wider), so that
+            # a run's sums see the same shapes in any population: the kernels' summation
+            # order, and so the bits, are a lone run's.
+            width = min(rows, max(size_cfg, math.ceil(rows / cfg.max_minibatches)))
+        else:
+            # The widest run's minibatch: rows where no agent decided are never computed.
+            width = max(1, min(rows, max(size_h)))
         for epoch in range(cfg.epochs):
             u = rng.uniform(keys, epoch, purpose, (rows,))
             # Valid rows first, in random order: the run's permutation of its own rows.
@@ -392,11 +394,12 @@ class IPPO(Learner):
                     kl = ddp.sum_tensor(torch.where(weight.any(1), d["kl"].detach(), 0.0))
                     stopped = stopped | (kl / self.world_size > 1.5 * cfg.target_kl)
                 active = ~stopped & nonempty
-                # On a GPU no host sync per minibatch (it would stall the launches): a run
-                # that stopped or has no rows here takes the step's maths and no step
-                # (StackedAdam steps the active runs only), so it ends exactly as if it
-                # had left the loop; whether all have stopped is read once per epoch.
-                if not sync_free and not bool(active.any()):
+                # A run that stopped or has no rows here takes the step's maths and no step
+                # (StackedAdam steps the active runs only), so it ends exactly as if it had
+                # left the loop. Once no run steps, the loop ends: one host sync per
+                # minibatch, which on a card costs far less than the minibatches the KL
+                # stop saves (up to an epoch of them).
+                if not bool(active.any()):
                     if bool(stopped.all()):
                         break
                     continue

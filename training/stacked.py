@@ -8,6 +8,7 @@ so both follow one code path.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -31,6 +32,12 @@ class _Method(nn.Module):
 class StackedModule:
     """R copies of ``modules[0]``'s architecture with each module's own parameters.
 
+    The parameters of all runs live in one (R, P) tensor, :attr:`flat`, row r holding run
+    r's P values in the module's parameter order: gradient clipping, the gradient
+    all-reduce and Adam are then a handful of operations on one tensor, however many
+    parameter tensors the network has (41 in GARL's UGV network; one by one, their
+    optimiser steps cost more than a minibatch's forward and backward on a card).
+
     Args:
         modules: R modules of one architecture (built with each run's seed); the first
             keeps the structure and the buffers, which the runs share (the stop graph).
@@ -38,18 +45,40 @@ class StackedModule:
             (``TrainConfig.lone_direct``).
 
     Attributes:
-        params: name -> (R, *shape) leaf tensors, trained in place.
+        flat: (R, P) leaf tensor of every run's parameters, trained in place.
+        names, shapes: the parameters' names and shapes, in :attr:`flat`'s order.
     """
 
     def __init__(self, modules: list[nn.Module], direct: bool = False):
         self.base = modules[0]
         self.runs = len(modules)
-        self.names = [n for n, _ in self.base.named_parameters()]
-        self.params = {n: torch.stack([dict(m.named_parameters())[n].detach()
-                                       for m in modules]).clone().requires_grad_(True)
-                       for n in self.names}
+        named = list(self.base.named_parameters())
+        self.names = [n for n, _ in named]
+        self.shapes = [tuple(p.shape) for _, p in named]
+        dtypes = {p.dtype for _, p in named}
+        if len(dtypes) != 1:
+            raise ValueError(f"StackedModule: {type(self.base).__name__} mixes parameter "
+                             f"dtypes {sorted(map(str, dtypes))}")
+        self.flat = torch.stack([
+            torch.cat([dict(m.named_parameters())[n].detach().reshape(-1) for n in self.names])
+            for m in modules]).clone().requires_grad_(True)
         self._calls: dict[str, _Method] = {}
         self._direct = direct and self.runs == 1
+
+    def split(self, t: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Views of an (R, P) tensor laid out as :attr:`flat` (its gradient, an Adam
+        moment) as name -> (R, *shape)."""
+        out, o = {}, 0
+        for n, shape in zip(self.names, self.shapes, strict=True):
+            k = math.prod(shape)
+            out[n] = t[:, o:o + k].view(t.shape[0], *shape)
+            o += k
+        return out
+
+    @property
+    def params(self) -> dict[str, torch.Tensor]:
+        """name -> (R, *shape) views of :attr:`flat` (gradients reach :attr:`flat`)."""
+        return self.split(self.flat)
 
     def call(self, name: str, *args):
         """``base.<name>(*args)`` for every run. Shapes: every tensor of ``args`` (and of
@@ -90,7 +119,8 @@ class StackedModule:
     def run_state_dict(self, r: int) -> dict[str, torch.Tensor]:
         """Run r's ``state_dict`` in the format of a lone module's (buffers included)."""
         out = {k: v for k, v in self.base.state_dict().items()}
-        out.update({n: self.params[n][r].detach() for n in self.names})
+        # Copies: a view would carry the whole (R, P) storage into a saved checkpoint.
+        out.update({n: v[r].detach().clone() for n, v in self.params.items()})
         return out
 
     @torch.no_grad()
@@ -101,8 +131,8 @@ class StackedModule:
         trained): weights of another method or size fail there with torch's own message,
         naming the module and the first missing, unexpected or mis-sized key."""
         self.base.load_state_dict(state)
-        for n in self.names:
-            self.params[n][r].copy_(state[n])
+        for n, v in self.params.items():
+            v[r].copy_(state[n])
 
     def module_of(self, r: int) -> nn.Module:
         """``base`` with run r's parameters loaded (for evaluation and the spread check)."""
@@ -110,8 +140,7 @@ class StackedModule:
         return self.base
 
     def zero_grad(self) -> None:
-        for p in self.params.values():
-            p.grad = None
+        self.flat.grad = None
 
 
 def _tree(x, fn):
@@ -138,66 +167,67 @@ def clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> torch.Tensor:
 
 
 class StackedAdam:
-    """Adam with L2 weight decay (``torch.optim.Adam``'s arithmetic) over stacked
-    parameters, with a step count per run, stepping only the runs asked to.
+    """Adam with L2 weight decay (``torch.optim.Adam``'s arithmetic, element by element)
+    over a :class:`StackedModule`'s (R, P) parameters, with a step count per run, stepping
+    only the runs asked to; its state reads and writes ``torch.optim.Adam``'s format.
 
     Args:
-        params: name -> (R, ...) tensors. lr: the step size, one for all runs or one per
-            run (R values). eps, weight_decay, betas: Adam's.
+        net: the stacked parameters. lr: the step size, one for all runs or one per run
+            (R values). eps, weight_decay, betas: Adam's.
     """
 
-    def __init__(self, params: dict[str, torch.Tensor], lr: float | Sequence[float],
+    def __init__(self, net: StackedModule, lr: float | Sequence[float],
                  eps: float = 1e-8, weight_decay: float = 0.0,
                  betas: tuple[float, float] = (0.9, 0.999)):
-        self.params = params
-        first = next(iter(params.values()))
-        R = first.shape[0]
+        self.net = net
+        flat = net.flat
+        R = flat.shape[0]
         lrs = [float(lr)] * R if isinstance(lr, int | float) else [float(x) for x in lr]
         if len(lrs) != R:
             raise ValueError(f"StackedAdam: {len(lrs)} step sizes for {R} runs")
         # float64 as the bias corrections are: lr / bc1 has a lone run's bits either way.
         self.lrs = lrs
-        self.lr = torch.tensor(lrs, dtype=torch.float64, device=first.device)
+        self.lr = torch.tensor(lrs, dtype=torch.float64, device=flat.device)
         self.eps, self.weight_decay, self.betas = eps, weight_decay, betas
-        self.steps = torch.zeros(first.shape[0], dtype=torch.float64, device=first.device)
-        self.exp_avg = {n: torch.zeros_like(p) for n, p in params.items()}
-        self.exp_avg_sq = {n: torch.zeros_like(p) for n, p in params.items()}
+        self.steps = torch.zeros(R, dtype=torch.float64, device=flat.device)
+        self.exp_avg = torch.zeros_like(flat, requires_grad=False)
+        self.exp_avg_sq = torch.zeros_like(flat, requires_grad=False)
 
     @torch.no_grad()
     def step(self, active: torch.Tensor) -> None:
         """One Adam step of the runs where ``active`` (R,) bool is set."""
         b1, b2 = self.betas
+        p = self.net.flat
         steps = self.steps + active.double()
         bc1 = 1 - b1 ** steps.clamp(min=1)
         bc2 = 1 - b2 ** steps.clamp(min=1)
-        step_size = (self.lr / bc1).float()
-        bc2_sqrt = bc2.sqrt().float()
-        for n, p in self.params.items():
-            shape = (-1, *([1] * (p.dim() - 1)))
-            on = active.view(shape)
-            g = p.grad if p.grad is not None else torch.zeros_like(p)
-            if self.weight_decay:
-                g = g.add(p, alpha=self.weight_decay)
-            m = self.exp_avg[n].lerp(g, 1 - b1)
-            v = self.exp_avg_sq[n].mul(b2).addcmul_(g, g, value=1 - b2)
-            denom = (v.sqrt() / bc2_sqrt.view(shape)).add_(self.eps)
-            new = p - step_size.view(shape) * m / denom
-            p.copy_(torch.where(on, new, p))
-            self.exp_avg[n].copy_(torch.where(on, m, self.exp_avg[n]))
-            self.exp_avg_sq[n].copy_(torch.where(on, v, self.exp_avg_sq[n]))
+        step_size = (self.lr / bc1).float()[:, None]
+        bc2_sqrt = bc2.sqrt().float()[:, None]
+        on = active[:, None]
+        g = p.grad if p.grad is not None else torch.zeros_like(p)
+        if self.weight_decay:
+            g = g.add(p, alpha=self.weight_decay)
+        m = self.exp_avg.lerp(g, 1 - b1)
+        v = self.exp_avg_sq.mul(b2).addcmul_(g, g, value=1 - b2)
+        denom = (v.sqrt() / bc2_sqrt).add_(self.eps)
+        new = p - step_size * m / denom
+        p.copy_(torch.where(on, new, p))
+        self.exp_avg.copy_(torch.where(on, m, self.exp_avg))
+        self.exp_avg_sq.copy_(torch.where(on, v, self.exp_avg_sq))
         self.steps = steps
 
     def run_state_dict(self, r: int) -> dict:
         """Run r's state in ``torch.optim.Adam.state_dict``'s format (parameters numbered
         in module order)."""
+        avg, sq = self.net.split(self.exp_avg), self.net.split(self.exp_avg_sq)
         state = {} if self.steps[r] == 0 else {
-            i: {"step": torch.tensor(float(self.steps[r])), "exp_avg": self.exp_avg[n][r].clone(),
-                "exp_avg_sq": self.exp_avg_sq[n][r].clone()}
-            for i, n in enumerate(self.params)}
+            i: {"step": torch.tensor(float(self.steps[r])), "exp_avg": avg[n][r].clone(),
+                "exp_avg_sq": sq[n][r].clone()}
+            for i, n in enumerate(self.net.names)}
         group = {"lr": self.lrs[r], "betas": self.betas, "eps": self.eps,
                  "weight_decay": self.weight_decay, "amsgrad": False, "maximize": False,
                  "foreach": None, "capturable": False, "differentiable": False,
-                 "fused": None, "params": list(range(len(self.params)))}
+                 "fused": None, "params": list(range(len(self.net.names)))}
         return {"state": state, "param_groups": [group]}
 
     @torch.no_grad()
@@ -205,12 +235,14 @@ class StackedAdam:
         """Put back run r's state from :meth:`run_state_dict`'s (or a lone
         ``torch.optim.Adam``'s) format."""
         per = state["state"]
-        if len(per) not in (0, len(self.params)):
+        names = self.net.names
+        if len(per) not in (0, len(names)):
             raise ValueError(f"StackedAdam: the state has {len(per)} parameters, the network "
-                             f"{len(self.params)}")
-        for i, n in enumerate(self.params):
+                             f"{len(names)}")
+        avg, sq = self.net.split(self.exp_avg), self.net.split(self.exp_avg_sq)
+        for i, n in enumerate(names):
             s = per.get(i) if i in per else per.get(str(i))
-            self.exp_avg[n][r].copy_(s["exp_avg"] if s else 0)
-            self.exp_avg_sq[n][r].copy_(s["exp_avg_sq"] if s else 0)
+            avg[n][r].copy_(s["exp_avg"] if s else 0)
+            sq[n][r].copy_(s["exp_avg_sq"] if s else 0)
         first = per.get(0, per.get("0")) if per else None
         self.steps[r] = float(first["step"]) if first else 0.0
