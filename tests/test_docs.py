@@ -1022,3 +1022,57 @@ def test_benchmarks_doc_lone_direct_is_its_result():
     assert alone["worlds_per_run"] == 1024 and h200["worlds"] == 2048
     assert (f"({slot * 1e3:.0f} ms at 1,024 worlds here, {h200['rollout_s'] / 100 * 1e3:.1f} ms "
             "at 2,048 on the H200)") in doc
+
+
+def test_benchmarks_doc_h200_update_steps_are_the_records():
+    """docs/benchmarks.md's H200 section: the steps table is generated from its record, and
+    each throughput its reading quotes (one run at 2,048 / 4,096 / 8,192 worlds, with and
+    without autocast, the population of 8, the CPU pairs) is the record's."""
+    import json
+
+    from garl_warp.bench.gpu_record import steps_markdown
+    from garl_warp.training.config import TrainConfig
+
+    res = ROOT / "benchmarks" / "results"
+    text = (ROOT / "docs" / "benchmarks.md").read_text()
+    doc = _flat("docs/benchmarks.md")
+    blocks = re.findall(r"<!-- steps-record (\S+) .*?-->\n(.*?)<!-- /steps-record -->", text, re.S)
+    assert blocks
+    for path, body in blocks:
+        assert body == steps_markdown(json.loads((ROOT / path).read_text())), path
+    rec = json.loads((res / "h200-2026-12-21.json").read_text())
+    fast = {"lone_direct": "True", "minibatch_width": "tight"}
+    # The fast settings the section reads are the defaults now.
+    assert TrainConfig().lone_direct and TrainConfig().minibatch_width == "tight"
+
+    def one(worlds: int, **extra) -> str:
+        (r,) = [r for r in rec["train"] if r["worlds"] == worlds and r["overrides"] == extra]
+        return f"{r['world_steps_per_s']:.3g}".replace("e+0", "e")
+
+    assert (f"{one(2048, **fast)} world-steps/s at 2,048 worlds with the new defaults (the old "
+            f"defaults on the same code {one(2048)}), {one(4096, **fast)} at 4,096 and "
+            f"{one(8192, **fast)} at 8,192") in doc
+    assert (f"without it (`amp=False`) {one(2048, **fast, amp='False')} and "
+            f"{one(4096, **fast, amp='False')}") in doc
+    (r8,) = [r for r in rec["population"] if r["population"] == 8]
+    assert f"R = 8 trains {r8['aggregate_world_steps_per_s']:.3g}".replace("e+0", "e") in doc
+    best = max(r["world_steps_per_s"] for r in rec["train"])
+    assert r8["aggregate_world_steps_per_s"] < best and round(1e6 / best) == 14
+    assert "a factor ~14 short" in doc
+    cpu = json.loads((res / "defaults-cpu-2core.json").read_text())
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert (f"one GARL run trains {one(2048, **fast)} world-steps/s at 2,048 worlds and "
+            f"{one(8192, **fast)} at 8,192; 8 runs of 1,024 worlds in one process "
+            f"{r8['aggregate_world_steps_per_s']:.3g} in all".replace("e+0", "e")) in readme
+    cfg = {"hidden": "32", "epochs": "4"}
+    assert all(r["overrides"] == {**cfg, "minibatch_width": "tight", "lone_direct": "True"}
+               for r in cpu["fast"])
+    assert all(r["overrides"] == {**cfg, "minibatch_width": "fixed", "lone_direct": "False"}
+               for r in cpu["exact"])
+
+    def two(k, key, fmt):
+        return " and ".join(format(r[key], fmt) for r in cpu[k])
+
+    assert (f"the new defaults train {two('fast', 'world_steps_per_s', '.0f')} world-steps/s "
+            f"against {two('exact', 'world_steps_per_s', '.0f')}, the update taking "
+            f"{two('fast', 'update_s', '.2f')} s against {two('exact', 'update_s', '.2f')} s") in doc

@@ -66,7 +66,7 @@ def test_population_part_reaches_the_record_and_the_estimate(tmp_path):
     (out / "population.json").write_text(json.dumps({"machine": {"gpu": "X"}, "records": [pop]}))
     rec = collect([out], "abc1234")
     assert rec["population"] == [pop] and rec["machine"]["git_commit"] == "abc1234"
-    assert "| population | 5 | 1024 | 2.00 | 2.56e+05 | 5.12e+04 | 1.50 | 30% | 16 |" \
+    assert "| population | default | 5 | 1024 | 2.00 | 2.56e+05 | 5.12e+04 | 1.50 | 30% | 16 |" \
         in markdown(rec)
     results = tmp_path / "results"
     results.mkdir()

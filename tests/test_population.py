@@ -12,7 +12,9 @@ SEEDS = (0, 1, 2)
 TINY = dict(method="garl", map="kaist-like", num_worlds=2, iterations=2, hidden=8,
             mc_layers=1, e_layers=1, epochs=2, ugv_minibatch_size=16, uav_minibatch_size=64,
             device="cpu", checkpoint_every=1, max_minutes=None, best_window=1,
-            env={"episode_slots": 12})
+            env={"episode_slots": 12}, lone_direct=False, minibatch_width="fixed")
+# TINY is the exact mode (a lone run vmapped, minibatches of the configuration's width);
+# the defaults trade it for speed (test_default_population_matches_to_rounding).
 
 
 def tiny(tmp_path, **kw) -> TrainConfig:
@@ -243,3 +245,42 @@ def test_lone_direct_calls_the_networks_without_vmap(tmp_path):
     assert 0 < diff < 1e-4
     pop = PopulationTrainer(tiny(tmp_path / "pop", lone_direct=True), SEEDS)
     assert not pop.learner.ugv_net._direct
+
+
+def test_default_population_matches_to_rounding(tmp_path):
+    """With the default (fast) settings, ``lone_direct`` and ``minibatch_width="tight"``,
+    run r of a population still ends with its lone run's parameters to float32 rounding
+    amplified by Adam: within 1e-4 after two iterations, the same first episode bit for bit;
+    and the tight width does change the bits (else this test would test nothing new)."""
+    fast = dict(lone_direct=True, minibatch_width="tight")
+    assert all(getattr(TrainConfig(), k) == v for k, v in fast.items())
+    pop = PopulationTrainer(tiny(tmp_path / "pop", **fast), SEEDS)
+    hist = pop.train(progress=False)
+    lone = make_trainer(tiny(tmp_path / "lone", seed=SEEDS[1], **fast))
+    lone_hist = lone.train(progress=False)
+    got, want = _params(pop.run_state(1)), _params(lone.state())
+    diff = max((got[k] - v).abs().max().item() for k, v in want.items())
+    assert 0 < diff < 1e-4
+    assert hist[1][0]["efficiency"] == lone_hist[0]["efficiency"]
+    exact = PopulationTrainer(tiny(tmp_path / "exact"), SEEDS)
+    exact.train(progress=False)
+    assert any(not torch.equal(v, _params(exact.run_state(1))[k]) for k, v in got.items())
+
+
+def test_loop_population_is_its_lone_direct_runs_bit_for_bit(tmp_path):
+    """``population_calls="loop"``: a population calls each run's networks on that run's
+    slice as its lone run called directly does, so with the configuration's fixed width run
+    r ends bit for bit where the lone run of seed r ends (parameters and Adam moments)."""
+    pop = PopulationTrainer(tiny(tmp_path / "pop", population_calls="loop"), SEEDS)
+    assert pop.learner.ugv_net._loop and pop.learner.uav_net._loop
+    pop.train(progress=False)
+    for r, s in list(enumerate(SEEDS))[:2]:
+        lone = make_trainer(tiny(tmp_path / f"lone{s}", seed=s, lone_direct=True))
+        assert not lone.learner.ugv_net._loop
+        lone.train(progress=False)
+        got, want = pop.run_state(r), lone.state()
+        for k, v in _params(want).items():
+            assert torch.equal(_params(got)[k], v), k
+        for opt in ("opt_ugv", "opt_uav"):
+            for i, st in want[opt]["state"].items():
+                assert torch.equal(got[opt]["state"][i]["exp_avg_sq"], st["exp_avg_sq"])

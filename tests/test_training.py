@@ -171,3 +171,19 @@ def test_cpu_trainings_share_the_cores(tmp_path, monkeypatch):
     finally:
         other.kill()
         torch.set_num_threads(before)
+
+
+def test_free_memory_on_a_card_counts_the_allocators_cache(monkeypatch):
+    """On CUDA the memory this process's caching allocator holds without a tensor in it
+    (an earlier trainer's, as a benchmark's previous population) counts as free: the check
+    once refused 16 x 1,024 worlds on a 141 GB card that one population before had filled."""
+    import torch
+
+    from garl_warp.training import run
+
+    gib = 2**30
+    monkeypatch.setattr(torch.cuda, "mem_get_info", lambda dev: (80 * gib, 141 * gib))
+    monkeypatch.setattr(torch.cuda, "memory_reserved", lambda dev: 50 * gib)
+    monkeypatch.setattr(torch.cuda, "memory_allocated", lambda dev: 2 * gib)
+    assert run.free_memory("cuda") == 128 * gib
+    assert run.free_memory("cpu") != 128 * gib

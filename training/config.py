@@ -273,20 +273,28 @@ class TrainConfig:
     and greedy on the same ones (``garl-warp eval``), into ``eval.json``; 0 = skip."""
     amp: bool = True
     """bfloat16 autocast for the forward passes on CUDA (ignored on the CPU)."""
-    lone_direct: bool = False
+    lone_direct: bool = True
     """A lone run calls its networks directly instead of under vmap as a population's runs
-    do (ours, off by default): cheaper where calls are small (the rollout's per-slot calls,
-    docs/benchmarks.md), but the run then matches the same seed trained in a population to
-    float32 rounding amplified by Adam (about 1e-5 after two iterations) rather than 1e-7.
-    Ignored in a population."""
-    minibatch_width: str = "fixed"
-    """How wide a minibatch's padded tensors are (ours): ``fixed`` = a width from the
-    configuration alone (``ceil(rows / max_minibatches)``, at least the minibatch size),
-    so a run's sums see the same shapes alone and in any population and its parameters
-    match bit for bit up to the batched backward's order; ``tight`` = the widest run's
-    minibatch of this update, which skips the rows no agent decided in (half the UGV rows
-    at the default settings) at the price of matching a population's run to float32
-    rounding amplified by Adam. The loss is the same either way (padding has weight 0)."""
+    do (ours): cheaper where calls are small (the rollout's per-slot calls; on one H200 at
+    2,048 worlds the rollout took 1.54 s instead of 2.34 s, docs/benchmarks.md), but the run
+    then matches the same seed trained in a population to float32 rounding amplified by
+    Adam (about 1e-5 after two iterations) rather than 1e-7. False with
+    ``minibatch_width="fixed"`` is the exact mode (``tests/test_population.py``). Ignored in
+    a population."""
+    minibatch_width: str = "tight"
+    """How wide a minibatch's padded tensors are (ours): ``tight`` = the widest run's
+    minibatch of this update, which skips the rows no agent decided in (half the UGV rows at
+    the default settings); ``fixed`` = a width from the configuration alone
+    (``ceil(rows / max_minibatches)``, at least the minibatch size), so a run's sums see the
+    same shapes alone and in any population and its parameters match bit for bit up to the
+    batched backward's order (``tight`` matches them to float32 rounding amplified by
+    Adam). The loss is the same either way (padding has weight 0)."""
+    population_calls: str = "vmap"
+    """How a population calls its runs' networks (ours): ``vmap`` = once for all runs,
+    their weights batched (``torch.func.vmap``); ``loop`` = once per run on its slice, R
+    launches of each kernel, which pays where one run's batch already fills the card (on
+    one H200, 2 runs of 4,096 worlds under vmap took 5.7x one run's wall time,
+    docs/benchmarks.md). A lone run ignores it."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """World parameters (SPEC §1 defaults), the rewards' costs of ours included
     (``env.release_cost``, ``env.uav_energy_cost``; both 0 = the authors' reward)."""
@@ -325,6 +333,9 @@ class TrainConfig:
         if self.ugv_memory_scale not in MEMORY_SCALES:
             raise ValueError(f"TrainConfig.ugv_memory_scale {self.ugv_memory_scale!r} is not "
                              f"one of {MEMORY_SCALES}")
+        if self.population_calls not in POPULATION_CALLS:
+            raise ValueError(f"TrainConfig.population_calls {self.population_calls!r} is not "
+                             f"one of {POPULATION_CALLS}")
         if self.minibatch_width not in MINIBATCH_WIDTHS:
             raise ValueError(f"TrainConfig.minibatch_width {self.minibatch_width!r} is not "
                              f"one of {MINIBATCH_WIDTHS}")
@@ -386,6 +397,8 @@ def upgrade_config(saved: dict) -> dict:
 
 MINIBATCH_WIDTHS = ("fixed", "tight")
 """The values of ``TrainConfig.minibatch_width``."""
+POPULATION_CALLS = ("vmap", "loop")
+"""The values of ``TrainConfig.population_calls``."""
 
 
 # Allowed ranges of the numeric fields: name -> (low, high, low_open, high_open); a field

@@ -117,8 +117,9 @@ class IPPO(Learner):
                 ugvs.append(u)
                 uavs.append(v)
             self.ugv, self.uav = ugvs[0], uavs[0]
-            self.ugv_net, self.uav_net = (StackedModule(ugvs, direct=cfg.lone_direct),
-                                           StackedModule(uavs, direct=cfg.lone_direct))
+            loop = cfg.population_calls == "loop"
+            self.ugv_net, self.uav_net = (StackedModule(ugvs, direct=cfg.lone_direct, loop=loop),
+                                           StackedModule(uavs, direct=cfg.lone_direct, loop=loop))
             self._alloc()
         except (torch.OutOfMemoryError, MemoryError) as e:
             per = run.bytes_per_world(cfg, the_map.num_stops, the_map.num_sensors,

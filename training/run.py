@@ -310,7 +310,11 @@ def free_memory(device: str) -> int | None:
     if device.startswith("cuda"):
         import torch
 
-        return int(torch.cuda.mem_get_info(torch.device(device))[0])
+        dev = torch.device(device)
+        # Memory this process's caching allocator holds but no tensor uses (an earlier
+        # trainer's, e.g. the previous population of a benchmark) is free for this one too.
+        cached = torch.cuda.memory_reserved(dev) - torch.cuda.memory_allocated(dev)
+        return int(torch.cuda.mem_get_info(dev)[0]) + cached
     try:
         with open("/proc/meminfo") as f:
             for line in f:

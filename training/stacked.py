@@ -43,13 +43,15 @@ class StackedModule:
             keeps the structure and the buffers, which the runs share (the stop graph).
         direct: with R = 1, call the module directly rather than under vmap
             (``TrainConfig.lone_direct``).
+        loop: with R > 1, call the module once per run rather than once under vmap
+            (``TrainConfig.population_calls = "loop"``).
 
     Attributes:
         flat: (R, P) leaf tensor of every run's parameters, trained in place.
         names, shapes: the parameters' names and shapes, in :attr:`flat`'s order.
     """
 
-    def __init__(self, modules: list[nn.Module], direct: bool = False):
+    def __init__(self, modules: list[nn.Module], direct: bool = False, loop: bool = False):
         self.base = modules[0]
         self.runs = len(modules)
         named = list(self.base.named_parameters())
@@ -64,6 +66,7 @@ class StackedModule:
             for m in modules]).clone().requires_grad_(True)
         self._calls: dict[str, _Method] = {}
         self._direct = direct and self.runs == 1
+        self._loop = loop and self.runs > 1
 
     def split(self, t: torch.Tensor) -> dict[str, torch.Tensor]:
         """Views of an (R, P) tensor laid out as :attr:`flat` (its gradient, an Adam
@@ -84,17 +87,22 @@ class StackedModule:
         """``base.<name>(*args)`` for every run. Shapes: every tensor of ``args`` (and of
         the output) has the run dim first, (R, ...). A lone run (R = 1) is vmapped too
         (unless built ``direct``): the same kernels for every R keep a population's runs
-        closest to lone ones."""
+        closest to lone ones. Built ``loop``, a population calls the module run by run on
+        each run's slice: R launches of each kernel instead of one batched one, which pays
+        where one run's batch already fills the device and vmap's batched weights reach
+        slow kernels (docs/benchmarks.md)."""
         if name not in self._calls:
             self._calls[name] = _Method(self.base, name)
         wrapper = self._calls[name]
         def one(p, *a):
             return functional_call(wrapper, {f"inner.{n}": v for n, v in p.items()}, a)
 
-        if self._direct:
-            p = {f"inner.{n}": v[0] for n, v in self.params.items()}
-            out = functional_call(wrapper, p, tuple(_tree(a, lambda t: t[0]) for a in args))
-            return _tree(out, lambda t: t.unsqueeze(0))
+        if self._direct or self._loop:
+            params = self.params
+            outs = [functional_call(wrapper, {f"inner.{n}": v[r] for n, v in params.items()},
+                                    tuple(_tree(a, lambda t, r=r: t[r]) for a in args))
+                    for r in range(self.runs)]
+            return _stack(outs)
         in_dims = (0, *(None if a is None else 0 for a in args))
         try:
             return vmap(one, in_dims=in_dims, randomness="error")(self.params, *args)
@@ -141,6 +149,19 @@ class StackedModule:
 
     def zero_grad(self) -> None:
         self.flat.grad = None
+
+
+def _stack(outs: list):
+    """The runs' outputs (tensors, or dicts, lists and tuples of them) stacked along a new
+    leading run dim; one run's only gain the dim (a view, no copy)."""
+    x = outs[0]
+    if isinstance(x, torch.Tensor):
+        return x.unsqueeze(0) if len(outs) == 1 else torch.stack(outs)
+    if isinstance(x, dict):
+        return {k: _stack([o[k] for o in outs]) for k in x}
+    if isinstance(x, list | tuple):
+        return type(x)(_stack([o[i] for o in outs]) for i in range(len(x)))
+    return x
 
 
 def _tree(x, fn):

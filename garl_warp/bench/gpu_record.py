@@ -16,6 +16,7 @@ import re
 from pathlib import Path
 
 from ..io import write_json
+from .report import settings
 
 _TABLE4 = re.compile(r"^table4 (\S+) (\S+)\s+([\d.]+) ms/UGV \(1 world\)\s+([\d.]+) us/UGV "
                      r"\(batch of (\d+)\)\s+(\d+) params\s+([\d.]+) MiB")
@@ -109,12 +110,13 @@ def markdown(rec: dict) -> str:
                                  f"world{'s' if n != 1 else ''})")
             out += ["", "; ".join(parts) + "."]
     if rec.get("train"):
-        out += ["", "| training (one run) | worlds | iterations | world-steps/s | rollout s | "
-                    "update s | peak GiB |", "|---|---:|---:|---:|---:|---:|---:|"]
+        out += ["", "| training (one run) | settings | worlds | iterations | world-steps/s | "
+                    "rollout s | update s | peak GiB |", "|---|---|---:|---:|---:|---:|---:|---:|"]
         for r in rec["train"]:
-            out.append(f"| {r['method']} | {r['worlds']} | {r['iterations']} | "
-                       f"{_sci(r['world_steps_per_s'])} | {r['rollout_s']:.2f} | "
-                       f"{r['update_s']:.2f} | {r.get('peak_mem_bytes', 0) / 2**30:.1f} |")
+            out.append(f"| {r['method']} | {settings(r.get('overrides'))} | {r['worlds']} | "
+                       f"{r['iterations']} | {_sci(r['world_steps_per_s'])} | "
+                       f"{r['rollout_s']:.2f} | {r['update_s']:.2f} | "
+                       f"{r.get('peak_mem_bytes', 0) / 2**30:.1f} |")
     if rec.get("population"):
         from .train_bench import population_table  # torch only where a record has one
 
@@ -142,6 +144,18 @@ def markdown(rec: dict) -> str:
     return "\n".join(out) + "\n"
 
 
+def steps_markdown(rec: dict) -> str:
+    """The table of a record of code steps (``"steps"``: ``bench train`` rows each with
+    the ``hold`` it ran in, its ``commit`` and what that ``code`` is) for docs/benchmarks.md."""
+    out = ["| hold | commit | code | settings | world-steps/s | rollout s | update s |",
+           "|---:|---|---|---|---:|---:|---:|"]
+    for r in rec["steps"]:
+        out.append(f"| {r['hold']} | {r['commit']} | {r['code']} | {settings(r.get('overrides'))} "
+                   f"| {_sci(r['world_steps_per_s'])} | {r['rollout_s']:.2f} | "
+                   f"{r['update_s']:.2f} |")
+    return "\n".join(out) + "\n"
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folders", nargs="*", type=Path)
@@ -149,7 +163,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, help="record to write")
     ap.add_argument("--note", action="append", default=[], help="a note kept in the record")
     ap.add_argument("--markdown", type=Path, help="print the Markdown of this record")
+    ap.add_argument("--steps", type=Path, help="print the table of a record of code steps")
     a = ap.parse_args(argv)
+    if a.steps:
+        print(steps_markdown(json.loads(a.steps.read_text())), end="")
+        return
     if a.markdown:
         print(markdown(json.loads(a.markdown.read_text())), end="")
         return

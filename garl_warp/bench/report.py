@@ -12,6 +12,12 @@ from pathlib import Path
 from ..io import atomic_write, check_output_path
 
 
+def settings(overrides: dict | None) -> str:
+    """A training record's TrainConfig overrides as ``key=value, ...`` (``default`` where
+    it has none), the column that tells apart rows of one table."""
+    return ", ".join(f"{k}={v}" for k, v in sorted((overrides or {}).items())) or "default"
+
+
 def load(paths: list[str]) -> list[dict]:
     """The records of benchmark JSON files (``ValueError`` naming a file that is not one)."""
     recs = []

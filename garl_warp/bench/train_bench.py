@@ -158,13 +158,16 @@ def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
 def population_table(records: list[dict]) -> str:
     """The ``train_population`` records as the markdown table docs/benchmarks.md shows
     (``python -m garl_warp.bench.train_bench --population-table FILE`` prints it)."""
-    lines = ["| runner | R | worlds per run | wall s / iteration | world-steps/s in all | "
-             "per run | wall / one run alone | rollout share | threads |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    from .report import settings
+
+    lines = ["| runner | settings | R | worlds per run | wall s / iteration | "
+             "world-steps/s in all | per run | wall / one run alone | rollout share | threads |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
         if r.get("kind") != "train_population":
             continue
-        lines.append(f"| {r['runner']} | {r['population']} | {r['worlds_per_run']} | "
+        lines.append(f"| {r['runner']} | {settings(r.get('overrides'))} | {r['population']} | "
+                     f"{r['worlds_per_run']} | "
                      f"{r['wall_s_per_iteration']:.2f} | {r['aggregate_world_steps_per_s']:.4g} | "
                      f"{r['per_run_world_steps_per_s']:.4g} | {r['wall_ratio_vs_one']:.2f} | "
                      f"{r['rollout_share']:.0%} | {r.get('threads', '–')} |")
