@@ -1076,3 +1076,45 @@ def test_benchmarks_doc_h200_update_steps_are_the_records():
     assert (f"the new defaults train {two('fast', 'world_steps_per_s', '.0f')} world-steps/s "
             f"against {two('exact', 'world_steps_per_s', '.0f')}, the update taking "
             f"{two('fast', 'update_s', '.2f')} s against {two('exact', 'update_s', '.2f')} s") in doc
+
+
+def test_benchmarks_doc_loop_population_is_its_record():
+    """docs/benchmarks.md's run-by-run population section quotes its record's ratios and
+    speeds, and the vmap ratios beside them are the H200 record's."""
+    import json
+
+    res = ROOT / "benchmarks" / "results"
+    doc = _flat("docs/benchmarks.md")
+    rec = json.loads((res / "h100-loop-2026-12-21.json").read_text())
+    rows = {(r["runner"], r["population"], r["worlds_per_run"]): r for r in rec["population"]}
+    assert all(r["overrides"] == {"population_calls": "loop"} for r in rows.values())
+    a4, p2 = rows[("alone", 1, 4096)], rows[("population", 2, 4096)]
+    a1, p8 = rows[("alone", 1, 1024)], rows[("population", 8, 1024)]
+
+    def e(x: float) -> str:
+        return f"{x:.3g}".replace("e+0", "e")
+
+    vm = {(r["population"], r["worlds_per_run"]): r
+          for r in json.loads((res / "h200-2026-12-21.json").read_text())["population"]}
+    assert (f"take {p2['wall_ratio_vs_one']:.2f}× one run's wall time called run by run "
+            f"({e(p2['aggregate_world_steps_per_s'])} world-steps/s in all against "
+            f"{e(a4['aggregate_world_steps_per_s'])} alone), where under vmap they took "
+            f"{vm[(2, 4096)]['wall_ratio_vs_one']:.2f}× on the H200") in doc
+    assert (f"take {p8['wall_ratio_vs_one']:.2f}× (vmap: {vm[(8, 1024)]['wall_ratio_vs_one']:.2f}× "
+            "on the H200") in doc
+    (h200_alone,) = [r for r in json.loads((res / "h200-2026-12-21.json").read_text())["population"]
+                     if r["runner"] == "alone" and r["worlds_per_run"] == 1024]
+    assert (f"needs {a1['wall_s_per_iteration']:.2f} s an iteration on this H100 and one of "
+            f"4,096 {a4['wall_s_per_iteration']:.2f} s") in doc
+    assert f"(the H200 above took {h200_alone['wall_s_per_iteration']:.2f} s)" in doc
+
+
+def test_benchmarks_doc_population_calls_on_the_cpu_is_its_record():
+    """docs/benchmarks.md's CPU sentence on vmap against run-by-run calls is its record's."""
+    import json
+
+    d = json.loads((ROOT / "benchmarks" / "results" / "population-calls-cpu-2core.json").read_text())
+    pop = {r["overrides"]["population_calls"]: r for r in d["records"] if r["runner"] == "population"}
+    assert pop["vmap"]["population"] == pop["loop"]["population"] == 3
+    assert (f"On the CPU both ways take {pop['vmap']['wall_ratio_vs_one']:.2f}× and "
+            f"{pop['loop']['wall_ratio_vs_one']:.2f}× one run's wall time") in _flat("docs/benchmarks.md")

@@ -12,9 +12,12 @@ SEEDS = (0, 1, 2)
 TINY = dict(method="garl", map="kaist-like", num_worlds=2, iterations=2, hidden=8,
             mc_layers=1, e_layers=1, epochs=2, ugv_minibatch_size=16, uav_minibatch_size=64,
             device="cpu", checkpoint_every=1, max_minutes=None, best_window=1,
-            env={"episode_slots": 12}, lone_direct=False, minibatch_width="fixed")
-# TINY is the exact mode (a lone run vmapped, minibatches of the configuration's width);
-# the defaults trade it for speed (test_default_population_matches_to_rounding).
+            env={"episode_slots": 12}, lone_direct=False, minibatch_width="fixed",
+            population_calls="vmap")
+# TINY batches the runs under vmap, a lone run vmapped too, minibatches of the
+# configuration's width; a population called run by run is its runs bit for bit
+# (test_loop_population_is_its_lone_direct_runs_bit_for_bit), the defaults trade that for
+# speed (test_default_population_matches_to_rounding).
 
 
 def tiny(tmp_path, **kw) -> TrainConfig:
@@ -248,11 +251,12 @@ def test_lone_direct_calls_the_networks_without_vmap(tmp_path):
 
 
 def test_default_population_matches_to_rounding(tmp_path):
-    """With the default (fast) settings, ``lone_direct`` and ``minibatch_width="tight"``,
-    run r of a population still ends with its lone run's parameters to float32 rounding
-    amplified by Adam: within 1e-4 after two iterations, the same first episode bit for bit;
-    and the tight width does change the bits (else this test would test nothing new)."""
-    fast = dict(lone_direct=True, minibatch_width="tight")
+    """With the default (fast) settings, ``lone_direct``, ``minibatch_width="tight"`` and
+    ``population_calls="loop"``, run r of a population still ends with its lone run's
+    parameters to float32 rounding amplified by Adam: within 1e-4 after two iterations, the
+    same first episode bit for bit; and the tight width does change the bits (else this
+    test would test nothing new)."""
+    fast = dict(lone_direct=True, minibatch_width="tight", population_calls="loop")
     assert all(getattr(TrainConfig(), k) == v for k, v in fast.items())
     pop = PopulationTrainer(tiny(tmp_path / "pop", **fast), SEEDS)
     hist = pop.train(progress=False)

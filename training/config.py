@@ -274,27 +274,29 @@ class TrainConfig:
     amp: bool = True
     """bfloat16 autocast for the forward passes on CUDA (ignored on the CPU)."""
     lone_direct: bool = True
-    """A lone run calls its networks directly instead of under vmap as a population's runs
-    do (ours): cheaper where calls are small (the rollout's per-slot calls; on one H200 at
-    2,048 worlds the rollout took 1.54 s instead of 2.34 s, docs/benchmarks.md), but the run
-    then matches the same seed trained in a population to float32 rounding amplified by
-    Adam (about 1e-5 after two iterations) rather than 1e-7. False with
-    ``minibatch_width="fixed"`` is the exact mode (``tests/test_population.py``). Ignored in
-    a population."""
+    """A lone run calls its networks directly instead of under vmap (ours): cheaper where
+    calls are small (the rollout's per-slot calls; on one H200 at 2,048 worlds the rollout
+    took 1.54 s instead of 2.34 s, docs/benchmarks.md). Off, a lone run is vmapped as the
+    runs of a ``population_calls="vmap"`` population are, whose runs then match it to
+    about 1e-7 with ``minibatch_width="fixed"``. Ignored in a population."""
     minibatch_width: str = "tight"
     """How wide a minibatch's padded tensors are (ours): ``tight`` = the widest run's
     minibatch of this update, which skips the rows no agent decided in (half the UGV rows at
     the default settings); ``fixed`` = a width from the configuration alone
     (``ceil(rows / max_minibatches)``, at least the minibatch size), so a run's sums see the
-    same shapes alone and in any population and its parameters match bit for bit up to the
-    batched backward's order (``tight`` matches them to float32 rounding amplified by
-    Adam). The loss is the same either way (padding has weight 0)."""
-    population_calls: str = "vmap"
-    """How a population calls its runs' networks (ours): ``vmap`` = once for all runs,
-    their weights batched (``torch.func.vmap``); ``loop`` = once per run on its slice, R
-    launches of each kernel, which pays where one run's batch already fills the card (on
-    one H200, 2 runs of 4,096 worlds under vmap took 5.7x one run's wall time,
-    docs/benchmarks.md). A lone run ignores it."""
+    same shapes alone and in any population: its parameters match bit for bit
+    (``tests/test_population.py``; ``tight`` matches them to float32 rounding amplified by
+    Adam, within 1e-4 after two iterations). The loss is the same either way (padding has
+    weight 0)."""
+    population_calls: str = "loop"
+    """How a population calls its runs' networks (ours): ``loop`` = once per run on its
+    slice, as a lone run calls them (R launches of each kernel; the env, the buffers, the
+    losses and Adam stay batched over the runs), so that with ``minibatch_width="fixed"``
+    run r ends bit for bit where its lone run ends; ``vmap`` = once for all runs, their
+    weights batched by ``torch.func.vmap``. Measured (docs/benchmarks.md): 2 runs of 4,096
+    worlds take 1.60x one run's wall time by loop on an H100 and 5.70x under vmap on an
+    H200 (vmap's batched weights reach slow GEMM and convolution kernels); 8 runs of 1,024
+    4.90x and 4.71x; 3 CPU runs of 16 worlds 3.19x either way. A lone run ignores it."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """World parameters (SPEC §1 defaults), the rewards' costs of ours included
     (``env.release_cost``, ``env.uav_energy_cost``; both 0 = the authors' reward)."""
