@@ -1118,3 +1118,46 @@ def test_benchmarks_doc_population_calls_on_the_cpu_is_its_record():
     assert pop["vmap"]["population"] == pop["loop"]["population"] == 3
     assert (f"On the CPU both ways take {pop['vmap']['wall_ratio_vs_one']:.2f}× and "
             f"{pop['loop']['wall_ratio_vs_one']:.2f}× one run's wall time") in _flat("docs/benchmarks.md")
+
+
+def _learning_row(label: str, name: str) -> str:
+    """docs/learning.md's train.sh table row of a `bench learn` result (GARL, 3 seeds)."""
+    import json
+
+    s = json.loads((ROOT / "benchmarks" / "results" / name).read_text())["summary"]["garl"]
+
+    def pm(k: str) -> str:
+        return f"{s[k]['mean']:.3f} ± {s[k]['ci95']:.3f}"
+
+    cells = [label, pm("final_efficiency"), pm("final_normalised_score"), pm("best_efficiency"),
+             pm("best_normalised_score")]
+    cells += [f"{s[k]['mean']:.3f}" for k in ("final_collection_ratio", "final_fairness",
+                                              "final_cooperation", "final_energy_ratio")]
+    cells += [pm("swap_learned_ugv+greedy_uav"), pm("swap_greedy_ugv+learned_uav"),
+              f"{s['wall_s']['mean']:.0f} (all three together)"]
+    return "| " + " | ".join(cells) + " |"
+
+
+def test_learning_doc_fast_defaults_row_is_the_result():
+    """docs/learning.md's train.sh row with the faster update's defaults is its result's,
+    beside the population row before them (whose cells the same function gives)."""
+    text = (ROOT / "docs" / "learning.md").read_text()
+    assert _learning_row("the faster update's defaults (`lone_direct`, `minibatch_width=tight`, "
+                         "`population_calls=loop`), one population",
+                         "learn-cpu-trainsh-fast-defaults.json") in text
+    assert _learning_row("the defaults, current sampler, the 3 seeds as one population",
+                         "learn-cpu-trainsh-population.json") in text.replace("**", "")
+
+    import json
+
+    res = ROOT / "benchmarks" / "results"
+    new = json.loads((res / "learn-cpu-trainsh-fast-defaults.json").read_text())
+    old = json.loads((res / "learn-cpu-trainsh-population.json").read_text())["summary"]["garl"]
+    for k in ("final_normalised_score", "best_normalised_score"):
+        assert abs(new["summary"]["garl"][k]["mean"] - old[k]["mean"]) <= old[k]["ci95"], k
+    runs = sorted(new["runs"], key=lambda r: r["seed"])
+    per = ", ".join(f"{r['final']['normalised_score']:.3f} / {r['best']['normalised_score']:.3f}"
+                    for r in runs)
+    assert (f"per seed {per} (final / `best.pt`); both mean scores lie inside the intervals of "
+            "the row above") in _flat("docs/learning.md")
+    assert new["population"] and new["overrides"] == {"hidden": 32, "epochs": 4}

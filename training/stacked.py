@@ -1,6 +1,7 @@
-"""R parameter sets of one network, stacked along a leading run dim, and what trains them
-as R independent networks: a batched forward (``torch.func.vmap`` over
-``functional_call``), gradient-norm clipping per run and Adam per run.
+"""R parameter sets of one network, stacked in one (R, P) tensor, and what trains them as
+R independent networks: the forward run by run on each run's slice or batched
+(``torch.func.vmap`` over ``functional_call``), gradient-norm clipping per run and Adam
+per run, each a few operations on the whole tensor.
 
 A population of R runs of one method holds its networks this way; a lone run is R = 1,
 so both follow one code path.
