@@ -174,6 +174,11 @@ def test_bench_train_runs_maddpg(tmp_path):
     assert rec["method"] == "maddpg" and rec["iterations"] == 2 and rec["world_steps_per_s"] > 0
     # --set reaches the lone runs too (it once applied to --populations only).
     assert rec["overrides"] == {"hidden": "8", "maddpg.reward_norm": "True"}
+    # The settings that only change speed, as the run used them (defaults included).
+    from garl_warp.bench.train_bench import SPEED_FIELDS
+    from garl_warp.training.config import TrainConfig
+
+    assert rec["speed"] == {k: getattr(TrainConfig(), k) for k in SPEED_FIELDS}
 
 
 def test_bench_train_on_the_cpu_defaults_to_the_cpu_size(monkeypatch):

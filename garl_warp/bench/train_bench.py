@@ -60,7 +60,8 @@ def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-l
                "efficiency_first": hist[0]["efficiency"],
                "efficiency_last3": sum(r["efficiency"] for r in last) / len(last),
                "collection_ratio_last3": sum(r["collection_ratio"] for r in last) / len(last),
-               "seed": seed, "overrides": {k: str(v) for k, v in overrides.items()}}
+               "seed": seed, "overrides": {k: str(v) for k, v in overrides.items()},
+               "speed": speed_settings(tr.cfg)}
         if tr.device.type == "cuda":
             rec["peak_mem_bytes"] = torch.cuda.max_memory_allocated(tr.device)
             torch.cuda.reset_peak_memory_stats(tr.device)
@@ -75,6 +76,17 @@ def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-l
     if out:
         write_json(out, {"machine": machine_info(), "records": records})
     return records
+
+
+SPEED_FIELDS = ("amp", "lone_direct", "minibatch_width", "population_calls")
+"""TrainConfig fields that change a training's speed but not what it learns: every train
+record keeps their values as the run used them (``speed``), defaults included, so that a
+record stays readable after a default moves."""
+
+
+def speed_settings(cfg) -> dict:
+    """``cfg``'s values of :data:`SPEED_FIELDS`."""
+    return {k: getattr(cfg, k) for k in SPEED_FIELDS}
 
 
 POPULATIONS = (1, 5, 20, 40)
@@ -135,7 +147,8 @@ def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
                "per_run_world_steps_per_s": steps / wall / R,
                "wall_ratio_vs_one": wall / one_wall,
                "rollout_share": rollout / wall, "update_share": update / wall,
-               "threads": torch.get_num_threads(), "overrides": overrides}
+               "threads": torch.get_num_threads(), "overrides": overrides,
+               "speed": speed_settings(t.cfg)}
         if t.device.type == "cuda":
             rec["peak_mem_bytes"] = torch.cuda.max_memory_allocated(t.device)
         records.append(rec)
