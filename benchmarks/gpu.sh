@@ -95,7 +95,8 @@ fi
 if has population; then
     # R runs of POP_WORLDS worlds each in one process against one run alone: the aggregate
     # training world-steps/s of a population. At about 7.5 MB per world (GARL, hidden 64;
-    # docs/benchmarks.md) 8 x 1,024 worlds fit an 80 GB card, 20 x 1,024 fit none here.
+    # docs/benchmarks.md) 8 x 1,024 worlds fit an 80 GB card; 20 x 1,024 fit neither an 80 GB
+    # nor a 141 GB one.
     t0=$SECONDS
     timeout "${POP_TIMEOUT:-300}" "$py" -m garl_warp bench train --methods "${POP_METHOD:-garl}" \
         --populations "${POPULATIONS:-1,4,8}" --train-worlds "${POP_WORLDS:-1024}" \

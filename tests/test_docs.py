@@ -40,6 +40,32 @@ def _pm(stat: dict) -> str:
     return f"{stat['mean']:.3f} ± {stat['ci95']:.3f}"
 
 
+def _g3(x: float) -> str:
+    """A throughput as the docs' prose prints it: 3 significant digits, "4.93e4"."""
+    return f"{x:.3g}".replace("e+0", "e")
+
+
+def _each(rows: list[dict], key: str, fmt: str) -> str:
+    """One field of every record, "a and b", as the docs list runs made in turn."""
+    return " and ".join(format(r[key], fmt) for r in rows)
+
+
+def _at_home(learn: dict) -> dict[str, str]:
+    """The pieces of a many-layout result's "At home" sentence: greedy and random λ on its
+    held-out episodes, final and `best.pt` λ, the normalised score, and that of the relative
+    `kaist-like` runs it is set beside."""
+    import json
+
+    s, ev = learn["summary"]["garl"], learn["eval"]
+    rel = json.loads((ROOT / "benchmarks" / "results" /
+                      "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    return {"greedy": f"{ev['greedy']['efficiency']['mean']:.3f}",
+            "random": f"{ev['random']['efficiency']['mean']:.3f}",
+            "final": _pm(s["final_efficiency"]), "best": _pm(s["best_efficiency"]),
+            "normalised": _pm(s["final_normalised_score"]),
+            "relative": _pm(rel["summary"]["garl"]["final_normalised_score"])}
+
+
 def _on_kaist(learn: dict) -> list[float]:
     """Each run's `best.pt` λ on the real campus (``--transfer-maps kaist``), in run order."""
     return [r["transfer"]["kaist"]["efficiency"] for r in learn["runs"]]
@@ -796,19 +822,18 @@ def test_transfer_doc_mix_runs_are_the_result():
     relt = json.loads((res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
     ru, mu = (_row_on(tab, "ucla-like")["lambda_transferred"] for tab in (relt, table))
     assert f"`ucla-like` λ {_pm(mu)} against {_pm(ru)} for the relative runs" in doc
-    s, ev = learn["summary"]["garl"], learn["eval"]
-    rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
-    assert (f"At home (greedy {ev['greedy']['efficiency']['mean']:.3f}, random "
-            f"{ev['random']['efficiency']['mean']:.3f}) final λ {_pm(s['final_efficiency'])}, "
-            f"`best.pt` {_pm(s['best_efficiency'])}, normalised {_pm(s['final_normalised_score'])} "
-            f"(the relative `kaist-like` runs: normalised "
-            f"{_pm(rel['summary']['garl']['final_normalised_score'])})") in doc
+    h = _at_home(learn)
+    assert (f"At home (greedy {h['greedy']}, random {h['random']}) final λ {h['final']}, "
+            f"`best.pt` {h['best']}, normalised {h['normalised']} (the relative `kaist-like` "
+            f"runs: normalised {h['relative']})") in doc
     # Layout 0 of kaist-mix is kaist-like's: the home episodes are the kaist-like runs'.
-    assert ev["greedy"] == rel["eval"]["greedy"]
+    rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    assert learn["eval"]["greedy"] == rel["eval"]["greedy"]
     k = _row_on(table, "kaist")
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
-    assert f"normalised {s['final_normalised_score']['mean']:.2f} at home" in _flat("docs/results.md")
+    home = learn["summary"]["garl"]["final_normalised_score"]["mean"]
+    assert f"normalised {home:.2f} at home" in _flat("docs/results.md")
     # Seed 0's swaps on kaist beside the relative run's seed 0.
     beh = json.loads((res / "behaviour-cpu-transfer-kaist-mix.json").read_text())
     assert beh["map"] == "kaist" and beh["episodes"] == 50 and beh["trained_map"] == "kaist-mix"
@@ -924,13 +949,10 @@ def test_transfer_doc_h100_runs_are_the_result():
     k = _row_on(table, "kaist")["lambda_transferred"]
     assert (f"(± {k['ci95']:.3f} against the CPU runs' ± "
             f"{interval(_relative_stay_on_kaist())[1]:.3f})") in doc
-    s, ev = learn["summary"]["garl"], learn["eval"]
-    rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
-    assert (f"At home (greedy {ev['greedy']['efficiency']['mean']:.3f}, random "
-            f"{ev['random']['efficiency']['mean']:.3f} on the card) final λ "
-            f"{_pm(s['final_efficiency'])}, normalised {_pm(s['final_normalised_score'])} (the CPU "
-            f"runs at 120 iterations: normalised "
-            f"{_pm(rel['summary']['garl']['final_normalised_score'])})") in doc
+    h = _at_home(learn)
+    assert (f"At home (greedy {h['greedy']}, random {h['random']} on the card) final λ "
+            f"{h['final']}, normalised {h['normalised']} (the CPU runs at 120 iterations: "
+            f"normalised {h['relative']})") in doc
     beh = json.loads((res / "behaviour-h100-transfer-kaist-like.json").read_text())
     assert beh["map"] == "kaist" and beh["episodes"] == 50 and "seed-0/best.pt" in beh["checkpoint"]
     assert format_behaviour(beh) in raw
@@ -1005,12 +1027,9 @@ def test_benchmarks_doc_lone_direct_is_its_result():
     assert not any("lone_direct" in r["overrides"] for r in d["vmap"])
     assert all(r["worlds"] == 16 and r["iterations"] == 4 for r in d["direct"] + d["vmap"])
 
-    def two(k, key, fmt):
-        return " and ".join(format(r[key], fmt) for r in d[k])
-
-    assert (f"the rollout takes {two('direct', 'rollout_s', '.2f')} s where vmap takes "
-            f"{two('vmap', 'rollout_s', '.2f')} s, {two('direct', 'world_steps_per_s', '.0f')} "
-            f"world-steps/s against {two('vmap', 'world_steps_per_s', '.0f')}") in doc
+    assert (f"the rollout takes {_each(d['direct'], 'rollout_s', '.2f')} s where vmap takes "
+            f"{_each(d['vmap'], 'rollout_s', '.2f')} s, {_each(d['direct'], 'world_steps_per_s', '.0f')} "
+            f"world-steps/s against {_each(d['vmap'], 'world_steps_per_s', '.0f')}") in doc
     assert max(r["rollout_s"] for r in d["direct"]) < min(r["rollout_s"] for r in d["vmap"])
     h100 = json.loads((res / "h100-2026-12-21.json").read_text())
     (alone,) = [r for r in h100["population"] if r["runner"] == "alone"]
@@ -1047,7 +1066,7 @@ def test_benchmarks_doc_h200_update_steps_are_the_records():
 
     def one(worlds: int, **extra) -> str:
         (r,) = [r for r in rec["train"] if r["worlds"] == worlds and r["overrides"] == extra]
-        return f"{r['world_steps_per_s']:.3g}".replace("e+0", "e")
+        return _g3(r["world_steps_per_s"])
 
     assert (f"{one(2048, **fast)} world-steps/s at 2,048 worlds with the new defaults (the old "
             f"defaults on the same code {one(2048)}), {one(4096, **fast)} at 4,096 and "
@@ -1055,7 +1074,7 @@ def test_benchmarks_doc_h200_update_steps_are_the_records():
     assert (f"without it (`amp=False`) {one(2048, **fast, amp='False')} and "
             f"{one(4096, **fast, amp='False')}") in doc
     (r8,) = [r for r in rec["population"] if r["population"] == 8]
-    assert f"R = 8 trains {r8['aggregate_world_steps_per_s']:.3g}".replace("e+0", "e") in doc
+    assert f"R = 8 trains {_g3(r8['aggregate_world_steps_per_s'])}" in doc
     best = max(r["world_steps_per_s"] for r in rec["train"])
     assert r8["aggregate_world_steps_per_s"] < best and round(1e6 / best) == 14
     assert "a factor ~14 short" in doc
@@ -1063,19 +1082,17 @@ def test_benchmarks_doc_h200_update_steps_are_the_records():
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert (f"one GARL run trains {one(2048, **fast)} world-steps/s at 2,048 worlds and "
             f"{one(8192, **fast)} at 8,192; 8 runs of 1,024 worlds in one process "
-            f"{r8['aggregate_world_steps_per_s']:.3g} in all".replace("e+0", "e")) in readme
+            f"{_g3(r8['aggregate_world_steps_per_s'])} in all") in readme
     cfg = {"hidden": "32", "epochs": "4"}
     assert all(r["overrides"] == {**cfg, "minibatch_width": "tight", "lone_direct": "True"}
                for r in cpu["fast"])
     assert all(r["overrides"] == {**cfg, "minibatch_width": "fixed", "lone_direct": "False"}
                for r in cpu["exact"])
 
-    def two(k, key, fmt):
-        return " and ".join(format(r[key], fmt) for r in cpu[k])
-
-    assert (f"the new defaults train {two('fast', 'world_steps_per_s', '.0f')} world-steps/s "
-            f"against {two('exact', 'world_steps_per_s', '.0f')}, the update taking "
-            f"{two('fast', 'update_s', '.2f')} s against {two('exact', 'update_s', '.2f')} s") in doc
+    assert (f"the new defaults train {_each(cpu['fast'], 'world_steps_per_s', '.0f')} world-steps/s "
+            f"against {_each(cpu['exact'], 'world_steps_per_s', '.0f')}, the update taking "
+            f"{_each(cpu['fast'], 'update_s', '.2f')} s against "
+            f"{_each(cpu['exact'], 'update_s', '.2f')} s") in doc
 
 
 def test_benchmarks_doc_loop_population_is_its_record():
@@ -1091,14 +1108,11 @@ def test_benchmarks_doc_loop_population_is_its_record():
     a4, p2 = rows[("alone", 1, 4096)], rows[("population", 2, 4096)]
     a1, p8 = rows[("alone", 1, 1024)], rows[("population", 8, 1024)]
 
-    def e(x: float) -> str:
-        return f"{x:.3g}".replace("e+0", "e")
-
     vm = {(r["population"], r["worlds_per_run"]): r
           for r in json.loads((res / "h200-2026-12-21.json").read_text())["population"]}
     assert (f"take {p2['wall_ratio_vs_one']:.2f}× one run's wall time called run by run "
-            f"({e(p2['aggregate_world_steps_per_s'])} world-steps/s in all against "
-            f"{e(a4['aggregate_world_steps_per_s'])} alone), where under vmap they took "
+            f"({_g3(p2['aggregate_world_steps_per_s'])} world-steps/s in all against "
+            f"{_g3(a4['aggregate_world_steps_per_s'])} alone), where under vmap they took "
             f"{vm[(2, 4096)]['wall_ratio_vs_one']:.2f}× on the H200") in doc
     assert (f"take {p8['wall_ratio_vs_one']:.2f}× (vmap: {vm[(8, 1024)]['wall_ratio_vs_one']:.2f}× "
             "on the H200") in doc

@@ -12,6 +12,7 @@ import torch
 from ..io import write_json
 from ..models import METHODS
 from .env_bench import device_name, machine_info
+from .report import settings
 
 TRAIN_WORLDS = 2048
 """Worlds of a timed training run on CUDA when none is asked for."""
@@ -171,8 +172,6 @@ def run_population_bench(method: str = "garl", map_name: str = "kaist-like",
 def population_table(records: list[dict]) -> str:
     """The ``train_population`` records as the markdown table docs/benchmarks.md shows
     (``python -m garl_warp.bench.train_bench --population-table FILE`` prints it)."""
-    from .report import settings
-
     lines = ["| runner | settings | R | worlds per run | wall s / iteration | "
              "world-steps/s in all | per run | wall / one run alone | rollout share | threads |",
              "|---|---|---|---|---|---|---|---|---|---|"]
