@@ -187,3 +187,28 @@ def test_free_memory_on_a_card_counts_the_allocators_cache(monkeypatch):
     monkeypatch.setattr(torch.cuda, "memory_allocated", lambda dev: 2 * gib)
     assert run.free_memory("cuda") == 128 * gib
     assert run.free_memory("cpu") != 128 * gib
+
+
+def test_graph_widths_round_up_to_sixteen_steps_an_octave():
+    """``graphs.bucket``: a graphed update's minibatch width, at most 1/16 wider, from a
+    few values (one graph each)."""
+    from garl_warp.training.graphs import bucket
+
+    assert [bucket(w) for w in (1, 7, 32, 33, 34, 35, 1000, 1024, 1025)] == \
+        [1, 7, 32, 34, 34, 36, 1024, 1024, 1088]
+    assert all(w <= bucket(w) <= w * 17 / 16 for w in range(1, 20000))
+    assert len({bucket(w) for w in range(4097, 8193)}) == 16
+
+
+def test_draws_of_a_tensor_counter_are_those_of_the_int():
+    """The rollout replayed as a CUDA graph passes the slot as a tensor: the same draws."""
+    import torch
+
+    from garl_warp.training import sampling as rng
+
+    keys = rng.stream_keys(torch.tensor([0, 7, 123]), 4, 0, rng.ROLLOUT)
+    for t in (0, 5, 299):
+        assert torch.equal(rng.uniform(keys, torch.tensor(t), rng.UAV_MOVE, (6, 2)),
+                           rng.uniform(keys, t, rng.UAV_MOVE, (6, 2)))
+    assert not torch.equal(rng.uniform(keys, 1, rng.UAV_MOVE, (6,)),
+                           rng.uniform(keys, 2, rng.UAV_MOVE, (6,)))

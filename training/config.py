@@ -297,6 +297,13 @@ class TrainConfig:
     worlds take 1.60x one run's wall time by loop on an H100 and 5.70x under vmap on an
     H200 (vmap's batched weights reach slow GEMM and convolution kernels); 8 runs of 1,024
     4.90x and 4.71x; 3 CPU runs of 16 worlds 3.19x either way. A lone run ignores it."""
+    cuda_graphs: bool = True
+    """On CUDA, replay each minibatch step of the update (forward, loss, backward, clip,
+    Adam) as a CUDA graph, one per minibatch width (ours; ``training.graphs``): a step is
+    ~1,000 small kernels the host otherwise launches one by one. With
+    ``minibatch_width="tight"`` the width is then rounded up to one of 16 per octave (at
+    most 1/16 more padding rows, weight 0: the same loss). Ignored on the CPU and across
+    ranks."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """World parameters (SPEC §1 defaults), the rewards' costs of ours included
     (``env.release_cost``, ``env.uav_energy_cost``; both 0 = the authors' reward)."""

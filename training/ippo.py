@@ -38,6 +38,7 @@ from . import distributed as ddp
 from . import run
 from . import sampling as rng
 from .config import TrainConfig
+from .graphs import GraphedStep, bucket
 from .learner import Learner
 from .ppo import flight_ends, masked_gae, normalise_advantages_per_run, ppo_loss
 from .stacked import StackedAdam, StackedModule, clip_grad_norm
@@ -144,6 +145,12 @@ class IPPO(Learner):
         # buffers hold that stop graph); the parameters stay the stacked ones throughout.
         self._layouts = {0: (self.env, self.ugv)}
         self._layout = 0
+        # TrainConfig.cuda_graphs: the update's minibatch steps replayed as CUDA graphs
+        # (:mod:`.graphs`), one set per agent type and layout, over one memory pool.
+        self.graphed = cfg.cuda_graphs and self.device.type == "cuda" and world_size == 1
+        self._graphs: dict[tuple[str, int], GraphedStep] = {}
+        self._fit_data: dict[str, dict[str, torch.Tensor]] = {}
+        self._pool = torch.cuda.graph_pool_handle() if self.graphed else None
 
     def _make_env(self, the_map: Map) -> BatchedEnvBase:
         """The population's env of R x W worlds on ``the_map`` (slice r seeded with run
@@ -223,9 +230,10 @@ class IPPO(Learner):
 
     # ------------------------------------------------------------------ rollout
     def _act(self, obs: dict, can_release: torch.Tensor, state: dict, target_mask, keys,
-             t: int):
-        """Every run's actions, log-probs and values for one slot, drawn from the runs'
-        streams. Shapes: env-ordered (R W, ...) in and out; UAV outputs (R W, N, ...)."""
+             t: int | torch.Tensor):
+        """Every run's actions, log-probs and values for slot ``t`` (an int, or a 0-dim
+        int64 tensor when replayed as a graph), drawn from the runs' streams. Shapes:
+        env-ordered (R W, ...) in and out; UAV outputs (R W, N, ...). Device work only."""
         rs = self._runs
         ugv_obs = {k: rs(obs[k]) for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
         st = {k: rs(v) for k, v in state.items()}
@@ -286,6 +294,15 @@ class IPPO(Learner):
         obs = env.reset(episode=iteration)
         state = self.ugv.initial_state(W, env.num_ugvs)
         rs = self._runs
+        act, slots = self._act, range(T)
+        if self.graphed:
+            # One graph of the policies' calls and draws per slot shape; the slot number
+            # is then a device tensor (the draws' counter), not a constant of the graph.
+            key = ("act", self._layout)
+            if key not in self._graphs:
+                self._graphs[key] = GraphedStep(self._act, self._pool)
+            act = self._graphs[key]
+            slots = torch.arange(T, device=self.device)
         for t in range(T):
             can_release, target_mask = env.info["ugv_can_release"], env.info["ugv_target_mask"]
             for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos", "uav_crop", "uav_vec"):
@@ -294,8 +311,8 @@ class IPPO(Learner):
             b["ugv_target_mask"][t].copy_(target_mask)
             for k, v in state.items():
                 b[f"ugv_state_{k}"][t].copy_(v)
-            a_ugv, lp_ugv, v_ugv, carried, move, lp_uav, v_uav = self._act(
-                obs, can_release, state, target_mask, keys, t)
+            a_ugv, lp_ugv, v_ugv, carried, move, lp_uav, v_uav = act(
+                obs, can_release, state, target_mask, keys, slots[t])
             for k, v in a_ugv.items():
                 b[f"ugv_{k}"][t] = v
             rs(b["ugv_logp"][t]).copy_(lp_ugv)
@@ -343,14 +360,37 @@ class IPPO(Learner):
         opt.step(active)
         return norm
 
-    def _fit(self, prefix: str, net: StackedModule, opt: StackedAdam, data: dict,
-             valid: torch.Tensor, samples: torch.Tensor, loss_of, keys: torch.Tensor,
-             purpose: int, logs: dict) -> None:
-        """Up to ``cfg.epochs`` passes of minibatch steps over each run's valid rows of
-        ``data`` ((R, n, ...) tensors); a run stops early once a minibatch's KL (before its
-        step, averaged over ranks) exceeds 1.5 x ``cfg.target_kl``. ``loss_of(minibatch,
-        weight)`` -> ppo_loss per run. ``samples`` (R,) sizes the minibatch count."""
+    def _minibatch(self, prefix: str, idx: torch.Tensor, weight: torch.Tensor,
+                   nonempty: torch.Tensor, stopped: torch.Tensor):
+        """One minibatch step of the ``prefix`` networks on the rows ``idx`` (R, width) of
+        the update's data, ``weight`` (R, width) bool marking each run's real rows: the
+        loss, the KL stop (a run stops once a minibatch's KL, before its step, exceeds
+        1.5 x ``cfg.target_kl``), and the optimiser step of the runs that still go and
+        have rows (``nonempty`` (R,)). A stopped run takes the maths and no step
+        (StackedAdam steps the active runs only), so it ends exactly as if it had left the
+        loop. Device work only, no host sync: a CUDA graph replays it (:mod:`.graphs`).
+        Returns (the loss terms (R,) each, the gradient norms (R,), stopped, active)."""
+        cfg = self.cfg
+        net, opt = (self.ugv_net, self.opt_ugv) if prefix == "ugv" else (self.uav_net,
+                                                                        self.opt_uav)
+        data = self._fit_data[prefix]
+        run_idx = torch.arange(self.runs, device=idx.device)[:, None]
+        mb = {k: v[run_idx, idx] for k, v in data.items()}
+        d = (self._ugv_loss if prefix == "ugv" else self._uav_loss)(mb, weight)
+        if cfg.target_kl > 0:
+            kl = ddp.sum_tensor(torch.where(weight.any(1), d["kl"].detach(), 0.0))
+            stopped = stopped | (kl / self.world_size > 1.5 * cfg.target_kl)
+        active = ~stopped & nonempty
+        gn = self._step(net, opt, d["loss"].sum(), active)
+        return {k: v.detach() for k, v in d.items() if k != "loss"}, gn, stopped, active
+
+    def _fit(self, prefix: str, data: dict, valid: torch.Tensor, samples: torch.Tensor,
+             keys: torch.Tensor, purpose: int, logs: dict) -> None:
+        """Up to ``cfg.epochs`` passes of minibatch steps (:meth:`_minibatch`) over each
+        run's valid rows of ``data`` ((R, n, ...) tensors); a run stops early on its KL.
+        ``samples`` (R,) sizes the minibatch count."""
         cfg, R, dev = self.cfg, self.runs, self.device
+        self._keep_data(prefix, data)
         n = valid.sum(1)
         total = ddp.sum_tensor(samples.to(torch.int64))
         size_cfg = getattr(cfg, f"{prefix}_minibatch_size")
@@ -358,7 +398,6 @@ class IPPO(Learner):
         size = ((n + count - 1) // count).clamp(min=1)
         any_rows = ddp.sum_tensor(n) > 0
         n_h, count_h, size_h = n.tolist(), count.tolist(), size.tolist()
-        run_idx = torch.arange(R, device=dev)[:, None]
         steps = torch.zeros(R, device=dev)
         stopped = ~any_rows
         sums: dict[str, torch.Tensor] = {}
@@ -370,7 +409,19 @@ class IPPO(Learner):
             width = min(rows, max(size_cfg, math.ceil(rows / cfg.max_minibatches)))
         else:
             # The widest run's minibatch: rows where no agent decided are never computed.
-            width = max(1, min(rows, max(size_h)))
+            # Replayed as graphs, rounded up to a few widths (a graph per width).
+            width = max(size_h)
+            width = max(1, min(rows, bucket(width) if self.graphed else width))
+        if self.graphed:
+            key = (prefix, self._layout)
+            if key not in self._graphs:
+                self._graphs[key] = GraphedStep(
+                    lambda *a, p=prefix: self._minibatch(p, *a), self._pool)
+            step = self._graphs[key]
+        else:
+            step = lambda *a: self._minibatch(prefix, *a)  # noqa: E731
+        j = torch.arange(width, device=dev)[None, :]
+        run_idx = torch.arange(R, device=dev)[:, None]
         for epoch in range(cfg.epochs):
             u = rng.uniform(keys, epoch, purpose, (rows,))
             # Valid rows first, in random order: the run's permutation of its own rows.
@@ -383,33 +434,23 @@ class IPPO(Learner):
                 if (max(lens) == 0 if self.world_size == 1 else
                         int(ddp.sum_tensor(torch.tensor(max(lens), device=dev))) == 0):
                     continue
-                j = torch.arange(width, device=dev)[None, :]
                 lens_t = torch.tensor(lens, device=dev)
-                pos = (i * size)[:, None] + j
                 weight = j < lens_t[:, None]
-                idx = perm[run_idx, pos.clamp(max=rows - 1)]
-                mb = {k: v[run_idx, idx] for k, v in data.items()}
-                d = loss_of(mb, weight)
-                nonempty = ddp.sum_tensor(lens_t) > 0
-                if cfg.target_kl > 0:
-                    kl = ddp.sum_tensor(torch.where(weight.any(1), d["kl"].detach(), 0.0))
-                    stopped = stopped | (kl / self.world_size > 1.5 * cfg.target_kl)
-                active = ~stopped & nonempty
-                # A run that stopped or has no rows here takes the step's maths and no step
-                # (StackedAdam steps the active runs only), so it ends exactly as if it had
-                # left the loop. Once no run steps, the loop ends: one host sync per
-                # minibatch, which on a card costs far less than the minibatches the KL
-                # stop saves (up to an epoch of them).
+                idx = perm[run_idx, ((i * size)[:, None] + j).clamp(max=rows - 1)]
+                d, gn, stopped, active = step(idx, weight, ddp.sum_tensor(lens_t) > 0, stopped)
+                # A graph's outputs live until the next replay: keep a copy.
+                stopped = stopped.clone()
+                # Once no run steps, the loop ends: one host sync per minibatch, which on
+                # a card costs far less than the minibatches the KL stop saves (up to an
+                # epoch of them).
                 if not bool(active.any()):
                     if bool(stopped.all()):
                         break
                     continue
-                gn = self._step(net, opt, d["loss"].sum(), active)
-                steps += active.float()
                 a = active.float()
+                steps += a
                 for k, v in d.items():
-                    if k != "loss":
-                        sums[f"{prefix}_{k}"] = sums.get(f"{prefix}_{k}", 0) + v.detach() * a
+                    sums[f"{prefix}_{k}"] = sums.get(f"{prefix}_{k}", 0) + v * a
                 sums[f"{prefix}_grad_norm"] = sums.get(f"{prefix}_grad_norm", 0) + gn * a
             if bool(stopped.all()):
                 break
@@ -419,6 +460,48 @@ class IPPO(Learner):
         logs[f"{prefix}_minibatches"] = count.float()
         logs[f"{prefix}_early_stop"] = (stopped & any_rows).float() if cfg.target_kl > 0 \
             else torch.zeros(R, device=dev)
+
+    def _keep_data(self, prefix: str, data: dict[str, torch.Tensor]) -> None:
+        """Hold this update's ``prefix`` data where :meth:`_minibatch` reads it. Replayed
+        as graphs, at the addresses of the first update's (copied in; a view of the
+        rollout buffer is there already and is not copied)."""
+        kept = self._fit_data.get(prefix)
+        if not self.graphed or kept is None:
+            self._fit_data[prefix] = dict(data)
+            return
+        for k, v in data.items():
+            s = kept[k]
+            if s.data_ptr() != v.data_ptr() or s.stride() != v.stride():
+                s.copy_(v)
+
+    def _ugv_loss(self, mb: dict, weight: torch.Tensor) -> dict:
+        """The PPO loss terms of the UGV networks on minibatch ``mb`` ((R, width, ...)
+        tensors) where ``weight`` (R, width) is set: (R,) each."""
+        cfg = self.cfg
+        obs = {k: mb[k] for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
+        actions = {k: mb[f"ugv_{k}"] for k in self.ugv.action_keys()}
+        state = {k[len("ugv_state_"):]: v for k, v in mb.items() if k.startswith("ugv_state_")}
+        with self._autocast():
+            raw = self.ugv_net.call("heads", obs, mb["ugv_can_release"], state,
+                                    mb["ugv_target_mask"])
+        raw = {k: v.float() for k, v in raw.items()}
+        logp, ent = log_prob_entropy(raw, actions)
+        w = mb["ugv_acted"].float() * weight.unsqueeze(-1).float()
+        d = ppo_loss(logp, mb["ugv_logp"], mb["adv"], raw["value"], mb["old_value"],
+                     mb["ret"], ent, w, cfg, per_run=True, ent_coef=self.ent_coef)
+        # A method's own auxiliary loss (AE-Comm's reconstruction; zero for the others).
+        d["aux"] = raw["aux"]
+        d["loss"] = d["loss"] + d["aux"]
+        return d
+
+    def _uav_loss(self, mb: dict, weight: torch.Tensor) -> dict:
+        """The PPO loss terms of the UAV networks (as :meth:`_ugv_loss`)."""
+        with self._autocast():
+            par, value = self.uav_net.call("heads", mb["uav_crop"], mb["uav_vec"])
+        logp, ent = self.uav.log_prob_entropy(par.float(), mb["uav_move"])
+        return ppo_loss(logp, mb["uav_logp"], mb["adv"], value.float(), mb["old_value"],
+                        mb["ret"], ent, weight.float(), self.cfg, per_run=True,
+                        ent_coef=self.ent_coef)
 
     def update(self, iteration: int, gen: torch.Generator | None = None
                ) -> dict[str, torch.Tensor]:
@@ -459,39 +542,12 @@ class IPPO(Learner):
         uav["ret"] = self.uav_norm.normalise(pr(ret_v, 1))
         uav["old_value"] = self.uav_norm.normalise(pr(b["uav_value"], 1))
 
-        def ugv_loss(mb: dict, weight: torch.Tensor) -> dict:
-            obs = {k: mb[k] for k in ("time_left", "ugv_memory", "ugv_stop", "ugv_pos")}
-            actions = {k: mb[f"ugv_{k}"] for k in self.ugv.action_keys()}
-            state = {k[len("ugv_state_"):]: v for k, v in mb.items() if k.startswith("ugv_state_")}
-            with self._autocast():
-                raw = self.ugv_net.call("heads", obs, mb["ugv_can_release"], state,
-                                        mb["ugv_target_mask"])
-            raw = {k: v.float() for k, v in raw.items()}
-            logp, ent = log_prob_entropy(raw, actions)
-            w = mb["ugv_acted"].float() * weight.unsqueeze(-1).float()
-            d = ppo_loss(logp, mb["ugv_logp"], mb["adv"], raw["value"], mb["old_value"],
-                         mb["ret"], ent, w, cfg, per_run=True, ent_coef=self.ent_coef)
-            # A method's own auxiliary loss (AE-Comm's reconstruction; zero for the others).
-            d["aux"] = raw["aux"]
-            d["loss"] = d["loss"] + d["aux"]
-            return d
-
-        def uav_loss(mb: dict, weight: torch.Tensor) -> dict:
-            with self._autocast():
-                par, value = self.uav_net.call("heads", mb["uav_crop"], mb["uav_vec"])
-            logp, ent = self.uav.log_prob_entropy(par.float(), mb["uav_move"])
-            return ppo_loss(logp, mb["uav_logp"], mb["adv"], value.float(), mb["old_value"],
-                            mb["ret"], ent, weight.float(), cfg, per_run=True,
-                            ent_coef=self.ent_coef)
-
         logs: dict[str, torch.Tensor] = {}
         ugv_rows = acted_u.any(dim=2)
         n_ugv = acted_u.sum((1, 2))
-        self._fit("ugv", self.ugv_net, self.opt_ugv, ugv, ugv_rows, n_ugv, ugv_loss, keys,
-                  rng.UGV_ROWS, logs)
+        self._fit("ugv", ugv, ugv_rows, n_ugv, keys, rng.UGV_ROWS, logs)
         n_uav = acted_v.sum(1)
-        self._fit("uav", self.uav_net, self.opt_uav, uav, acted_v, n_uav, uav_loss, keys,
-                  rng.UAV_ROWS, logs)
+        self._fit("uav", uav, acted_v, n_uav, keys, rng.UAV_ROWS, logs)
         out = {k: v.float() for k, v in logs.items()}
         out["ugv_samples"], out["uav_samples"] = n_ugv.float(), n_uav.float()
         out["ugv_return_std"], out["uav_return_std"] = self.ugv_norm.std, self.uav_norm.std

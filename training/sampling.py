@@ -33,9 +33,11 @@ def stream_keys(seeds: torch.Tensor, iteration: int, rank: int, phase: int) -> t
     return h
 
 
-def uniform(keys: torch.Tensor, counter: int, purpose: int, shape: tuple[int, ...]
-            ) -> torch.Tensor:
-    """Uniform draws in (0, 1), the same for run r whatever the other runs are.
+def uniform(keys: torch.Tensor, counter: int | torch.Tensor, purpose: int,
+            shape: tuple[int, ...]) -> torch.Tensor:
+    """Uniform draws in (0, 1), the same for run r whatever the other runs are; the
+    counter (a slot or an epoch) may be a 0-dim int64 tensor on the keys' device (the same
+    draws: the arithmetic is int64 either way).
 
     Shapes: keys (R,) int64 -> (R, *shape) float32."""
     n = math.prod(shape)

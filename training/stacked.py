@@ -236,7 +236,7 @@ class StackedAdam:
         p.copy_(torch.where(on, new, p))
         self.exp_avg.copy_(torch.where(on, m, self.exp_avg))
         self.exp_avg_sq.copy_(torch.where(on, v, self.exp_avg_sq))
-        self.steps = steps
+        self.steps.copy_(steps)  # in place: a CUDA graph of the step keeps its address
 
     def run_state_dict(self, r: int) -> dict:
         """Run r's state in ``torch.optim.Adam.state_dict``'s format (parameters numbered

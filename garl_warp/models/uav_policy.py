@@ -72,9 +72,11 @@ class UAVPolicy(UAVEncoder):
     def dist_of(self, par: torch.Tensor):
         """The move distribution (over x in (0, 1)^2 for beta, over the move for normal)
         of :meth:`heads`' parameters (..., 4)."""
+        # No argument checks (host syncs; see ugv_base.distributions_of): heads() makes
+        # a, b >= 1 and std > 0.
         if self.dist_kind == "beta":
-            return Beta(par[..., :2], par[..., 2:])
-        return Normal(par[..., :2], par[..., 2:])
+            return Beta(par[..., :2], par[..., 2:], validate_args=False)
+        return Normal(par[..., :2], par[..., 2:], validate_args=False)
 
     def dist(self, crop: torch.Tensor, vec: torch.Tensor):
         """The move distribution and the value."""

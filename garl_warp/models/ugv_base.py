@@ -204,8 +204,11 @@ class UGVActorCritic(nn.Module):
 def distributions_of(raw: dict[str, torch.Tensor]):
     """The release and target (and gate, else None) distributions and the value of the
     raw outputs of :meth:`UGVActorCritic.heads` (any leading dims)."""
-    gate = Bernoulli(logits=raw["gate"]) if "gate" in raw else None
-    return Bernoulli(logits=raw["release"]), Categorical(logits=raw["target"]), gate, raw["value"]
+    # No argument checks: each is a host sync (a launch stall on a card) and would break
+    # the update's CUDA graph; the logits are finite by construction (masks use -1e9).
+    gate = Bernoulli(logits=raw["gate"], validate_args=False) if "gate" in raw else None
+    return (Bernoulli(logits=raw["release"], validate_args=False),
+            Categorical(logits=raw["target"], validate_args=False), gate, raw["value"])
 
 
 def log_prob_entropy(raw: dict[str, torch.Tensor], actions: dict[str, torch.Tensor]
