@@ -304,6 +304,12 @@ class TrainConfig:
     ``minibatch_width="tight"`` the width is then rounded up to one of 16 per octave (at
     most 1/16 more padding rows, weight 0: the same loss). Ignored on the CPU and across
     ranks."""
+    channels_last: bool = True
+    """On CUDA, the UAV CNN convolves channels-last (NHWC) activations (ours; the same
+    maths, other kernels): cuDNN's bfloat16 convolutions are NHWC kernels, and NCHW
+    activations are transposed around each of them, forward and backward. Applied where
+    the networks are called run by run (a lone run with ``lone_direct``, or
+    ``population_calls="loop"``), not under vmap."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """World parameters (SPEC §1 defaults), the rewards' costs of ours included
     (``env.release_cost``, ``env.uav_energy_cost``; both 0 = the authors' reward)."""

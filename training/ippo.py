@@ -119,6 +119,9 @@ class IPPO(Learner):
                 uavs.append(v)
             self.ugv, self.uav = ugvs[0], uavs[0]
             loop = cfg.population_calls == "loop"
+            # Channels-last is a memory layout of plain calls; vmap's batched tensors keep
+            # their own.
+            uavs[0].channels_last = cfg.channels_last and (loop if R > 1 else cfg.lone_direct)
             self.ugv_net, self.uav_net = (StackedModule(ugvs, direct=cfg.lone_direct, loop=loop),
                                            StackedModule(uavs, direct=cfg.lone_direct, loop=loop))
             self._alloc()

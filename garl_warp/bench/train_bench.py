@@ -79,7 +79,8 @@ def run_train_bench(methods: tuple[str, ...] = METHODS, map_name: str = "kaist-l
     return records
 
 
-SPEED_FIELDS = ("amp", "lone_direct", "minibatch_width", "population_calls", "cuda_graphs")
+SPEED_FIELDS = ("amp", "lone_direct", "minibatch_width", "population_calls", "cuda_graphs",
+                "channels_last")
 """TrainConfig fields that change a training's speed but not what it learns: every train
 record keeps their values as the run used them (``speed``), defaults included, so that a
 record stays readable after a default moves."""

@@ -30,8 +30,14 @@ class UAVEncoder(nn.Module):
         with torch.no_grad():
             n = self.cnn(torch.zeros(1, 3, crop_cells, crop_cells)).shape[1]
         self.body = nn.Sequential(nn.Linear(n + vec_dim, hidden), nn.ReLU())  # phi_v
+        # Convolve in channels-last memory on CUDA (the trainer sets it; the same maths):
+        # cuDNN's bfloat16 kernels are NHWC ones, so NCHW activations are transposed there
+        # and back around every convolution, forward and backward.
+        self.channels_last = False
 
     def forward(self, crop: torch.Tensor, vec: torch.Tensor) -> torch.Tensor:
         c = crop.float()
         c = torch.cat([c[:, :1], c[:, 1:2] / self.data_norm, c[:, 2:]], dim=1)
+        if self.channels_last and c.is_cuda:
+            c = c.contiguous(memory_format=torch.channels_last)
         return self.body(torch.cat([self.cnn(c), vec.float()], dim=-1))
