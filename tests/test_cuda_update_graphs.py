@@ -8,10 +8,13 @@ weight by about its step size whatever the gradient, so where a rounding differe
 flips a near-zero gradient the weights part by up to twice the step size per step: the
 comparisons over iterations use small step sizes."""
 
+import warnings
+
 import pytest
 import torch
 from torch.utils._pytree import tree_unflatten
 
+from garl_warp.models.registry import method_names
 from garl_warp.training import make_trainer
 from garl_warp.training.config import TrainConfig
 from garl_warp.training.population import PopulationTrainer
@@ -124,3 +127,24 @@ def test_graphed_population_is_its_eager_population(tmp_path):
             assert a["efficiency"] == pytest.approx(b["efficiency"], rel=1e-3)
             assert a["loss_ugv_value"] == pytest.approx(b["loss_ugv_value"], rel=1e-2)
             assert a["loss_uav_value"] == pytest.approx(b["loss_uav_value"], rel=1e-2)
+
+
+@pytest.mark.parametrize("method", method_names("ippo"))
+def test_every_method_trains_on_graphs(tmp_path, method):
+    """Every IPPO method's networks capture (no host sync in them: a failed capture would
+    fall back to launches with a warning) and train as they do without graphs."""
+    runs = {}
+    for graphs in (True, False):
+        tr = make_trainer(_cfg(tmp_path / str(graphs), method=method, cuda_graphs=graphs,
+                               iterations=2, minibatch_width="fixed", lr_ugv=1e-5,
+                               lr_uav=1e-5))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            runs[graphs] = (tr, tr.train(progress=False))
+        assert not [w for w in caught if "graph capture failed" in str(w.message)]
+    g = runs[True][0].learner
+    assert all(s.captured and not s.failed for s in g._graphs.values()), \
+        {k: (s.captured, s.failed) for k, s in g._graphs.items()}
+    for a, b in zip(runs[True][1], runs[False][1], strict=True):
+        assert a["efficiency"] == pytest.approx(b["efficiency"], rel=1e-2)
+        assert a["loss_ugv_value"] == pytest.approx(b["loss_ugv_value"], rel=5e-2)

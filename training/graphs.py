@@ -13,11 +13,13 @@ are copied into the graph's own tensors before each replay, the state it changes
 (parameters, Adam moments and step counts) is changed in place, and it never reads a
 value on the host. The first call of a shape runs eagerly on a side stream (the warm-up
 a capture needs: cuBLAS workspaces, autograd's streams) and is a real step; the second
-captures and replays; later ones replay.
+captures and replays; later ones replay. A step that cannot be captured (a host sync
+somewhere in a network) warns once and runs launch by launch.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 
 import torch
@@ -53,11 +55,17 @@ class GraphedStep:
         self.pool = pool if pool is not None else torch.cuda.graph_pool_handle()
         self._graphs: dict[tuple, tuple] = {}
         self._warm: set[tuple] = set()
+        self._eager: set[tuple] = set()
 
     @property
     def captured(self) -> int:
         """How many graphs (input shapes) are captured."""
         return len(self._graphs)
+
+    @property
+    def failed(self) -> int:
+        """How many input shapes could not be captured (they run launch by launch)."""
+        return len(self._eager)
 
     def __call__(self, *args):
         """``fn(*args)``; ``args`` are tensors or dicts, lists and tuples of them (the
@@ -73,10 +81,21 @@ class GraphedStep:
                     out = self.fn(*args)
                 torch.cuda.current_stream().wait_stream(side)
                 return out
+            if key in self._eager:
+                return self.fn(*args)
             static = [a.clone() for a in leaves]
             graph = torch.cuda.CUDAGraph()
-            with torch.cuda.graph(graph, pool=self.pool):
-                out = self.fn(*tree_unflatten(static, spec))
+            try:
+                with torch.cuda.graph(graph, pool=self.pool):
+                    out = self.fn(*tree_unflatten(static, spec))
+            except RuntimeError as e:
+                # Something in fn cannot be captured (a host sync in a method's network):
+                # that shape runs launch by launch from now on, with the same results.
+                # Nothing ran on the device during the failed capture.
+                self._eager.add(key)
+                warnings.warn(f"CUDA graph capture failed, the step runs without a graph "
+                              f"({str(e).splitlines()[0]})", stacklevel=2)
+                return self.fn(*args)
             self._graphs[key] = (graph, static, out)
         graph, static, out = self._graphs[key]
         for s, a in zip(static, leaves, strict=True):
