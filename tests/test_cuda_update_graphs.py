@@ -77,7 +77,7 @@ def test_a_replayed_step_is_the_eager_step(tmp_path, amp):
         lr = getattr(tr.cfg, f"lr_{prefix}")
         for name, t, e in zip(("flat", "exp_avg", "exp_avg_sq", "steps"),
                               _state(learner, prefix), eager[3], strict=True):
-            gap = float((t.double() - e.double()).abs().max())
+            gap = float((t.detach().double() - e.double()).abs().max())
             assert gap <= (2.5 * lr if name == "flat" else 1e-5 * float(e.abs().max())), \
                 (prefix, name, gap)
             print(prefix, name, "max |replay - eager|", gap)

@@ -1175,3 +1175,60 @@ def test_learning_doc_fast_defaults_row_is_the_result():
     assert (f"per seed {per} (final / `best.pt`); both mean scores lie inside the intervals of "
             "the row above") in _flat("docs/learning.md")
     assert new["population"] and new["overrides"] == {"hidden": 32, "epochs": 4}
+
+
+def test_benchmarks_doc_cuda_graphs_is_its_record():
+    """docs/benchmarks.md's CUDA-graphs section (and the README's sentence) quotes its
+    records, and the estimates it gives are what ``experiment --dry-run`` computes from
+    the records today."""
+    import json
+
+    from garl_warp.experiments.estimate import estimate_seconds
+    from garl_warp.experiments.plan import build_plan
+    from garl_warp.models.registry import method_names
+    from garl_warp.training.config import TrainConfig
+
+    res = ROOT / "benchmarks" / "results"
+    doc = _flat("docs/benchmarks.md")
+    rec = json.loads((res / "h200-graphs-2026-12-21.json").read_text())
+    first = json.loads((res / "h200-graphs-first-2026-12-21.json").read_text())
+    assert TrainConfig().cuda_graphs and TrainConfig().channels_last
+
+    def one(worlds: int, **off) -> dict:
+        (r,) = [r for r in rec["train"] if r["worlds"] == worlds and r["overrides"] == off]
+        return r
+
+    old = one(2048, channels_last="False", cuda_graphs="False")
+    nocl, new, w8 = one(2048, channels_last="False"), one(2048), one(8192)
+    assert (f"One run alone**: {_g3(new['world_steps_per_s'])} world-steps/s at 2,048 worlds "
+            f"against {_g3(old['world_steps_per_s'])} with both off in the same call "
+            f"({new['world_steps_per_s'] / old['world_steps_per_s']:.2f}×): the rollout went "
+            f"from {old['rollout_s']:.2f} s to {new['rollout_s']:.2f} s, the update from "
+            f"{old['update_s']:.2f} s to {new['update_s']:.2f} s. Graphs alone gave "
+            f"{_g3(nocl['world_steps_per_s'])}, channels-last the rest. At 8,192 worlds "
+            f"{_g3(w8['world_steps_per_s'])}, the fastest one run measured here") in doc
+    assert max(r["world_steps_per_s"] for f in res.glob("*.json")
+               for r in (json.loads(f.read_text()).get("train") or [])
+               if isinstance(r, dict)) == w8["world_steps_per_s"] < 1e5
+    assert (f"the step from {_g3(nocl['world_steps_per_s'])} to "
+            f"{_g3(new['world_steps_per_s'])} above") in doc
+    pop = {(r["runner"], r["population"]): r for r in rec["population"]}
+    (p8,) = [r for r in first["population"] if r["population"] == 8]
+    p2 = pop[("population", 2)]
+    assert (f"R = 2 × 4,096 worlds take {p2['wall_ratio_vs_one']:.2f}× one run's wall time "
+            f"({_g3(p2['aggregate_world_steps_per_s'])} world-steps/s in all against "
+            f"{_g3(pop[('alone', 1)]['aggregate_world_steps_per_s'])} alone), and R = 8 × "
+            f"1,024 {p8['wall_ratio_vs_one']:.2f}× ({_g3(p8['aggregate_world_steps_per_s'])} "
+            "in all, the first record)") in doc
+    assert f"(a factor ~{round(1e6 / w8['world_steps_per_s'])} short)" in doc
+    plans = {n: build_plan([n], available=tuple(method_names())) for n in ("table3", "all")}
+    est = {n: estimate_seconds(p, "cuda")[0] for n, p in plans.items()}
+    assert (f"Table III (40 runs, 8.2e7 world-steps) {est['table3'] / 60:.1f} minutes of "
+            f"training on one H200, `experiment all` (1,510 runs, 3.1e9) "
+            f"{est['all'] / 3600:.1f} hours") in doc
+    assert len(plans["table3"].trained_runs) == 40 and len(plans["all"].trained_runs) == 1510
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert (f"one GARL run trains {_g3(new['world_steps_per_s'])} world-steps/s at 2,048 "
+            f"worlds ({_g3(old['world_steps_per_s'])} without them in the same call) and "
+            f"{_g3(w8['world_steps_per_s'])} at 8,192; two runs of 4,096 worlds in one "
+            f"process take {p2['wall_ratio_vs_one']:.2f}× one run's wall time") in readme

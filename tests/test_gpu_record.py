@@ -77,3 +77,25 @@ def test_population_part_reaches_the_record_and_the_estimate(tmp_path):
                  for r in measured_throughput("cuda", results))
     assert got == [(1, 2048, 3.5), (5, 1024, 2.0)]
     assert measured_throughput("cpu", results) == []
+
+
+def test_estimate_reads_the_records_at_todays_speed_settings(tmp_path):
+    """Rows whose kept speed settings are today's defaults win over older ones (which the
+    faster code since makes too slow); with none such, every row counts."""
+    from garl_warp.bench.train_bench import speed_settings
+    from garl_warp.experiments.estimate import at_current_speed, measured_throughput
+    from garl_warp.training.config import TrainConfig
+
+    now = speed_settings(TrainConfig())
+    older = {k: v for k, v in now.items() if k != "channels_last"}
+    row = {"kind": "train", "method": "garl", "device": "cuda (X)", "worlds": 2048,
+           "rollout_s": 1.0, "update_s": 2.0}
+    rows = [{**row, "update_s": 9.0}, {**row, "speed": {**now, "cuda_graphs": not now["cuda_graphs"]},
+                                       "update_s": 5.0},
+            {**row, "speed": now}, {**row, "speed": older, "update_s": 3.0}]
+    (tmp_path / "a.json").write_text(json.dumps({"records": rows}))
+    got = sorted(r["iteration_s"] for r in at_current_speed(measured_throughput("cuda", tmp_path)))
+    assert got == [3.0, 4.0]
+    (tmp_path / "a.json").write_text(json.dumps({"records": rows[:2]}))
+    assert sorted(r["iteration_s"] for r in at_current_speed(
+        measured_throughput("cuda", tmp_path))) == [6.0, 10.0]

@@ -35,14 +35,31 @@ def measured_throughput(device: str, results_dir: Path = RESULTS_DIR) -> list[di
         for r in rows:
             if not str(r.get("device", "")).startswith(kind):
                 continue
+            speed = r.get("speed") if isinstance(r.get("speed"), dict) else None
             if r.get("kind") == "train":
                 recs.append({"method": r["method"], "worlds": r["worlds"], "population": 1,
-                             "iteration_s": r["rollout_s"] + r["update_s"], "file": f.name})
+                             "iteration_s": r["rollout_s"] + r["update_s"], "file": f.name,
+                             "speed": speed})
             elif r.get("kind") == "train_population":
                 recs.append({"method": r["method"], "worlds": r["worlds_per_run"],
                              "population": r["population"],
-                             "iteration_s": r["wall_s_per_iteration"], "file": f.name})
+                             "iteration_s": r["wall_s_per_iteration"], "file": f.name,
+                             "speed": speed})
     return recs
+
+
+def at_current_speed(recs: list[dict]) -> list[dict]:
+    """The records measured at today's speed settings (every field of ``TrainConfig``'s
+    speed-only settings the record kept equals today's default: a record made before a
+    field existed keeps only the older ones), or all of them where none is: the code got
+    faster since the older records, so they overestimate."""
+    from ..bench.train_bench import speed_settings
+    from ..training.config import TrainConfig
+
+    now = speed_settings(TrainConfig())
+    current = [r for r in recs if r.get("speed") and all(now.get(k) == v
+                                                         for k, v in r["speed"].items())]
+    return current or recs
 
 
 def _iteration_seconds(recs: list[dict], method: str, worlds: int, runs: int) -> float:
@@ -66,7 +83,7 @@ def estimate_seconds(plan: Plan, device: str, population: bool = True
     others one by one. Evaluation is not counted."""
     from .runner import population_key
 
-    recs = measured_throughput(device)
+    recs = at_current_speed(measured_throughput(device))
     if not recs:
         return None, (f"no training throughput measured on {device} yet "
                       f"(`garl-warp bench train` writes one)")

@@ -68,8 +68,12 @@ class AECommPolicy(UGVActorCritic):
             raise ValueError(f"AECommPolicy: built for {self.num_ugvs} UGVs, got {U}")
         if U > 1:
             emb = self.msg_embed(msg.detach())  # (W, U, E)
-            others = ~torch.eye(U, dtype=torch.bool, device=h.device)
-            heard = emb.unsqueeze(1).expand(W, U, U, -1)[:, others].view(W, U, -1)
+            # others[u] = the other UGVs in order (k, or k + 1 from u on): a gather, not a
+            # boolean mask, whose count would be read on the host (a sync on a card, and
+            # no CUDA graph).
+            k = torch.arange(U - 1, device=h.device)
+            others = k[None, :] + (k[None, :] >= torch.arange(U, device=h.device)[:, None])
+            heard = emb[:, others].reshape(W, U, -1)
             f = torch.relu(self.listener(heard))
         else:
             f = torch.zeros_like(h)
