@@ -299,11 +299,12 @@ class TrainConfig:
     4.90x and 4.71x; 3 CPU runs of 16 worlds 3.19x either way. A lone run ignores it."""
     cuda_graphs: bool = True
     """On CUDA, replay each minibatch step of the update (forward, loss, backward, clip,
-    Adam) as a CUDA graph, one per minibatch width (ours; ``training.graphs``): a step is
-    ~1,000 small kernels the host otherwise launches one by one. With
+    Adam) as a CUDA graph, one per minibatch width, and each rollout slot's policy calls
+    and action draws as another (ours; ``training.graphs``): a step is ~1,000 small
+    kernels the host otherwise launches one by one. With
     ``minibatch_width="tight"`` the width is then rounded up to one of 16 per octave (at
-    most 1/16 more padding rows, weight 0: the same loss). Ignored on the CPU and across
-    ranks."""
+    most 1/16 more padding rows, weight 0: the same loss). Ignored on the CPU, across
+    ranks and with ``map_seeds`` > 1."""
     channels_last: bool = True
     """On CUDA, the UAV CNN convolves channels-last (NHWC) activations (ours; the same
     maths, other kernels): cuDNN's bfloat16 convolutions are NHWC kernels, and NCHW

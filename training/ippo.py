@@ -148,9 +148,13 @@ class IPPO(Learner):
         # buffers hold that stop graph); the parameters stay the stacked ones throughout.
         self._layouts = {0: (self.env, self.ugv)}
         self._layout = 0
-        # TrainConfig.cuda_graphs: the update's minibatch steps replayed as CUDA graphs
-        # (:mod:`.graphs`), one set per agent type and layout, over one memory pool.
-        self.graphed = cfg.cuda_graphs and self.device.type == "cuda" and world_size == 1
+        # TrainConfig.cuda_graphs: the update's minibatch steps and the rollout's policy
+        # calls replayed as CUDA graphs (:mod:`.graphs`) over one memory pool. Not across
+        # ranks (the all-reduces) nor over several layouts (each would need graphs of its
+        # own stop graph and data, captured for a layout seen once in map_seeds
+        # iterations).
+        self.graphed = (cfg.cuda_graphs and self.device.type == "cuda" and world_size == 1
+                        and cfg.map_seeds == 1)
         self._graphs: dict[tuple[str, int], GraphedStep] = {}
         self._fit_data: dict[str, dict[str, torch.Tensor]] = {}
         self._pool = torch.cuda.graph_pool_handle() if self.graphed else None
