@@ -169,7 +169,10 @@ fi
 if has maddpg; then
     t0=$SECONDS
     mkdir -p "$out/maddpg"
+    # The runs' folders stay in TUNE_RUN_DIR: the part rerun with the same folder (carried
+    # to a fresh machine) continues each population from its last checkpoint.
     common=(--device cuda --map "${TUNE_MAP:-kaist-like}" --world-steps "${TUNE_WORLD_STEPS:-192000}"
+            --run-dir "${TUNE_RUN_DIR:-$out/tune/runs}"
             --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${MADDPG_SEEDS:-2}" --methods maddpg
             --eval-episodes "${TUNE_EVAL_EPISODES:-50}" --set hidden=32 --jobs "${MADDPG_SEEDS:-2}"
             ${MADDPG_SET:-})
@@ -218,7 +221,10 @@ fi
 if has tune; then
     t0=$SECONDS
     mkdir -p "$out/tune"
+    # The runs' folders stay in TUNE_RUN_DIR: the part rerun with the same folder (carried
+    # to a fresh machine) continues each population from its last checkpoint.
     common=(--device cuda --map "${TUNE_MAP:-kaist-like}" --world-steps "${TUNE_WORLD_STEPS:-192000}"
+            --run-dir "${TUNE_RUN_DIR:-$out/tune/runs}"
             --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${TUNE_SEEDS:-2}"
             --eval-episodes "${TUNE_EVAL_EPISODES:-50}" ${TUNE_SET:---set hidden=32 --set epochs=4}
             # MADDPG is swept with its fixes against the collapse on, the UGV entropy bonus

@@ -259,12 +259,14 @@ def _bench(a: argparse.Namespace) -> None:
         if a.seeds < 1 or a.seed_start < 0:
             raise ValueError(f"--seeds must be >= 1 and --seed-start >= 0, got {a.seeds}, "
                              f"{a.seed_start}")
+        if a.run_dir:
+            check_run_dir(a.run_dir)
         run_tune(tuple(a.methods.split(",")), tuple(range(a.seed_start, a.seed_start + a.seeds)),
                  _float_list("--lr", a.lr, TUNE_LR), _float_list("--ent", a.ent, TUNE_ENT),
                  _float_list("--noise", a.noise, TUNE_NOISE),
                  int(a.world_steps or LEARN_WORLD_STEPS), a.learn_worlds, a.map, a.device,
                  a.eval_episodes, parse_overrides(a.set), parse_overrides(a.env, env=True),
-                 a.out, a.population)
+                 a.out, a.population, a.run_dir)
     elif a.what == "train":
         from .bench.learn_bench import parse_overrides
         from .bench.train_bench import run_train_bench
@@ -458,8 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "(garl-warp methods lists them; --set wins; methods without one "
                          "keep the defaults)")
     lg.add_argument("--run-dir", metavar="DIR",
-                    help="learn: keep every run's folder (checkpoints, best.pt, tensorboard) "
-                         "under DIR instead of a temporary folder removed at the end")
+                    help="learn, tune: keep every run's folder (checkpoints, best.pt, "
+                         "tensorboard) under DIR instead of a temporary folder removed at the "
+                         "end; rerun with the same DIR to continue the runs found there")
     lg.add_argument("--transfer-maps", metavar="MAP,MAP,...",
                     help="learn: also evaluate each run's best.pt on these campuses' held-out "
                          "episodes (python -m garl_warp.bench.learn_bench --transfer sets "

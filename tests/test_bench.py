@@ -207,3 +207,38 @@ def test_bench_learn_population_is_the_lone_runs(tmp_path):
         assert a["seed"] == b["seed"] and a["iterations"] == b["iterations"] == 3
         assert a["curve"]["efficiency"][0] == b["curve"]["efficiency"][0]
         assert abs(a["final"]["efficiency"] - b["final"]["efficiency"]) < 1e-3
+
+
+def test_bench_learn_continues_what_a_run_dir_holds(tmp_path):
+    """A benchmark rerun with the same ``--run-dir`` (after a kill, or with a larger
+    budget) continues the runs it finds there from their checkpoints instead of training
+    anew: its records are those of one uninterrupted benchmark, population or not, and a
+    finished run is read back as it is."""
+    common = ("learn", "--methods", "garl-no-mc-e", "--seeds", "2", "--learn-worlds", "2",
+              "--eval-episodes", "2", "--device", "cpu", "--set", "hidden=8", "--set",
+              "mc_layers=1", "--env", "episode_slots=8")
+    for mode in ((), ("--no-population",)):
+        tag = "lone" if mode else "pop"
+        cut, whole = tmp_path / f"{tag}-cut", tmp_path / f"{tag}-whole"
+        _run(*common, *mode, "--world-steps", "32", "--run-dir", str(cut),
+             "--out", str(tmp_path / f"{tag}-cut.json"))
+        _run(*common, *mode, "--world-steps", "48", "--run-dir", str(cut),
+             "--out", str(tmp_path / f"{tag}-again.json"))
+        _run(*common, *mode, "--world-steps", "48", "--run-dir", str(cut),
+             "--out", str(tmp_path / f"{tag}-read.json"))
+        _run(*common, *mode, "--world-steps", "48", "--run-dir", str(whole),
+             "--out", str(tmp_path / f"{tag}-whole.json"))
+        again, read, ref = (json.loads((tmp_path / f"{tag}-{f}.json").read_text())["runs"]
+                            for f in ("again", "read", "whole"))
+        assert [r["continued_from_iteration"] for r in again] == [2, 2]
+        assert [r["continued_from_iteration"] for r in read] == [3, 3]
+        assert all("continued_from_iteration" not in r for r in ref)
+        for a, b, c in zip(again, read, ref, strict=True):
+            assert a["seed"] == c["seed"] and a["iterations"] == c["iterations"] == 3
+            assert a["curve"]["efficiency"] == b["curve"]["efficiency"] == c["curve"]["efficiency"]
+            assert a["final"] == b["final"] == c["final"] and a["best"] == c["best"]
+    # Other settings in the same folder train anew.
+    _run(*common, "--world-steps", "48", "--run-dir", str(tmp_path / "pop-cut"), "--set",
+         "epochs=1", "--out", str(tmp_path / "other.json"))
+    other = json.loads((tmp_path / "other.json").read_text())["runs"]
+    assert all("continued_from_iteration" not in r for r in other)

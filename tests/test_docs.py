@@ -1207,9 +1207,11 @@ def test_benchmarks_doc_cuda_graphs_is_its_record():
             f"{old['update_s']:.2f} s to {new['update_s']:.2f} s. Graphs alone gave "
             f"{_g3(nocl['world_steps_per_s'])}, channels-last the rest. At 8,192 worlds "
             f"{_g3(w8['world_steps_per_s'])}, the fastest one run measured here") in doc
-    assert max(r["world_steps_per_s"] for f in res.glob("*.json")
-               for r in (json.loads(f.read_text()).get("train") or [])
-               if isinstance(r, dict)) == w8["world_steps_per_s"] < 1e5
+    files = [json.loads(f.read_text()) for f in res.glob("*.json")]
+    assert max(r["world_steps_per_s"] for d in files if isinstance(d, dict)
+               for r in (d.get("train") or []) + (d.get("records") or [])
+               if isinstance(r, dict) and r.get("kind") == "train"
+               and str(r.get("device", "")).startswith("cuda")) == w8["world_steps_per_s"] < 1e5
     assert (f"the step from {_g3(nocl['world_steps_per_s'])} to "
             f"{_g3(new['world_steps_per_s'])} above") in doc
     pop = {(r["runner"], r["population"]): r for r in rec["population"]}

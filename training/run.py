@@ -189,6 +189,16 @@ def _same(key: str, given, saved) -> bool:
     return given == saved
 
 
+def same_settings(saved: dict, given: TrainConfig, ignore: tuple[str, ...] = ()) -> bool:
+    """Whether a saved run's configuration (``config.json``) is ``given``'s in every field
+    but where the run lives, those a resume may change (``iterations``, ``max_minutes``)
+    and ``ignore``: a field either side sets differs, not only those ``given`` sets."""
+    g, s = _flat(asdict(given)), _flat(saved)
+    defaults = _flat(asdict(TrainConfig()))
+    skip = set(RESUMABLE) | set(LOCATION) | set(ignore)
+    return all(_same(k, v, s.get(k, defaults.get(k))) for k, v in g.items() if k not in skip)
+
+
 def _rebuild(cls: type, saved: dict):
     """``cls`` (a config dataclass) from its saved JSON form, nested configs (``env``,
     ``maddpg``) rebuilt as theirs; saved names ``cls`` no longer has are left out."""

@@ -119,10 +119,63 @@ def _config(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     # world-steps it reached. Uncapped by default (0): a benchmark's budget is its
     # world-steps, not the 14 minutes a CPU training gets when none is asked for.
     overrides = {"max_minutes": 0.0, **train_kwargs(overrides)}
+    # A checkpoint every tenth of the run: a benchmark killed outright (a lease taken back)
+    # and rerun with the same --run-dir continues from the last one (_unfinished).
     return TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                        iterations=iterations, device=device, seed=seed, run_dir=run_dir,
-                       checkpoint_every=iterations,
+                       checkpoint_every=max(1, iterations // 10),
                        env=EnvConfig.from_kwargs(**env_overrides), **overrides)
+
+
+def _unfinished(cfg, tmp_root: str | None, seeds: tuple[int, ...] | None = None,
+                variants: list[dict] | None = None) -> Path | None:
+    """The folder under ``cfg.run_dir`` that an earlier benchmark left for this run (a
+    lone run of ``cfg``) or population (``seeds`` with ``variants``), with every run's
+    checkpoint and the same settings (bar ``iterations``, ``max_minutes`` and
+    ``checkpoint_every``, which follow the budget and change no result), newest
+    first; None for a temporary folder or where there is none. The benchmark continues
+    it (``--resume``, exact) instead of training anew: a finished run is read back."""
+    import json
+
+    from garl_warp.training import run
+    from garl_warp.training.checkpoint import CHECKPOINT
+    from garl_warp.training.ippo import PER_RUN_FIELDS, check_variants
+    from garl_warp.training.population import POPULATION_FILE
+
+    root = Path(str(cfg.run_dir))
+    if (tmp_root is not None and str(root) == tmp_root) or not root.is_dir():
+        return None
+
+    def settings_of(folder: Path) -> dict | None:
+        try:
+            if not (folder / CHECKPOINT).is_file():
+                return None
+            return json.loads((folder / "config.json").read_text())
+        except (OSError, ValueError):
+            return None
+
+    if seeds is None:
+        for d in sorted(root.glob(f"*__{cfg.method}__{cfg.seed}__*"), reverse=True):
+            saved = settings_of(d)
+            if saved is not None and run.same_settings(saved, cfg, ignore=("checkpoint_every",)):
+                return d
+        return None
+    want = check_variants(variants, len(seeds))
+    for pop in sorted(root.glob(f"*__{cfg.method}__pop-*"), reverse=True):
+        try:
+            meta = json.loads((pop / POPULATION_FILE).read_text())
+        except (OSError, ValueError):
+            continue
+        if meta.get("seeds") != list(seeds) or check_variants(meta.get("variants"),
+                                                              len(seeds)) != want:
+            continue
+        if meta.get("base") != {k: getattr(cfg, k) for k in PER_RUN_FIELDS}:
+            continue
+        saved = [settings_of(pop / d) for d in meta["runs"]]
+        if all(x is not None for x in saved) and run.same_settings(
+                saved[0], cfg, ignore=("seed", "checkpoint_every", *PER_RUN_FIELDS)):
+            return pop
+    return None
 
 
 def _record(method: str, seed: int, hist: list[dict], cfg, run_dir: Path, wall: float,
@@ -284,15 +337,22 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
 
     cfg = _config(method, seed, map_name, num_worlds, iterations, device, overrides,
                   env_overrides, run_dir)
+    found = _unfinished(cfg, tmp_root)
+    if found is not None:
+        cfg.resume = str(found)
     t0 = time.perf_counter()
     tr = make_trainer(cfg)
+    start = tr.iteration
     hist = tr.train(progress=False)
     _finished(tr)
     wall = time.perf_counter() - t0
     T, cfg, folder = tr.env.cfg.episode_slots, tr.cfg, tr.run_dir
     del tr
-    return _record(method, seed, hist, cfg, folder, wall, 1, T, tmp_root, env, per_world,
-                   lam_random, lam_greedy, transfer)
+    rec = _record(method, seed, hist, cfg, folder, wall, 1, T, tmp_root, env, per_world,
+                  lam_random, lam_greedy, transfer)
+    if found is not None:
+        rec["continued_from_iteration"] = start
+    return rec
 
 
 def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_worlds: int,
@@ -309,8 +369,12 @@ def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_world
 
     cfg = _config(method, seeds[0], map_name, num_worlds, iterations, device, overrides,
                   env_overrides, run_dir)
+    found = _unfinished(cfg, tmp_root, seeds, variants)
+    if found is not None:
+        cfg.resume = str(found)
     t0 = time.perf_counter()
     tr = PopulationTrainer(cfg, seeds, variants=variants)
+    start = tr.iteration
     hists = tr.train(progress=False)
     _finished(tr)
     wall = time.perf_counter() - t0
@@ -318,9 +382,13 @@ def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_world
     cfgs = [tr.run_config(r) for r in range(len(seeds))]
     dirs = list(tr.run_dirs)
     del tr
-    return [_record(method, s, h, c, d, wall, len(seeds), T, tmp_root, env, per_world,
+    recs = [_record(method, s, h, c, d, wall, len(seeds), T, tmp_root, env, per_world,
                     lam_random, lam_greedy, transfer)
             for s, h, c, d in zip(seeds, hists, cfgs, dirs, strict=True)]
+    if found is not None:
+        for rec in recs:
+            rec["continued_from_iteration"] = start
+    return recs
 
 
 def run_learn_bench(methods: tuple[str, ...] = METHODS,

@@ -95,20 +95,24 @@ def summarise(method: str, runs: list[dict], settings: list[dict]) -> dict:
 def tune_method(method: str, settings: list[dict], seeds: tuple[int, ...], map_name: str,
                 num_worlds: int, iterations: int, device: str, overrides: dict,
                 env_overrides: dict, env, per_world: int, lam_random: float,
-                lam_greedy: float, population: bool = True) -> list[dict]:
+                lam_greedy: float, population: bool = True,
+                run_dir: str | None = None) -> list[dict]:
     """Train and evaluate every (setting, seed) of one method; returns the run records
-    (:func:`.learn_bench._record`'s, with ``setting``)."""
+    (:func:`.learn_bench._record`'s, with ``setting``). ``run_dir`` keeps the runs'
+    folders (default: a temporary folder); a sweep rerun with the same one continues the
+    runs it finds there (:func:`.learn_bench._unfinished`)."""
     with tempfile.TemporaryDirectory() as tmp:
         shared = (map_name, num_worlds, iterations, device)
         evals = (env, per_world, lam_random, lam_greedy, tmp)
+        where = run_dir or tmp
         if population and get_method(method).trains_together:
             pairs = [(s, v) for v in settings for s in seeds]
             recs = run_population(method, tuple(s for s, _ in pairs), *shared, overrides,
-                                  env_overrides, tmp, *evals,
+                                  env_overrides, where, *evals,
                                   variants=[v for _, v in pairs])
             runs = [{**r, "setting": v} for r, (_, v) in zip(recs, pairs, strict=True)]
         else:
-            runs = [{**run_one(method, s, *shared, {**overrides, **v}, env_overrides, tmp,
+            runs = [{**run_one(method, s, *shared, {**overrides, **v}, env_overrides, where,
                                *evals), "setting": v} for v in settings for s in seeds]
     return runs
 
@@ -119,9 +123,10 @@ def run_tune(methods: tuple[str, ...], seeds: tuple[int, ...] = tuple(range(TUNE
              map_name: str = "kaist-like", device: str = "auto",
              eval_episodes: int = EVAL_EPISODES,
              overrides: dict | None = None, env_overrides: dict | None = None,
-             out: str | None = None, population: bool = True) -> dict:
+             out: str | None = None, population: bool = True,
+             run_dir: str | None = None) -> dict:
     """The sweep of every method (module docstring); returns (and writes to ``out``
-    after each method) the JSON-ready dict."""
+    after each method) the JSON-ready dict. ``run_dir``: see :func:`tune_method`."""
     from garl_warp.training.evaluation import EVAL_SEED
 
     if device == "auto":
@@ -154,7 +159,7 @@ def run_tune(methods: tuple[str, ...], seeds: tuple[int, ...] = tuple(range(TUNE
         t0 = time.perf_counter()
         runs = tune_method(method, settings, tuple(seeds), map_name, num_worlds, iterations,
                            device, overrides, env_overrides, env, per_world, lam_random,
-                           lam_greedy, population)
+                           lam_greedy, population, run_dir)
         result["methods"][method] = {**summarise(method, runs, settings),
                                      "wall_s": time.perf_counter() - t0, "runs": runs}
         print(format_method(method, result["methods"][method]), flush=True)
