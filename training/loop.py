@@ -138,11 +138,12 @@ class Trainer:
         self._saved_at = state["iteration"]
         return path
 
-    def train(self, progress: bool = True) -> list[dict]:
+    def train(self, progress: bool | int = True) -> list[dict]:
         """Run iterations until ``cfg.iterations`` or ``cfg.max_minutes``; SIGINT / SIGTERM
         end the run after the current iteration (a second one abandons it and keeps the
         last complete one), with the checkpoint saved and :attr:`interrupted` set to the
-        signal. Returns the history (one row per iteration)."""
+        signal. Returns the history (one row per iteration). ``progress``: True a progress
+        bar, an int k one line every k iterations (for logs), False nothing."""
         from torch.utils.tensorboard import SummaryWriter
         from tqdm import tqdm
 
@@ -163,7 +164,8 @@ class Trainer:
         steps_per_iter = env.num_worlds * env.cfg.episode_slots * self.world_size
         t_start = time.perf_counter()
         first_it = self.iteration
-        show = progress and lead
+        show = progress is True and lead
+        every = 0 if isinstance(progress, bool) or not lead else int(progress)
         if show:
             print(f"{cfg.method} on {env.map.name}: λ = efficiency, ψ = collection ratio, "
                   f"sps = world-steps per second ({env.num_worlds * self.world_size} worlds x "
@@ -189,6 +191,10 @@ class Trainer:
                         eta = run.eta_seconds(self.iteration, cfg.iterations, elapsed, per_it,
                                               cfg.max_minutes)
                         bar.update(1)
+                        if every and self.iteration % every == 0:
+                            print(f"{cfg.method} seed {cfg.seed}: iteration {self.iteration}/"
+                                  f"{cfg.iterations}, λ {row['efficiency']:.3f}, "
+                                  f"{elapsed:.0f} s", flush=True)
                         bar.set_postfix_str(
                             f"eta {run.fmt_duration(eta)}, λ={row['efficiency']:.3f}, "
                             f"ψ={row['collection_ratio']:.3f}, sps={row['world_steps_per_s']:.3g}")

@@ -143,9 +143,10 @@ class PopulationTrainer:
             write_json(d / "history.json", s["history"])
         self._saved_at = states[0]["iteration"]
 
-    def train(self, progress: bool = True) -> list[list[dict]]:
+    def train(self, progress: bool | int = True) -> list[list[dict]]:
         """Run iterations until ``cfg.iterations`` or ``cfg.max_minutes`` (signals as
-        :meth:`.loop.Trainer.train`). Returns every run's history."""
+        :meth:`.loop.Trainer.train`). Returns every run's history. ``progress``: True a
+        line every iteration, an int k one every k iterations, False none."""
         from torch.utils.tensorboard import SummaryWriter
 
         cfg, env, R = self.cfg, self.env, len(self.seeds)
@@ -168,11 +169,13 @@ class PopulationTrainer:
                             Trainer._log(self, w, row, agents)
                         boundary = self._snapshot()
                         elapsed = time.perf_counter() - t_start
-                        if progress:
+                        every = 1 if progress is True else int(progress)
+                        if every and self.iteration % every == 0:
                             lam = statistics.mean(r["efficiency"] for r in rows)
-                            print(f"iteration {self.iteration}/{cfg.iterations}: mean λ over "
-                                  f"{R} runs {lam:.3f}, {rows[0]['aggregate_world_steps_per_s']:.3g}"
-                                  " world-steps/s in all", flush=True)
+                            print(f"{cfg.method} population: iteration {self.iteration}/"
+                                  f"{cfg.iterations}: mean λ over {R} runs {lam:.3f}, "
+                                  f"{rows[0]['aggregate_world_steps_per_s']:.3g} world-steps/s "
+                                  f"in all, {elapsed:.0f} s", flush=True)
                         if self.iteration % cfg.checkpoint_every == 0:
                             self.save(boundary)
                         if cfg.max_minutes and elapsed > 60 * cfg.max_minutes:

@@ -343,7 +343,7 @@ def run_one(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     t0 = time.perf_counter()
     tr = make_trainer(cfg)
     start = tr.iteration
-    hist = tr.train(progress=False)
+    hist = tr.train(progress=max(1, iterations // 10))
     _finished(tr)
     wall = time.perf_counter() - t0
     T, cfg, folder = tr.env.cfg.episode_slots, tr.cfg, tr.run_dir
@@ -375,7 +375,7 @@ def run_population(method: str, seeds: tuple[int, ...], map_name: str, num_world
     t0 = time.perf_counter()
     tr = PopulationTrainer(cfg, seeds, variants=variants)
     start = tr.iteration
-    hists = tr.train(progress=False)
+    hists = tr.train(progress=max(1, iterations // 10))
     _finished(tr)
     wall = time.perf_counter() - t0
     T = tr.env.cfg.episode_slots
