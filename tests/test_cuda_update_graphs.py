@@ -18,6 +18,7 @@ from garl_warp.models.registry import method_names
 from garl_warp.training import make_trainer
 from garl_warp.training.config import TrainConfig
 from garl_warp.training.population import PopulationTrainer
+from tests.test_population import _params
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 
@@ -29,10 +30,6 @@ def _cfg(tmp_path, **kw) -> TrainConfig:
                 epochs=2, device="cuda", max_minutes=None, checkpoint_every=10,
                 env=EnvConfig(episode_slots=24), run_dir=str(tmp_path))
     return TrainConfig(**{**base, **kw})
-
-
-def _params(state: dict) -> dict[str, torch.Tensor]:
-    return {f"{net}.{k}": v for net in ("ugv", "uav") for k, v in state[net].items()}
 
 
 def _gap(a: dict, b: dict) -> float:
@@ -55,7 +52,7 @@ def test_a_replayed_step_is_the_eager_step(tmp_path, amp):
     tr.train(progress=False)
     learner = tr.learner
     for prefix in ("ugv", "uav"):
-        step = learner._graphs[(prefix, 0)]
+        step = learner._graphs[prefix]
         assert step.captured >= 1
         _, static, _ = next(iter(step._graphs.values()))
         spec = next(iter(step._graphs))[0]
@@ -99,7 +96,7 @@ def test_graphed_training_follows_the_eager_one(tmp_path, width):
     (g, g_hist), (e, e_hist) = runs[True], runs[False]
     assert g.learner.graphed and not e.learner.graphed
     captured = {k: s.captured for k, s in g.learner._graphs.items()}
-    assert set(captured) == {("act", 0), ("ugv", 0), ("uav", 0)} and all(captured.values())
+    assert set(captured) == {"act", "ugv", "uav"} and all(captured.values())
     assert g_hist[0]["efficiency"] == e_hist[0]["efficiency"]
     rel = 0.0 if width == "fixed" else 5e-2
     for it, (a, b) in enumerate(zip(g_hist, e_hist, strict=True)):

@@ -155,7 +155,7 @@ class IPPO(Learner):
         # iterations).
         self.graphed = (cfg.cuda_graphs and self.device.type == "cuda" and world_size == 1
                         and cfg.map_seeds == 1)
-        self._graphs: dict[tuple[str, int], GraphedStep] = {}
+        self._graphs: dict[str, GraphedStep] = {}  # "act", "ugv", "uav"
         self._fit_data: dict[str, dict[str, torch.Tensor]] = {}
         self._pool = torch.cuda.graph_pool_handle() if self.graphed else None
 
@@ -305,10 +305,9 @@ class IPPO(Learner):
         if self.graphed:
             # One graph of the policies' calls and draws per slot shape; the slot number
             # is then a device tensor (the draws' counter), not a constant of the graph.
-            key = ("act", self._layout)
-            if key not in self._graphs:
-                self._graphs[key] = GraphedStep(self._act, self._pool)
-            act = self._graphs[key]
+            if "act" not in self._graphs:
+                self._graphs["act"] = GraphedStep(self._act, self._pool)
+            act = self._graphs["act"]
             slots = torch.arange(T, device=self.device)
         for t in range(T):
             can_release, target_mask = env.info["ugv_can_release"], env.info["ugv_target_mask"]
@@ -420,11 +419,10 @@ class IPPO(Learner):
             width = max(size_h)
             width = max(1, min(rows, bucket(width) if self.graphed else width))
         if self.graphed:
-            key = (prefix, self._layout)
-            if key not in self._graphs:
-                self._graphs[key] = GraphedStep(
+            if prefix not in self._graphs:
+                self._graphs[prefix] = GraphedStep(
                     lambda *a, p=prefix: self._minibatch(p, *a), self._pool)
-            step = self._graphs[key]
+            step = self._graphs[prefix]
         else:
             step = lambda *a: self._minibatch(prefix, *a)  # noqa: E731
         j = torch.arange(width, device=dev)[None, :]
