@@ -1121,6 +1121,9 @@ def test_benchmarks_doc_loop_population_is_its_record():
     assert (f"needs {a1['wall_s_per_iteration']:.2f} s an iteration on this H100 and one of "
             f"4,096 {a4['wall_s_per_iteration']:.2f} s") in doc
     assert f"(the H200 above took {h200_alone['wall_s_per_iteration']:.2f} s)" in doc
+    assert (f"slow kernels: {vm[(2, 4096)]['wall_ratio_vs_one']:.2f}× one run's wall time for 2 "
+            f"runs of 4,096 worlds on an H200, where run by run they took "
+            f"{p2['wall_ratio_vs_one']:.2f}× on an H100;") in _flat("README.md")
 
 
 def test_benchmarks_doc_population_calls_on_the_cpu_is_its_record():

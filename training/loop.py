@@ -96,7 +96,7 @@ class Trainer:
             return resumed, lock
         cfg = self.cfg
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        name = f"{Path(str(cfg.map)).name}__{cfg.method}__{cfg.seed}__{stamp}"
+        name = run.run_folder_name(cfg, str(cfg.seed), stamp)
         made = run.create_run_dir(cfg.run_dir, name) if lead else None
         run_dir = Path(ddp.broadcast_object(str(made) if made else None))
         return run_dir, run.RunLock(run_dir) if lead else None

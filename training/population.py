@@ -109,8 +109,7 @@ class PopulationTrainer:
             settings = len({tuple(sorted(v.items())) for v in variants})
             if settings > 1:
                 tag += f"-x{settings}-settings"
-            name = f"{Path(str(cfg.map)).name}__{cfg.method}__pop-{tag}__{stamp}"
-            pop = run.create_run_dir(cfg.run_dir, name)
+            pop = run.create_run_dir(cfg.run_dir, run.run_folder_name(cfg, f"pop-{tag}", stamp))
             self.run_dirs = [run.create_run_dir(pop, run_name(s, v))
                              for s, v in zip(seeds, variants, strict=True)]
             write_json(pop / POPULATION_FILE, {

@@ -93,6 +93,14 @@ class CpuShare:
 
 
 # ---------------------------------------------------------------------- run folders
+def run_folder_name(cfg: TrainConfig, tag: str, stamp: str = "*") -> str:
+    """The name of a run's folder, ``{map}__{method}__{tag}__{stamp}``: ``tag`` is the seed
+    of a lone run or ``pop-{seeds}...`` of a population, ``stamp`` the start time
+    (``time.strftime("%Y%m%d-%H%M%S")``); the default ``*`` makes the glob that finds the
+    folders of ``cfg``'s map, method and tag (what a benchmark continues)."""
+    return f"{Path(str(cfg.map)).name}__{cfg.method}__{tag}__{stamp}"
+
+
 def create_run_dir(parent: str | Path, name: str) -> Path:
     """Make ``parent/name`` (or ``name-2``, ``name-3``, ... when taken) and return it; two
     processes never get the same folder."""
