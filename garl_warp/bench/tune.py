@@ -189,6 +189,19 @@ def format_method(method: str, rec: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown(result: dict) -> str:
+    """The documentation block of a whole sweep (``--markdown``): its budget and held-out
+    episodes, then :func:`format_method`'s table of each method."""
+    ev = result["eval"]
+    head = (f"{result['map']}, {result['worlds']} worlds x {result['iterations']} iterations "
+            f"({result['world_steps']:,} world-steps) per run, seeds "
+            f"{', '.join(map(str, result['seeds']))}, device {result['device']}; "
+            f"{ev['episodes']} held-out episodes (random λ {ev['random']['efficiency']['mean']:.3f}, "
+            f"greedy λ {ev['greedy']['efficiency']['mean']:.3f}); ± is the 95 % interval over "
+            "the seeds.")
+    return "\n\n".join([head, *(format_method(m, r) for m, r in result["methods"].items())]) + "\n"
+
+
 def combine(paths: list[str]) -> dict:
     """One sweep from pieces run apart (``bench tune`` per method, or per setting of a
     method that trains run by run) on the same map, budget and held-out episodes."""
@@ -246,10 +259,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("files", nargs="+")
     ap.add_argument("--registry", action="store_true",
                     help="print the TUNED entries of the one sweep file given")
+    ap.add_argument("--markdown", action="store_true",
+                    help="print the documentation block of the one sweep file given")
     a = ap.parse_args(argv)
-    if a.registry:
+    if a.registry or a.markdown:
+        if len(a.files) != 1:
+            ap.error("--registry and --markdown read one sweep file")
         (path,) = a.files
-        print(registry_lines(json.loads(Path(path).read_text()), path))
+        rec = json.loads(Path(path).read_text())
+        print(registry_lines(rec, path) + "\n" if a.registry else markdown(rec), end="")
         return
     out, *inputs = a.files
     result = combine(inputs)
