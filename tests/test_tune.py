@@ -155,3 +155,31 @@ def test_maddpg_registry_setting_keeps_the_fixes_its_sweep_ran_with():
     assert tune.tuned_setting("garl", result) == {"lr_ugv": 1e-3, "ent_coef": 0.01}
     lines = tune.registry_lines(result, "benchmarks/results/tune.json")
     assert "'maddpg.reward_norm': True" in lines and lines.startswith("TUNED = {")
+
+
+def test_docs_tune_blocks_are_generated_from_their_records():
+    """Every sweep block in the docs is ``python -m garl_warp.bench.tune --markdown`` of the
+    JSON it names, so its numbers cannot drift from the record."""
+    import re
+
+    blocks = []
+    for doc in ("README.md", "docs/learning.md"):
+        text = (ROOT / doc).read_text()
+        blocks += re.findall(r"<!-- tune-record (\S+) -->\n(.*?)<!-- /tune-record -->", text, re.S)
+    assert blocks, "no generated sweep block in README.md or docs/learning.md"
+    for path, body in blocks:
+        assert body == tune.markdown(json.loads((ROOT / path).read_text())), f"{path}: stale block"
+
+
+def test_docs_reading_of_garls_cpu_sweep():
+    """docs/learning.md's reading of GARL's CPU sweep: the default is chosen and every other
+    setting's 95 % interval overlaps the default's."""
+    rec = json.loads((ROOT / "benchmarks/results/tune-cpu-trainsh-garl.json").read_text())
+    garl = rec["methods"]["garl"]
+    assert garl["chosen"] == tune.default_setting("garl") and len(garl["settings"]) == 6
+    best = {tuple(sorted(s["setting"].items())): s["best_normalised_score"] for s in garl["settings"]}
+    d = best[tuple(sorted(garl["chosen"].items()))]
+    for s in best.values():
+        assert abs(s["mean"] - d["mean"]) <= s["ci95"] + d["ci95"]
+    assert "Every other setting's interval overlaps the default's" in " ".join(
+        (ROOT / "docs/learning.md").read_text().split())
