@@ -19,7 +19,8 @@
 #            bonus, MADDPG_SEEDS seeds each at the train.sh budget (MADDPG_VARIANTS picks
 #            some by name)                                                              -> maddpg.json
 #   tune     every method through the tuning grid at the train.sh budget, one process per
-#            method (per step size for methods that train run by run)                 -> tune.json
+#            method (per step size with TUNE_SPLIT=lr; per setting for methods that train
+#            run by run); a rerun skips the pieces whose JSON is in OUT/tune       -> tune.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
 # Expects garl_warp and warp-lang importable (an installed .venv, or PYTHONPATH set to a
 # source checkout); GARL_WARP_COMMIT names the commit that runs (`git rev-parse --short HEAD`
@@ -237,17 +238,29 @@ if has tune; then
             --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
             --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true
             --set maddpg.ugv_entropy=0.1})
+    # One process per piece; a piece whose JSON is already in $out/tune is skipped, so a sweep
+    # can span leases by carrying those JSONs (a few hundred kB each) and rerunning the part.
+    piece() {
+        local name=$1; shift
+        if [[ -s "$out/tune/$name.json" ]]; then echo "tune: $name is done, skipped"; return; fi
+        timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" "$@" \
+            --out "$out/tune/$name.json" > "$out/tune/$name.log" 2>&1 &
+    }
+    # Methods that train together: the whole grid as one population, or with TUNE_SPLIT=lr
+    # one population per step size (smaller pieces, each more likely to end inside a lease).
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
-        timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
-            --out "$out/tune/$m.json" > "$out/tune/$m.log" 2>&1 &
+        if [[ "${TUNE_SPLIT:-method}" == lr ]]; then
+            for lr in ${TUNE_LRS:-3e-4 1e-3 3e-3}; do piece "$m-$lr" --methods "$m" --lr "$lr"; done
+        else
+            piece "$m" --methods "$m"
+        fi
     done
     # Methods that train run by run: one process per setting (its seeds one after the other).
     for m in ${TUNE_LONE:-ae-comm maddpg}; do
         if [[ "$m" == maddpg ]]; then second=(--noise "${TUNE_NOISES:-0.1 0.3}"); else second=(--ent "${TUNE_ENTS:-0.003 0.01}"); fi
         for lr in ${TUNE_LRS:-3e-4 1e-3 3e-3}; do
             for x in ${second[1]}; do
-                timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" --methods "$m" \
-                    --lr "$lr" "${second[0]}" "$x" --out "$out/tune/$m-$lr-$x.json" > "$out/tune/$m-$lr-$x.log" 2>&1 &
+                piece "$m-$lr-$x" --methods "$m" --lr "$lr" "${second[0]}" "$x"
             done
         done
     done
