@@ -20,7 +20,8 @@
 #            some by name)                                                              -> maddpg.json
 #   tune     every method through the tuning grid at the train.sh budget, one process per
 #            method (per step size with TUNE_SPLIT=lr; per setting for methods that train
-#            run by run); a rerun skips the pieces whose JSON is in OUT/tune       -> tune.json
+#            run by run), TUNE_JOBS at a time; a rerun skips the pieces whose JSON is in
+#            OUT/tune                                                              -> tune.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
 # Expects garl_warp and warp-lang importable (an installed .venv, or PYTHONPATH set to a
 # source checkout); GARL_WARP_COMMIT names the commit that runs (`git rev-parse --short HEAD`
@@ -240,10 +241,16 @@ if has tune; then
             --set maddpg.ugv_entropy=0.1})
     # One process per piece; a piece whose JSON is already in $out/tune is skipped, so a sweep
     # can span leases by carrying those JSONs (a few hundred kB each) and rerunning the part.
+    # At most TUNE_JOBS pieces at a time (ours, default 8), so that in a short lease the first
+    # ones finish instead of all being cut; every piece ends by TUNE_TIMEOUT after the part's
+    # start, and none is started with less than a minute left.
     piece() {
         local name=$1; shift
         if [[ -s "$out/tune/$name.json" ]]; then echo "tune: $name is done, skipped"; return; fi
-        timeout "${TUNE_TIMEOUT:-540}" "$py" -m garl_warp bench tune "${common[@]}" "$@" \
+        while (( $(jobs -rp | wc -l) >= ${TUNE_JOBS:-8} )); do wait -n; done
+        local left=$(( ${TUNE_TIMEOUT:-540} - (SECONDS - t0) ))
+        if (( left < 60 )); then echo "tune: $name not started, ${left} s left"; return; fi
+        timeout "$left" "$py" -m garl_warp bench tune "${common[@]}" "$@" \
             --out "$out/tune/$name.json" > "$out/tune/$name.log" 2>&1 &
     }
     # Methods that train together: the whole grid as one population, or with TUNE_SPLIT=lr

@@ -1,0 +1,61 @@
+"""benchmarks/gpu.sh's tune part, run with a stand-in interpreter (no card, no training): its
+pieces are skipped once their JSON exists, run at most TUNE_JOBS at a time, and are not
+started when less than a minute of TUNE_TIMEOUT is left."""
+
+import os
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+FAKE = """#!/usr/bin/env bash
+# card.json's heredoc: read it, write an empty record
+if [[ "$1" == "-" ]]; then cat > /dev/null; echo '{}' > "$2"; exit 0; fi
+if [[ "$*" == *"bench tune"* ]]; then
+  echo "S $(date +%s.%N) $*" >> "$CALLS"; sleep "${SLEEP:-1}"; echo "E $(date +%s.%N)" >> "$CALLS"
+fi
+prev=""; for a in "$@"; do [[ "$prev" == --out ]] && echo '{}' > "$a"; prev=$a; done
+"""
+
+
+def _run(tmp_path: Path, **env) -> list[tuple[str, float, str]]:
+    fake = tmp_path / "py"
+    fake.write_text(FAKE)
+    fake.chmod(0o755)
+    calls = tmp_path / "calls"
+    calls.unlink(missing_ok=True)
+    subprocess.run(["bash", str(ROOT / "benchmarks" / "gpu.sh"), str(tmp_path / "out")], check=True,
+                   capture_output=True, env={**os.environ, "PYTHON": str(fake), "CALLS": str(calls),
+                                             "PARTS": "tune", **env})
+    rows = [line.split(" ", 2) for line in calls.read_text().splitlines()] if calls.exists() else []
+    return [(r[0], float(r[1]), r[2] if len(r) > 2 else "") for r in rows]
+
+
+def _most_at_once(rows) -> int:
+    now = most = 0
+    for kind, _, _ in sorted(rows, key=lambda r: r[1]):
+        now += 1 if kind == "S" else -1
+        most = max(most, now)
+    return most
+
+
+def test_tune_part_caps_skips_and_splits(tmp_path):
+    rows = _run(tmp_path, TUNE_JOBS="2", TUNE_SPLIT="lr", TUNE_METHODS="garl", TUNE_LONE="maddpg")
+    starts = [r for r in rows if r[0] == "S"]
+    # garl split per step size (3 pieces) and MADDPG per setting (3 x 2)
+    assert len(starts) == 9 and _most_at_once(rows) == 2
+    assert sum("--methods garl --lr 1e-3 " in r[2] for r in starts) == 1
+    pieces = tmp_path / "out" / "tune"
+    assert len(list(pieces.glob("*.json"))) == 9
+    (pieces / "maddpg-3e-3-0.3.json").unlink()
+    rows = _run(tmp_path, TUNE_JOBS="2", TUNE_SPLIT="lr", TUNE_METHODS="garl", TUNE_LONE="maddpg")
+    assert [r[2].split("--out ")[1].split()[0].rsplit("/", 1)[1]
+            for r in rows if r[0] == "S"] == ["maddpg-3e-3-0.3.json"]
+
+
+def test_tune_part_starts_no_piece_without_a_minute_left(tmp_path):
+    # garl starts with 60-61 s left (bash counts whole seconds); gam, after garl's 3 s, with < 60
+    rows = _run(tmp_path, TUNE_JOBS="1", TUNE_TIMEOUT="61", SLEEP="3", TUNE_METHODS="garl gam",
+                TUNE_LONE=" ")
+    assert [r[2].split("--methods ")[1].split()[0] for r in rows if r[0] == "S"] == ["garl"]
+    assert not (tmp_path / "out" / "tune" / "gam.json").exists()
