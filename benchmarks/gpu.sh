@@ -240,8 +240,8 @@ if has tune; then
             --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true
             --set maddpg.ugv_entropy=0.1})
     # One process per piece; a piece whose JSON is already in $out/tune is skipped, so a sweep
-    # can span leases by carrying those JSONs (a few hundred kB each) and rerunning the part.
-    # At most TUNE_JOBS pieces at a time (ours, default 8), so that in a short lease the first
+    # can span machines by carrying those JSONs (a few hundred kB each) and rerunning the part.
+    # At most TUNE_JOBS pieces at a time (ours, default 8), so that in a short time on a card the first
     # ones finish instead of all being cut; every piece ends by TUNE_TIMEOUT after the part's
     # start, and none is started with less than a minute left.
     piece() {
@@ -254,7 +254,7 @@ if has tune; then
             --out "$out/tune/$name.json" > "$out/tune/$name.log" 2>&1 &
     }
     # Methods that train together: the whole grid as one population, or with TUNE_SPLIT=lr
-    # one population per step size (smaller pieces, each more likely to end inside a lease).
+    # one population per step size (smaller pieces, each more likely to end within one machine's time).
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
         if [[ "${TUNE_SPLIT:-method}" == lr ]]; then
             for lr in ${TUNE_LRS:-3e-4 1e-3 3e-3}; do piece "$m-$lr" --methods "$m" --lr "$lr"; done

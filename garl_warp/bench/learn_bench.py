@@ -119,7 +119,7 @@ def _config(method: str, seed: int, map_name: str, num_worlds: int, iterations: 
     # world-steps it reached. Uncapped by default (0): a benchmark's budget is its
     # world-steps, not the 14 minutes a CPU training gets when none is asked for.
     overrides = {"max_minutes": 0.0, **train_kwargs(overrides)}
-    # A checkpoint every tenth of the run: a benchmark killed outright (a lease taken back)
+    # A checkpoint every tenth of the run: a benchmark killed outright (a machine taken back)
     # and rerun with the same --run-dir continues from the last one (_unfinished).
     return TrainConfig(method=method, map=map_name, num_worlds=num_worlds,
                        iterations=iterations, device=device, seed=seed, run_dir=run_dir,
