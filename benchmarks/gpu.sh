@@ -244,6 +244,7 @@ if has tune; then
     # At most TUNE_JOBS pieces at a time (ours, default 8), so that in a short time on a card the first
     # ones finish instead of all being cut; every piece ends by TUNE_TIMEOUT after the part's
     # start, and none is started with less than a minute left.
+    (( ${TUNE_JOBS:-8} >= 1 )) || { echo "gpu.sh: TUNE_JOBS must be >= 1, got ${TUNE_JOBS}" >&2; exit 2; }
     piece() {
         local name=$1; shift
         if [[ -s "$out/tune/$name.json" ]]; then echo "tune: $name is done, skipped"; return; fi
@@ -255,11 +256,14 @@ if has tune; then
     }
     # Methods that train together: the whole grid as one population, or with TUNE_SPLIT=lr
     # one population per step size (smaller pieces, each more likely to end within one machine's time).
+    # (A method's whole-grid piece done earlier also counts as done in split mode.)
+    ents=$(echo ${TUNE_ENTS:-0.003 0.01} | tr ' ' ,)
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
         if [[ "${TUNE_SPLIT:-method}" == lr ]]; then
-            for lr in ${TUNE_LRS:-3e-4 1e-3 3e-3}; do piece "$m-$lr" --methods "$m" --lr "$lr"; done
+            [[ -s "$out/tune/$m.json" ]] && { echo "tune: $m is done, skipped"; continue; }
+            for lr in ${TUNE_LRS:-3e-4 1e-3 3e-3}; do piece "$m-$lr" --methods "$m" --lr "$lr" --ent "$ents"; done
         else
-            piece "$m" --methods "$m"
+            piece "$m" --methods "$m" --lr "$(echo ${TUNE_LRS:-3e-4 1e-3 3e-3} | tr ' ' ,)" --ent "$ents"
         fi
     done
     # Methods that train run by run: one process per setting (its seeds one after the other).

@@ -25,7 +25,9 @@ def _run(tmp_path: Path, **env) -> list[tuple[str, float, str]]:
     calls = tmp_path / "calls"
     calls.unlink(missing_ok=True)
     subprocess.run(["bash", str(ROOT / "benchmarks" / "gpu.sh"), str(tmp_path / "out")], check=True,
-                   capture_output=True, env={**os.environ, "PYTHON": str(fake), "CALLS": str(calls),
+                   capture_output=True, env={**{k: v for k, v in os.environ.items()
+                                                if not k.startswith(("TUNE_", "PARTS"))},
+                                             "PYTHON": str(fake), "CALLS": str(calls),
                                              "PARTS": "tune", **env})
     rows = [line.split(" ", 2) for line in calls.read_text().splitlines()] if calls.exists() else []
     return [(r[0], float(r[1]), r[2] if len(r) > 2 else "") for r in rows]
@@ -44,7 +46,7 @@ def test_tune_part_caps_skips_and_splits(tmp_path):
     starts = [r for r in rows if r[0] == "S"]
     # garl split per step size (3 pieces) and MADDPG per setting (3 x 2)
     assert len(starts) == 9 and _most_at_once(rows) == 2
-    assert sum("--methods garl --lr 1e-3 " in r[2] for r in starts) == 1
+    assert sum("--methods garl --lr 1e-3 --ent 0.003,0.01 " in r[2] for r in starts) == 1
     pieces = tmp_path / "out" / "tune"
     assert len(list(pieces.glob("*.json"))) == 9
     (pieces / "maddpg-3e-3-0.3.json").unlink()
@@ -54,8 +56,18 @@ def test_tune_part_caps_skips_and_splits(tmp_path):
 
 
 def test_tune_part_starts_no_piece_without_a_minute_left(tmp_path):
-    # garl starts with 60-61 s left (bash counts whole seconds); gam, after garl's 3 s, with < 60
-    rows = _run(tmp_path, TUNE_JOBS="1", TUNE_TIMEOUT="61", SLEEP="3", TUNE_METHODS="garl gam",
+    # garl starts with 61-63 s left (bash counts whole seconds); gam, after garl's 5 s, with < 60
+    rows = _run(tmp_path, TUNE_JOBS="1", TUNE_TIMEOUT="63", SLEEP="5", TUNE_METHODS="garl gam",
                 TUNE_LONE=" ")
     assert [r[2].split("--methods ")[1].split()[0] for r in rows if r[0] == "S"] == ["garl"]
     assert not (tmp_path / "out" / "tune" / "gam.json").exists()
+
+
+def test_tune_part_refuses_no_jobs(tmp_path):
+    fake = tmp_path / "py"
+    fake.write_text(FAKE)
+    fake.chmod(0o755)
+    r = subprocess.run(["bash", str(ROOT / "benchmarks" / "gpu.sh"), str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=30,
+                       env={**os.environ, "PYTHON": str(fake), "PARTS": "tune", "TUNE_JOBS": "0"})
+    assert r.returncode == 2 and "TUNE_JOBS must be >= 1" in r.stderr

@@ -280,3 +280,28 @@ def test_run_folders_are_exclusive(tmp_path):
         run.RunLock(a)
     lock.release()
     run.RunLock(a).release()
+
+
+def test_run_folder_glob_finds_exactly_the_names_given(tmp_path):
+    """What a benchmark continues (``run_folder_glob``) is what the trainers name
+    (``run_folder_name``, with create_run_dir's ``-2``), for a map path with glob
+    characters and through a symbolic link too, and not another seed's or method's."""
+    from garl_warp.training import run
+    from garl_warp.training.config import TrainConfig
+
+    real = tmp_path / "m[1].json"
+    real.write_text("{}")
+    (tmp_path / "link.json").symlink_to(real)
+    made = tmp_path / "runs"
+    for cfg in (TrainConfig(method="garl", map=str(real), seed=1),
+                TrainConfig(method="garl", map=str(tmp_path / "link.json"), seed=1)):
+        stamp = "20261222-000000"
+        names = {run.create_run_dir(made, run.run_folder_name(cfg, "1", stamp)).name,
+                 run.create_run_dir(made, run.run_folder_name(cfg, "pop-1-2", stamp)).name}
+        other = TrainConfig(method="gam", map=str(real), seed=11)
+        run.create_run_dir(made, run.run_folder_name(other, "11", stamp))
+        run.create_run_dir(made, run.run_folder_name(cfg, "11", stamp))
+        found = {p.name for tag in ("1", "pop-*") for p in made.glob(run.run_folder_glob(cfg, tag))}
+        assert found == names and len(found) == 2
+        for p in made.iterdir():
+            p.rmdir()

@@ -167,6 +167,9 @@ def test_docs_tune_blocks_are_generated_from_their_records():
         text = (ROOT / doc).read_text()
         blocks += re.findall(r"<!-- tune-record (\S+) -->\n(.*?)<!-- /tune-record -->", text, re.S)
     assert blocks, "no generated sweep block in README.md or docs/learning.md"
+    opened = sum((ROOT / doc).read_text().count("<!-- tune-record")
+                 for doc in ("README.md", "docs/learning.md"))
+    assert opened == len(blocks), "a tune-record block whose tags do not parse"
     for path, body in blocks:
         assert body == tune.markdown(json.loads((ROOT / path).read_text())), f"{path}: stale block"
 
@@ -177,9 +180,20 @@ def test_docs_reading_of_garls_cpu_sweep():
     rec = json.loads((ROOT / "benchmarks/results/tune-cpu-trainsh-garl.json").read_text())
     garl = rec["methods"]["garl"]
     assert garl["chosen"] == tune.default_setting("garl") and len(garl["settings"]) == 6
+    # combined from one piece per step size: the record's axes are the union of the pieces'
+    assert rec["axes"]["lr"] == sorted({s["setting"]["lr_ugv"] for s in garl["settings"]})
     best = {tuple(sorted(s["setting"].items())): s["best_normalised_score"] for s in garl["settings"]}
     d = best[tuple(sorted(garl["chosen"].items()))]
     for s in best.values():
         assert abs(s["mean"] - d["mean"]) <= s["ci95"] + d["ci95"]
     assert "Every other setting's interval overlaps the default's" in " ".join(
         (ROOT / "docs/learning.md").read_text().split())
+
+
+def test_tune_cli_refuses_what_it_cannot_do(capsys):
+    for argv, says in ((["out.json"], "combining needs OUT.json"),
+                       (["--registry", "--markdown", "sweep.json"], "not allowed with"),
+                       (["--markdown", "a.json", "b.json"], "read one sweep file")):
+        with pytest.raises(SystemExit) as e:
+            tune.main(argv)
+        assert e.value.code == 2 and says in capsys.readouterr().err

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import glob
 import io
 import math
 import os
@@ -93,12 +94,23 @@ class CpuShare:
 
 
 # ---------------------------------------------------------------------- run folders
-def run_folder_name(cfg: TrainConfig, tag: str, stamp: str = "*") -> str:
+def run_folder_name(cfg: TrainConfig, tag: str, stamp: str) -> str:
     """The name of a run's folder, ``{map}__{method}__{tag}__{stamp}``: ``tag`` is the seed
     of a lone run or ``pop-{seeds}...`` of a population, ``stamp`` the start time
-    (``time.strftime("%Y%m%d-%H%M%S")``); the default ``*`` makes the glob that finds the
-    folders of ``cfg``'s map, method and tag (what a benchmark continues)."""
-    return f"{Path(str(cfg.map)).name}__{cfg.method}__{tag}__{stamp}"
+    (``time.strftime("%Y%m%d-%H%M%S")``); ``{map}`` is the name of the map as the
+    trainers hold it (:func:`map_source`: a file's or folder's resolved path)."""
+    return f"{Path(map_source(str(cfg.map))).name}__{cfg.method}__{tag}__{stamp}"
+
+
+def run_folder_glob(cfg: TrainConfig, tag: str) -> str:
+    """The glob that finds the folders :func:`run_folder_name` gives ``cfg``'s map, method
+    and ``tag`` (a trailing ``*`` in ``tag`` is a wildcard; any stamp, and the ``-2``, ``-3``
+    ... of :func:`create_run_dir`): what a benchmark continues."""
+    wild = tag.endswith("*")
+    fixed = run_folder_name(cfg, tag[:-1] if wild else tag, "")
+    if wild:
+        fixed = fixed[:-2]  # the "__" before the stamp: the wildcard continues the tag
+    return glob.escape(fixed) + "*"
 
 
 def create_run_dir(parent: str | Path, name: str) -> Path:

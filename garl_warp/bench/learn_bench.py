@@ -155,13 +155,13 @@ def _unfinished(cfg, tmp_root: str | None, seeds: tuple[int, ...] | None = None,
             return None
 
     if seeds is None:
-        for d in sorted(root.glob(run.run_folder_name(cfg, str(cfg.seed))), reverse=True):
+        for d in sorted(root.glob(run.run_folder_glob(cfg, str(cfg.seed))), reverse=True):
             saved = settings_of(d)
             if saved is not None and run.same_settings(saved, cfg, ignore=("checkpoint_every",)):
                 return d
         return None
     want = check_variants(variants, len(seeds))
-    for pop in sorted(root.glob(run.run_folder_name(cfg, "pop-*")), reverse=True):
+    for pop in sorted(root.glob(run.run_folder_glob(cfg, "pop-*")), reverse=True):
         try:
             meta = json.loads((pop / POPULATION_FILE).read_text())
         except (OSError, ValueError):

@@ -213,6 +213,9 @@ def combine(paths: list[str]) -> dict:
     check_same_benchmark(paths, parts)
     out = {k: v for k, v in first.items() if k != "methods"}
     out["machine"] = [p["machine"] for p in parts]
+    # each piece may sweep part of an axis (one step size, one setting): the union
+    out["axes"] = {k: sorted({x for p in parts for x in p.get("axes", {}).get(k, [])})
+                   for k in dict.fromkeys(k for p in parts for k in p.get("axes", {}))}
     runs: dict[str, list[dict]] = {}
     walls: dict[str, float] = {}
     for p in parts:
@@ -250,17 +253,19 @@ def registry_lines(result: dict, path: str) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m garl_warp.bench.tune OUT.json IN.json [IN.json ...]``: combine a sweep
-    run in pieces; ``--registry FILE``: print the registry entries of a sweep."""
+    run in pieces; ``--registry FILE``: print the registry entries of a sweep;
+    ``--markdown FILE``: print its documentation block."""
     import argparse
     import json
     from pathlib import Path
 
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("files", nargs="+")
-    ap.add_argument("--registry", action="store_true",
-                    help="print the TUNED entries of the one sweep file given")
-    ap.add_argument("--markdown", action="store_true",
-                    help="print the documentation block of the one sweep file given")
+    show = ap.add_mutually_exclusive_group()
+    show.add_argument("--registry", action="store_true",
+                      help="print the TUNED entries of the one sweep file given")
+    show.add_argument("--markdown", action="store_true",
+                      help="print the documentation block of the one sweep file given")
     a = ap.parse_args(argv)
     if a.registry or a.markdown:
         if len(a.files) != 1:
@@ -269,6 +274,8 @@ def main(argv: list[str] | None = None) -> None:
         rec = json.loads(Path(path).read_text())
         print(registry_lines(rec, path) + "\n" if a.registry else markdown(rec), end="")
         return
+    if len(a.files) < 2:
+        ap.error("combining needs OUT.json and at least one piece (IN.json ...)")
     out, *inputs = a.files
     result = combine(inputs)
     for m, rec in result["methods"].items():
