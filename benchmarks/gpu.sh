@@ -257,19 +257,20 @@ if has tune; then
     # Methods that train together: the whole grid as one population, or with TUNE_SPLIT=lr
     # one population per step size (smaller pieces, each more likely to end within one machine's time).
     # (A method's whole-grid piece done earlier also counts as done in split mode.)
-    ents=$(echo ${TUNE_ENTS:-0.003 0.01} | tr ' ' ,)
+    # The grid's axes, space-separated (each is a --lr/--ent/--noise list, comma-separated)
+    lrs=${TUNE_LRS:-3e-4 1e-3 3e-3}; ents=${TUNE_ENTS:-0.003 0.01}; noises=${TUNE_NOISES:-0.1 0.3}
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
         if [[ "${TUNE_SPLIT:-method}" == lr ]]; then
             [[ -s "$out/tune/$m.json" ]] && { echo "tune: $m is done, skipped"; continue; }
-            for lr in ${TUNE_LRS:-3e-4 1e-3 3e-3}; do piece "$m-$lr" --methods "$m" --lr "$lr" --ent "$ents"; done
+            for lr in $lrs; do piece "$m-$lr" --methods "$m" --lr "$lr" --ent "${ents// /,}"; done
         else
-            piece "$m" --methods "$m" --lr "$(echo ${TUNE_LRS:-3e-4 1e-3 3e-3} | tr ' ' ,)" --ent "$ents"
+            piece "$m" --methods "$m" --lr "${lrs// /,}" --ent "${ents// /,}"
         fi
     done
     # Methods that train run by run: one process per setting (its seeds one after the other).
     for m in ${TUNE_LONE:-ae-comm maddpg}; do
-        if [[ "$m" == maddpg ]]; then second=(--noise "${TUNE_NOISES:-0.1 0.3}"); else second=(--ent "${TUNE_ENTS:-0.003 0.01}"); fi
-        for lr in ${TUNE_LRS:-3e-4 1e-3 3e-3}; do
+        if [[ "$m" == maddpg ]]; then second=(--noise "$noises"); else second=(--ent "$ents"); fi
+        for lr in $lrs; do
             for x in ${second[1]}; do
                 piece "$m-$lr-$x" --methods "$m" --lr "$lr" "${second[0]}" "$x"
             done

@@ -18,17 +18,22 @@ prev=""; for a in "$@"; do [[ "$prev" == --out ]] && echo '{}' > "$a"; prev=$a; 
 """
 
 
-def _run(tmp_path: Path, **env) -> list[tuple[str, float, str]]:
+def _script(tmp_path: Path, **env) -> subprocess.CompletedProcess:
+    """gpu.sh's tune part with the stand-in interpreter and only the test's TUNE_* settings."""
     fake = tmp_path / "py"
     fake.write_text(FAKE)
     fake.chmod(0o755)
+    keep = {k: v for k, v in os.environ.items() if not k.startswith(("TUNE_", "PARTS"))}
+    return subprocess.run(["bash", str(ROOT / "benchmarks" / "gpu.sh"), str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=120,
+                          env={**keep, "PYTHON": str(fake), "PARTS": "tune", **env})
+
+
+def _run(tmp_path: Path, **env) -> list[tuple[str, float, str]]:
+    """The pieces the part started: (S or E, time, arguments of a start)."""
     calls = tmp_path / "calls"
     calls.unlink(missing_ok=True)
-    subprocess.run(["bash", str(ROOT / "benchmarks" / "gpu.sh"), str(tmp_path / "out")], check=True,
-                   capture_output=True, env={**{k: v for k, v in os.environ.items()
-                                                if not k.startswith(("TUNE_", "PARTS"))},
-                                             "PYTHON": str(fake), "CALLS": str(calls),
-                                             "PARTS": "tune", **env})
+    _script(tmp_path, CALLS=str(calls), **env).check_returncode()
     rows = [line.split(" ", 2) for line in calls.read_text().splitlines()] if calls.exists() else []
     return [(r[0], float(r[1]), r[2] if len(r) > 2 else "") for r in rows]
 
@@ -64,10 +69,5 @@ def test_tune_part_starts_no_piece_without_a_minute_left(tmp_path):
 
 
 def test_tune_part_refuses_no_jobs(tmp_path):
-    fake = tmp_path / "py"
-    fake.write_text(FAKE)
-    fake.chmod(0o755)
-    r = subprocess.run(["bash", str(ROOT / "benchmarks" / "gpu.sh"), str(tmp_path / "out")],
-                       capture_output=True, text=True, timeout=30,
-                       env={**os.environ, "PYTHON": str(fake), "PARTS": "tune", "TUNE_JOBS": "0"})
+    r = _script(tmp_path, TUNE_JOBS="0")
     assert r.returncode == 2 and "TUNE_JOBS must be >= 1" in r.stderr
