@@ -290,11 +290,17 @@ class MADDPG(Learner):
                                               f["ugv_can_release"][rows, t].flatten(0, 1))
         ugv = ugv_choice(logits, 1.0, deterministic=True).view(M, U, nb)
         ugv = ugv * f["ugv_acted"][rows, t].unsqueeze(-1)
-        move = uav_squash(self.targets["uav_actor"](f["uav_crop"][rows, t].flatten(0, 1),
-                                                    f["uav_vec"][rows, t].flatten(0, 1)),
-                          self.cfg.maddpg.uav_bound).view(M, N, 2)
-        acted = f["uav_acted"][rows, t].float().unsqueeze(-1)
-        return ugv, torch.cat([move * acted, acted], dim=-1)
+        # The target UAV actor runs on the flying UAVs only: an on-board UAV's move is zeroed
+        # anyway, and at the defaults about five in six (slot, UAV) rows are on board, so the
+        # CNN over all M x N crops was most of a gradient step's time.
+        flying = f["uav_acted"][rows, t]
+        fr, ft = rows.unsqueeze(1).expand(M, N)[flying], t.unsqueeze(1).expand(M, N)[flying]
+        fa = torch.arange(N, device=rows.device).expand(M, N)[flying]
+        move = torch.zeros(M, N, 2, device=rows.device)
+        move[flying] = uav_squash(self.targets["uav_actor"](f["uav_crop"][fr, ft, fa],
+                                                            f["uav_vec"][fr, ft, fa]),
+                                  self.cfg.maddpg.uav_bound).float()
+        return ugv, torch.cat([move, flying.float().unsqueeze(-1)], dim=-1)
 
     def _own_obs(self, kind: str, rows, t, a) -> tuple[torch.Tensor, ...]:
         """The observation of agent ``a`` at (rows, t) that its critic encodes."""
@@ -371,7 +377,14 @@ class MADDPG(Learner):
             own = torch.cat([uav_squash(pre, m.uav_bound), torch.ones_like(pre[:, :1])], dim=-1)
             ja_uav = ja_uav * (1 - sel) + own.unsqueeze(1) * sel
             reg = pre.pow(2).mean()
-        q_pi = critic(self._critic_input(kind, s, ja_ugv, ja_uav, onehot), *own_obs)
+        # The critic is frozen for the actor's loss: its gradients there would be thrown away
+        # (the next critic step zeroes them), and frozen, the backward pass skips its
+        # observation encoder (for a UAV a CNN), which does not depend on the actor.
+        critic.requires_grad_(False)
+        try:
+            q_pi = critic(self._critic_input(kind, s, ja_ugv, ja_uav, onehot), *own_obs)
+        finally:
+            critic.requires_grad_(True)
         actor_loss = -q_pi.mean() + m.reg * reg - bonus
         actor_norm = self._opt_step(f"{kind}_actor", actor_loss)
         return {**stats, "actor": actor_loss.detach(), "actor_grad_norm": actor_norm.detach()}
