@@ -21,7 +21,7 @@
 #   tune     every method through the tuning grid at the train.sh budget, one process per
 #            method (per step size with TUNE_SPLIT=lr; per setting for methods that train
 #            run by run), TUNE_JOBS at a time; a rerun skips the pieces whose JSON is in
-#            OUT/tune                                                              -> tune.json
+#            OUT/tune (or in TUNE_PIECES, copied there first)                      -> tune.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
 # Expects garl_warp and warp-lang importable (an installed .venv, or PYTHONPATH set to a
 # source checkout); GARL_WARP_COMMIT names the commit that runs (`git rev-parse --short HEAD`
@@ -245,6 +245,14 @@ if has tune; then
     # ones finish instead of all being cut; every piece ends by TUNE_TIMEOUT after the part's
     # start, and none is started with less than a minute left.
     (( ${TUNE_JOBS:-8} >= 1 )) || { echo "gpu.sh: TUNE_JOBS must be >= 1, got ${TUNE_JOBS}" >&2; exit 2; }
+    # TUNE_PIECES: a folder of pieces finished on an earlier machine (their JSONs, e.g. the
+    # committed benchmarks/results/tune-h100-trainsh), copied in without overwriting, so
+    # that the part skips them and the sweep goes on where that machine left it.
+    if [[ -n "${TUNE_PIECES:-}" ]]; then
+        compgen -G "$TUNE_PIECES/*.json" > /dev/null ||
+            { echo "gpu.sh: TUNE_PIECES $TUNE_PIECES holds no piece (*.json)" >&2; exit 2; }
+        cp -n "$TUNE_PIECES"/*.json "$out/tune/"
+    fi
     piece() {
         local name=$1; shift
         if [[ -s "$out/tune/$name.json" ]]; then echo "tune: $name is done, skipped"; return; fi

@@ -888,6 +888,32 @@ def test_transfer_doc_ucla_relative_runs_are_the_result():
             f"{k0['transfer_score']:.2f})") in _flat("docs/results.md")
 
 
+def test_readme_h100_sweep_numbers_are_its_record():
+    """README's account of the sweep on an H100 (rate, minutes, finished pieces) is its
+    record's, and the committed pieces are the ones it names as finished."""
+    import json
+
+    res = ROOT / "benchmarks" / "results"
+    rec = json.loads((res / "h100-tune-sweep-2026-12-22.json").read_text())
+    readme = _flat("README.md")
+    assert "H100" in rec["card"] and rec["commit"] in readme
+    last = rec["calls"][-1]["pieces"]
+    pops = [p["world_steps_per_s_in_all"] for p in last.values() if "runs" in p]
+    assert len(pops) == 6
+    assert f"six population pieces together trained {sum(pops):.2e} world-steps/s".replace(
+        "e+04", "e4") in readme
+    sweep = 8 * 12 * 192_000  # 8 methods x 6 settings x 2 seeds at the train.sh budget
+    ae = [p for n, p in last.items() if n.startswith("ae-comm") and not p["finished"]]
+    ae_rate = sum(p["iteration"] * 16 * 100 / p["seconds"] for p in ae)  # 16 worlds x 100 slots
+    fast, slow = sweep / (sum(pops) + ae_rate) / 60, sweep / sum(pops) / 60
+    assert f"needs {fast:.0f}-{slow:.0f} minutes of one card" in readme
+    done = sorted(n for n, p in last.items() if p["finished"])
+    kept = sorted(f.stem for f in (res / "tune-h100-trainsh").glob("*.json"))
+    assert done == kept and f"finished {len(done)} of AE-Comm's 6 settings" in readme
+    for name in kept:
+        piece = json.loads((res / "tune-h100-trainsh" / f"{name}.json").read_text())
+        assert piece["device"].startswith("cuda") and piece["methods"] and piece["world_steps"] == 192_000
+
 def test_readme_gpu_numbers_are_the_h200_record():
     """README's H200 numbers (Benchmarks, Reliability) are those of its record."""
     import json

@@ -71,3 +71,16 @@ def test_tune_part_starts_no_piece_without_a_minute_left(tmp_path):
 def test_tune_part_refuses_no_jobs(tmp_path):
     r = _script(tmp_path, TUNE_JOBS="0")
     assert r.returncode == 2 and "TUNE_JOBS must be >= 1" in r.stderr
+
+
+def test_tune_part_takes_pieces_finished_elsewhere(tmp_path):
+    # Pieces of an earlier machine (TUNE_PIECES) are copied in and skipped, not overwritten.
+    done = tmp_path / "done"
+    done.mkdir()
+    (done / "garl-1e-3.json").write_text('{"from": "elsewhere"}')
+    rows = _run(tmp_path, TUNE_SPLIT="lr", TUNE_METHODS="garl", TUNE_LONE=" ", TUNE_PIECES=str(done))
+    started = sorted(r[2].split("--lr ")[1].split()[0] for r in rows if r[0] == "S")
+    assert started == ["3e-3", "3e-4"]
+    assert (tmp_path / "out" / "tune" / "garl-1e-3.json").read_text() == '{"from": "elsewhere"}'
+    r = _script(tmp_path, TUNE_PIECES=str(tmp_path / "none"))
+    assert r.returncode == 2 and "TUNE_PIECES" in r.stderr and "holds no piece" in r.stderr
