@@ -203,9 +203,50 @@ def test_readme_maddpg_lines_are_the_results():
 
     readme = _flat("README.md")
     for name in ("learn-cpu-trainsh-maddpg-fixes-v1.json", "learn-cpu-trainsh-maddpg-fixes-v2.json",
-                 "learn-cpu-trainsh-maddpg-ugv-entropy.json"):
+                 "learn-cpu-trainsh-maddpg-ugv-entropy.json", "learn-cpu-trainsh-maddpg-full.json"):
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
         assert format_brief(res, "maddpg") in readme, name
+
+
+def test_readme_maddpg_full_budget_account_is_its_record():
+    """README's account of MADDPG's full-budget seeds (table, per-seed λ and swaps, seed 1's
+    training curve by tens of iterations, its held-out ψ and β) is read off its JSON."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_summary
+
+    res = json.loads((ROOT / "benchmarks" / "results" / "learn-cpu-trainsh-maddpg-full.json").read_text())
+    assert format_summary(res).rstrip("\n") in (ROOT / "README.md").read_text()
+    readme = _flat("README.md")
+    start = readme.index("At the full budget, all 120 iterations, three seeds")
+    text = readme[start:readme.index("## Benchmarks", start)]
+    runs = {r["seed"]: r for r in res["runs"]}
+    assert all(r["iterations"] == 120 for r in runs.values())
+
+    def mean(x):
+        return x["mean"] if isinstance(x, dict) else x
+
+    final = {s: mean(r["final"]["efficiency"]) for s, r in runs.items()}
+    assert f"final λ {final[0]:.3f} and {final[2]:.3f}" in text
+    assert f"ends at {final[1]:.3f}, below random" in text
+    assert final[1] < res["eval"]["random"]["efficiency"]["mean"] < min(final[0], final[2])
+    assert (f"reach {runs[0]['swap']['learned_ugv+greedy_uav']:.3f} and "
+            f"{runs[2]['swap']['learned_ugv+greedy_uav']:.3f}") in text
+    assert (f"{runs[0]['swap']['greedy_ugv+learned_uav']:.3f} and "
+            f"{runs[2]['swap']['greedy_ugv+learned_uav']:.3f})") in text
+    curve = runs[1]["curve"]
+
+    def tens(key, first):
+        return sum(curve[key][first - 1:first + 9]) / 10
+
+    assert f"peaks at {tens('collection_ratio', 51):.3f} over iterations 51-60" in text
+    assert max(range(1, 120, 10), key=lambda i: tens("collection_ratio", i)) == 51
+    assert f"falls to {tens('collection_ratio', 111):.3f} over the last 10" in text
+    assert (f"energy ratio from {tens('energy_ratio', 41):.3f} (iterations 41-50) to "
+            f"{tens('energy_ratio', 111):.3f}") in text
+    assert f"({tens('efficiency', 111):.3f} over the last 10 iterations)" in text
+    held = runs[1]["final"]
+    assert f"(ψ {mean(held['collection_ratio']):.3f}, β {mean(held['energy_ratio']):.3f})" in text
 
 
 def test_readme_methods_table_is_the_combined_result():
