@@ -192,6 +192,7 @@ if has maddpg; then
         [update-every-25]="${all[*]} --set maddpg.update_every=25"
         [update-every-10]="${all[*]} --set maddpg.update_every=10"
         [ugv-entropy-0.1]="${all[*]} --set maddpg.ugv_entropy=0.1"
+        [ugv-entropy-0.5]="${all[*]} --set maddpg.ugv_entropy=0.5"
         [ugv-entropy-0.5-epsilon-floor]="$(echo "${all[*]}" | sed 's/maddpg.ugv_epsilon_final=0.05/maddpg.ugv_epsilon_final=0.3/') --set maddpg.ugv_entropy=0.5"
         [square-bound]="${all[*]/maddpg.uav_bound=disc/maddpg.uav_bound=square}"
         [no-critic-warmup]="${all[*]/maddpg.critic_warmup=true/maddpg.critic_warmup=false}"

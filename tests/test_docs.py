@@ -203,7 +203,8 @@ def test_readme_maddpg_lines_are_the_results():
 
     readme = _flat("README.md")
     for name in ("learn-cpu-trainsh-maddpg-fixes-v1.json", "learn-cpu-trainsh-maddpg-fixes-v2.json",
-                 "learn-cpu-trainsh-maddpg-ugv-entropy.json", "learn-cpu-trainsh-maddpg-full.json"):
+                 "learn-cpu-trainsh-maddpg-ugv-entropy.json", "learn-cpu-trainsh-maddpg-full.json",
+                 "learn-cpu-trainsh-maddpg-ugv-entropy-0.5.json"):
         res = json.loads((ROOT / "benchmarks" / "results" / name).read_text())
         assert format_brief(res, "maddpg") in readme, name
 
@@ -247,6 +248,27 @@ def test_readme_maddpg_full_budget_account_is_its_record():
     assert f"({tens('efficiency', 111):.3f} over the last 10 iterations)" in text
     held = runs[1]["final"]
     assert f"(ψ {mean(held['collection_ratio']):.3f}, β {mean(held['energy_ratio']):.3f})" in text
+
+    # The stronger bonus beside it, seed by seed.
+    res5 = json.loads((ROOT / "benchmarks" / "results"
+                       / "learn-cpu-trainsh-maddpg-ugv-entropy-0.5.json").read_text())
+    start = readme.index("A stronger bonus, `ugv_entropy` 0.5")
+    text5 = readme[start:readme.index("## Benchmarks", start)]
+    runs5 = {r["seed"]: r for r in res5["runs"]}
+    assert sorted(runs5) == [0, 1] and "seeds 1 and 0 so far" in text5
+    f5 = {s: mean(r["final"]["efficiency"]) for s, r in runs5.items()}
+    assert f"at λ {f5[1]:.3f} ({final[1]:.3f} with 0.1)" in text5
+    c5 = runs5[1]["curve"]["collection_ratio"]
+    assert (f"{sum(c5[110:120]) / 10:.3f} over its last 10 iterations "
+            f"({tens('collection_ratio', 111):.3f} with") in text5
+    h5 = runs5[1]["final"]
+    assert f"(ψ {mean(h5['collection_ratio']):.3f}, β {mean(h5['energy_ratio']):.3f})" in text5
+    assert f"at {f5[0]:.3f} ({final[0]:.3f})" in text5
+    assert (f"at {runs5[0]['swap']['learned_ugv+greedy_uav']:.3f} "
+            f"({runs[0]['swap']['learned_ugv+greedy_uav']:.3f})") in text5
+    e = res5["summary"]["maddpg"]["final_efficiency"]
+    assert f"λ {e['mean']:.3f} ± {e['ci95']:.3f}, an interval that still includes random" in text5
+    assert e["mean"] - e["ci95"] < res5["eval"]["random"]["efficiency"]["mean"]
 
 
 def test_readme_methods_table_is_the_combined_result():
