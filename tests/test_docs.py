@@ -235,9 +235,8 @@ def test_readme_maddpg_full_budget_account_is_its_record():
             f"{runs[2]['swap']['learned_ugv+greedy_uav']:.3f}") in text
     assert (f"{runs[0]['swap']['greedy_ugv+learned_uav']:.3f} and "
             f"{runs[2]['swap']['greedy_ugv+learned_uav']:.3f})") in text
-    curve = runs[1]["curve"]
-
-    def tens(key, first):
+    def tens(key, first, curve=runs[1]["curve"]):
+        """The mean of iterations first .. first + 9 of a training curve."""
         return sum(curve[key][first - 1:first + 9]) / 10
 
     assert f"peaks at {tens('collection_ratio', 51):.3f} over iterations 51-60" in text
@@ -258,8 +257,7 @@ def test_readme_maddpg_full_budget_account_is_its_record():
     assert sorted(runs5) == [0, 1] and "seeds 1 and 0 so far" in text5
     f5 = {s: mean(r["final"]["efficiency"]) for s, r in runs5.items()}
     assert f"at λ {f5[1]:.3f} ({final[1]:.3f} with 0.1)" in text5
-    c5 = runs5[1]["curve"]["collection_ratio"]
-    assert (f"{sum(c5[110:120]) / 10:.3f} over its last 10 iterations "
+    assert (f"{tens('collection_ratio', 111, runs5[1]['curve']):.3f} over its last 10 iterations "
             f"({tens('collection_ratio', 111):.3f} with") in text5
     h5 = runs5[1]["final"]
     assert f"(ψ {mean(h5['collection_ratio']):.3f}, β {mean(h5['energy_ratio']):.3f})" in text5
@@ -267,7 +265,7 @@ def test_readme_maddpg_full_budget_account_is_its_record():
     assert (f"at {runs5[0]['swap']['learned_ugv+greedy_uav']:.3f} "
             f"({runs[0]['swap']['learned_ugv+greedy_uav']:.3f})") in text5
     e = res5["summary"]["maddpg"]["final_efficiency"]
-    assert f"λ {e['mean']:.3f} ± {e['ci95']:.3f}, an interval that still includes random" in text5
+    assert f"λ {_pm(e)}, an interval that still includes random" in text5
     assert e["mean"] - e["ci95"] < res5["eval"]["random"]["efficiency"]["mean"]
 
 
@@ -976,6 +974,7 @@ def test_readme_h100_sweep_numbers_are_its_record():
     for name in kept:
         piece = json.loads((res / "tune-h100-trainsh" / f"{name}.json").read_text())
         assert piece["device"].startswith("cuda") and piece["methods"] and piece["world_steps"] == 192_000
+
 
 def test_readme_gpu_numbers_are_the_h200_record():
     """README's H200 numbers (Benchmarks, Reliability) are those of its record."""
