@@ -242,3 +242,21 @@ def test_bench_learn_continues_what_a_run_dir_holds(tmp_path):
          "epochs=1", "--out", str(tmp_path / "other.json"))
     other = json.loads((tmp_path / "other.json").read_text())["runs"]
     assert all("continued_from_iteration" not in r for r in other)
+
+
+def test_bench_learn_continues_a_maddpg_run(tmp_path):
+    """MADDPG, which trains run by run and fills its replay size from the device, is found
+    again in ``--run-dir`` too: a cut run continues and a finished one is read back (its
+    saved configuration holds the filled-in defaults the command line leaves unset)."""
+    common = ("learn", "--methods", "maddpg", "--seeds", "1", "--learn-worlds", "2",
+              "--eval-episodes", "2", "--device", "cpu", "--set", "hidden=8", "--set",
+              "maddpg.warmup_iterations=1", "--env", "episode_slots=8", "--run-dir",
+              str(tmp_path / "runs"))
+    for steps, tag in (("32", "cut"), ("48", "again"), ("48", "read")):
+        _run(*common, "--world-steps", steps, "--out", str(tmp_path / f"{tag}.json"))
+    again, read = (json.loads((tmp_path / f"{t}.json").read_text())["runs"][0]
+                   for t in ("again", "read"))
+    assert (again["continued_from_iteration"], read["continued_from_iteration"]) == (2, 3)
+    assert again["curve"]["efficiency"] == read["curve"]["efficiency"]
+    assert again["final"] == read["final"]
+    assert len(list((tmp_path / "runs").iterdir())) == 1

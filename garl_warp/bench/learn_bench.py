@@ -145,6 +145,9 @@ def _unfinished(cfg, tmp_root: str | None, seeds: tuple[int, ...] | None = None,
     root = Path(str(cfg.run_dir))
     if (tmp_root is not None and str(root) == tmp_root) or not root.is_dir():
         return None
+    # A run saves its resolved configuration (device-dependent defaults filled in, e.g.
+    # MADDPG's replay size): compare that, or a MADDPG run is never found again.
+    cfg = cfg.resolved()
 
     def settings_of(folder: Path) -> dict | None:
         try:
