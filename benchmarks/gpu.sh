@@ -247,7 +247,7 @@ if has tune; then
     # start, and none is started with less than a minute left.
     (( ${TUNE_JOBS:-8} >= 1 )) || { echo "gpu.sh: TUNE_JOBS must be >= 1, got ${TUNE_JOBS}" >&2; exit 2; }
     # TUNE_PIECES: a folder of pieces finished on an earlier machine (their JSONs, e.g. the
-    # committed benchmarks/results/tune-h100-trainsh), copied in without overwriting, so
+    # committed benchmarks/results/tune-cuda-trainsh), copied in without overwriting, so
     # that the part skips them and the sweep goes on where that machine left it.
     if [[ -n "${TUNE_PIECES:-}" ]]; then
         compgen -G "$TUNE_PIECES/*.json" > /dev/null ||

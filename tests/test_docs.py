@@ -949,31 +949,71 @@ def test_transfer_doc_ucla_relative_runs_are_the_result():
             f"{k0['transfer_score']:.2f})") in _flat("docs/results.md")
 
 
-def test_readme_h100_sweep_numbers_are_its_record():
-    """README's account of the sweep on an H100 (rate, minutes, finished pieces) is its
-    record's, and the committed pieces are the ones it names as finished."""
+def test_readme_gpu_sweep_numbers_are_its_records():
+    """README's account of the sweep on an H100 and then an H200 (rates, progress,
+    finished pieces, MADDPG's collapse, the two whole grids' choices) is its records', and
+    the committed pieces are the ones the last call had finished."""
     import json
 
+    from garl_warp.bench import tune
+
     res = ROOT / "benchmarks" / "results"
-    rec = json.loads((res / "h100-tune-sweep-2026-12-22.json").read_text())
+    h100, h200 = (json.loads((res / f"{c}-tune-sweep-2026-12-22.json").read_text())
+                  for c in ("h100", "h200"))
     readme = _flat("README.md")
-    assert "H100" in rec["card"] and rec["commit"] in readme
-    last = rec["calls"][-1]["pieces"]
-    pops = [p["world_steps_per_s_in_all"] for p in last.values() if "runs" in p]
+    assert "H100" in h100["card"] and "H200" in h200["card"]
+    assert h100["commit"] in readme and h200["commit"] in readme
+    pops = [p["world_steps_per_s_in_all"] for p in h100["calls"][-1]["pieces"].values()
+            if "runs" in p]
     assert len(pops) == 6
-    assert f"six population pieces together trained {sum(pops):.2e} world-steps/s".replace(
+    assert f"last iterations ran at {sum(pops):.2e} world-steps/s together".replace(
         "e+04", "e4") in readme
-    sweep = 8 * 12 * 192_000  # 8 methods x 6 settings x 2 seeds at the train.sh budget
-    ae = [p for n, p in last.items() if n.startswith("ae-comm") and not p["finished"]]
-    ae_rate = sum(p["iteration"] * 16 * 100 / p["seconds"] for p in ae)  # 16 worlds x 100 slots
-    fast, slow = sweep / (sum(pops) + ae_rate) / 60, sweep / sum(pops) / 60
-    assert f"needs {fast:.0f}-{slow:.0f} minutes of one card" in readme
-    done = sorted(n for n, p in last.items() if p["finished"])
-    kept = sorted(f.stem for f in (res / "tune-h100-trainsh").glob("*.json"))
-    assert done == kept and f"finished {len(done)} of AE-Comm's 6 settings" in readme
-    for name in kept:
-        piece = json.loads((res / "tune-h100-trainsh" / f"{name}.json").read_text())
+    busy = [u for c in h200["calls"] for u in c["gpu_utilization_percent_samples"][1:] if u > 50]
+    assert f"the H200 {min(busy)}-{max(busy)} % busy while they ran" in readme
+    walls = []
+    for c in h200["calls"][1:]:
+        ps = [p for p in c["pieces"].values() if "runs" in p]
+        assert len(ps) == 6
+        walls.append(sum((p["iteration"] - p["first_iteration"]) * p["runs"] * 16 * 100
+                         / (p["seconds"] - p["first_seconds"]) for p in ps))
+    assert (f"was {walls[0]:.1e} and {walls[1]:.1e} world-steps/s together".replace("e+03", "e3")
+            in readme)
+    total = 6 * 12 * 192_000  # six population methods x 12 runs at the train.sh budget
+    assert (f"their {total:.2e} world-steps need {total / max(walls) / 60:.0f}-"
+            f"{total / min(walls) / 60:.0f} minutes of one card").replace("e+07", "e7") in readme
+    last = h200["calls"][-1]["pieces"]
+    at = {n: p["iteration"] for n, p in last.items() if "runs" in p}
+    assert at["garl"] == 96 and at["cubicmap"] == 72 and last["ic3net"]["finished"]
+    assert all(at[m] == 120 and not last[m]["finished"] for m in ("dgn", "gam", "gat"))
+    assert "GARL at 96, CubicMap at 72" in readme
+    kept = sorted(f.stem for f in (res / "tune-cuda-trainsh").glob("*.json"))
+    assert kept == h200["calls"][-1]["pieces_finished_after"]
+    assert (sum(k.startswith("ae-comm") for k in kept), sum(k.startswith("maddpg") for k in kept)
+            ) == (6, 2) and "ic3net" in kept
+    assert "finished AE-Comm's 6 settings, IC3Net's whole grid and 2 of MADDPG's 6" in readme
+    mb = h200["population_run_folder_mb"].values()
+    assert f"run folders ({min(mb)}-{max(mb)} MB each)" in readme
+    paths = [str(res / "tune-cuda-trainsh" / f"{k}.json") for k in kept]
+    for p in paths:
+        piece = json.loads(Path(p).read_text())
         assert piece["device"].startswith("cuda") and piece["methods"] and piece["world_steps"] == 192_000
+    sweep = tune.combine(paths)
+    md = sweep["methods"]["maddpg"]
+    tail = [x for r in md["runs"] for x in r["curve"]["efficiency"][-5:]]
+    assert f"train at λ {min(tail):.2f}-{max(tail):.2f} with exploration" in readme
+    assert all(r["final"]["efficiency"] == 0 for r in md["runs"])
+    assert f"at most {max(r['best']['efficiency'] for r in md['runs']):.3f})" in readme
+    assert {r["config"]["maddpg"]["buffer_episodes"] for r in md["runs"]} == {8192}
+    for m in ("ae-comm", "ic3net"):
+        rec = sweep["methods"][m]
+        assert len(rec["settings"]) == 6 and rec["chosen"] == {"lr_ugv": 3e-3, "lr_uav": 3e-3,
+                                                              "ent_coef": 0.01}
+        pick = next(s for s in rec["settings"] if s["setting"] == rec["chosen"])
+        b = pick["best_normalised_score"]
+        assert _pm(b) in readme
+        for s in rec["settings"]:  # every interval overlaps the choice's
+            o = s["best_normalised_score"]
+            assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], (m, s["setting"])
 
 
 def test_readme_gpu_numbers_are_the_h200_record():
