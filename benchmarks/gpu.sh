@@ -19,9 +19,10 @@
 #            bonus, MADDPG_SEEDS seeds each at the train.sh budget (MADDPG_VARIANTS picks
 #            some by name)                                                              -> maddpg.json
 #   tune     every method through the tuning grid at the train.sh budget, one process per
-#            method (per step size with TUNE_SPLIT=lr; per setting for methods that train
-#            run by run), TUNE_JOBS at a time; a rerun skips the pieces whose JSON is in
-#            OUT/tune (or in TUNE_PIECES, copied there first)                      -> tune.json
+#            step size of a method (TUNE_SPLIT=lr, the default; =method: one per method) and
+#            per setting and seed for methods that train run by run (=method: per setting),
+#            TUNE_JOBS at a time; a rerun skips the pieces whose JSON is in OUT/tune (or in
+#            TUNE_PIECES, copied there first)                                       -> tune.json
 #   soak     SOAK_STEPS world-steps of random actions, every check, memory drift       -> soak.json
 # Expects garl_warp and warp-lang importable (an installed .venv, or PYTHONPATH set to a
 # source checkout); GARL_WARP_COMMIT names the commit that runs (`git rev-parse --short HEAD`
@@ -269,19 +270,30 @@ if has tune; then
     # The grid's axes, space-separated (each is a --lr/--ent/--noise list, comma-separated)
     lrs=${TUNE_LRS:-3e-4 1e-3 3e-3}; ents=${TUNE_ENTS:-0.003 0.01}; noises=${TUNE_NOISES:-0.1 0.3}
     for m in ${TUNE_METHODS:-garl cubicmap gam gat dgn ic3net}; do
-        if [[ "${TUNE_SPLIT:-method}" == lr ]]; then
+        if [[ "${TUNE_SPLIT:-lr}" == lr ]]; then
             [[ -s "$out/tune/$m.json" ]] && { echo "tune: $m is done, skipped"; continue; }
             for lr in $lrs; do piece "$m-$lr" --methods "$m" --lr "$lr" --ent "${ents// /,}"; done
         else
             piece "$m" --methods "$m" --lr "${lrs// /,}" --ent "${ents// /,}"
         fi
     done
-    # Methods that train run by run: one process per setting (its seeds one after the other).
+    # Methods that train run by run: one process per setting (its seeds one after the other),
+    # with TUNE_SPLIT=lr one per setting and seed (half as long: on a shared card a setting's
+    # two seeds took most of a call, and a piece cut in its evaluation is lost with the
+    # machine). A setting's piece done earlier also counts as done for its seeds.
     for m in ${TUNE_LONE:-ae-comm maddpg}; do
         if [[ "$m" == maddpg ]]; then second=(--noise "$noises"); else second=(--ent "$ents"); fi
         for lr in $lrs; do
             for x in ${second[1]}; do
-                piece "$m-$lr-$x" --methods "$m" --lr "$lr" "${second[0]}" "$x"
+                if [[ "${TUNE_SPLIT:-lr}" == lr ]]; then
+                    [[ -s "$out/tune/$m-$lr-$x.json" ]] && { echo "tune: $m-$lr-$x is done, skipped"; continue; }
+                    for ((s = 0; s < ${TUNE_SEEDS:-2}; s++)); do
+                        piece "$m-$lr-$x-seed$s" --methods "$m" --lr "$lr" "${second[0]}" "$x" \
+                            --seeds 1 --seed-start "$s"
+                    done
+                else
+                    piece "$m-$lr-$x" --methods "$m" --lr "$lr" "${second[0]}" "$x"
+                fi
             done
         done
     done

@@ -47,23 +47,40 @@ def _most_at_once(rows) -> int:
 
 
 def test_tune_part_caps_skips_and_splits(tmp_path):
-    rows = _run(tmp_path, TUNE_JOBS="2", TUNE_SPLIT="lr", TUNE_METHODS="garl", TUNE_LONE="maddpg")
+    rows = _run(tmp_path, TUNE_JOBS="2", TUNE_METHODS="garl", TUNE_LONE="maddpg")
     starts = [r for r in rows if r[0] == "S"]
-    # garl split per step size (3 pieces) and MADDPG per setting (3 x 2)
-    assert len(starts) == 9 and _most_at_once(rows) == 2
+    # by default garl split per step size (3 pieces) and MADDPG per setting and seed (3 x 2 x 2)
+    assert len(starts) == 15 and _most_at_once(rows) == 2
     assert sum("--methods garl --lr 1e-3 --ent 0.003,0.01 " in r[2] for r in starts) == 1
+    assert sum("--methods maddpg --lr 3e-3 --noise 0.3 --seeds 1 --seed-start 1 " in r[2]
+               for r in starts) == 1
     pieces = tmp_path / "out" / "tune"
-    assert len(list(pieces.glob("*.json"))) == 9
-    (pieces / "maddpg-3e-3-0.3.json").unlink()
-    rows = _run(tmp_path, TUNE_JOBS="2", TUNE_SPLIT="lr", TUNE_METHODS="garl", TUNE_LONE="maddpg")
+    assert len(list(pieces.glob("*.json"))) == 15
+    (pieces / "maddpg-3e-3-0.3-seed1.json").unlink()
+    rows = _run(tmp_path, TUNE_JOBS="2", TUNE_METHODS="garl", TUNE_LONE="maddpg")
     assert [r[2].split("--out ")[1].split()[0].rsplit("/", 1)[1]
-            for r in rows if r[0] == "S"] == ["maddpg-3e-3-0.3.json"]
+            for r in rows if r[0] == "S"] == ["maddpg-3e-3-0.3-seed1.json"]
+
+
+def test_tune_part_whole_pieces_count_for_split_ones(tmp_path):
+    # A method's whole grid (TUNE_SPLIT=method) or a setting's two seeds in one piece, done
+    # earlier, are not trained again piece by piece.
+    rows = _run(tmp_path, TUNE_SPLIT="method", TUNE_JOBS="4", TUNE_METHODS="garl",
+                TUNE_LONE="maddpg")
+    starts = [r for r in rows if r[0] == "S"]
+    assert len(starts) == 7 and all("--seed-start" not in r[2] for r in starts)
+    pieces = tmp_path / "out" / "tune"
+    (pieces / "maddpg-1e-3-0.1.json").unlink()
+    rows = _run(tmp_path, TUNE_JOBS="4", TUNE_METHODS="garl", TUNE_LONE="maddpg")
+    assert sorted(r[2].split("--out ")[1].split()[0].rsplit("/", 1)[1]
+                  for r in rows if r[0] == "S") == ["maddpg-1e-3-0.1-seed0.json",
+                                                    "maddpg-1e-3-0.1-seed1.json"]
 
 
 def test_tune_part_starts_no_piece_without_a_minute_left(tmp_path):
     # garl starts with 61-63 s left (bash counts whole seconds); gam, after garl's 5 s, with < 60
-    rows = _run(tmp_path, TUNE_JOBS="1", TUNE_TIMEOUT="63", SLEEP="5", TUNE_METHODS="garl gam",
-                TUNE_LONE=" ")
+    rows = _run(tmp_path, TUNE_JOBS="1", TUNE_TIMEOUT="63", SLEEP="5", TUNE_SPLIT="method",
+                TUNE_METHODS="garl gam", TUNE_LONE=" ")
     assert [r[2].split("--methods ")[1].split()[0] for r in rows if r[0] == "S"] == ["garl"]
     assert not (tmp_path / "out" / "tune" / "gam.json").exists()
 
