@@ -233,8 +233,9 @@ if has tune; then
             --eval-episodes "${TUNE_EVAL_EPISODES:-50}" ${TUNE_SET:---set hidden=32 --set epochs=4}
             # MADDPG is swept with its fixes against the collapse on, the UGV entropy bonus
             # included (the maddpg part measures each; on the CPU 0.1 gave its first runs
-            # above random); the IPPO methods ignore maddpg.* fields, and every piece
-            # carries the same fields so that the pieces combine into one sweep).
+            # above random); the IPPO methods ignore maddpg.* fields, and pieces combine when
+            # the MADDPG pieces agree on them (python -m garl_warp.bench.tune), so another
+            # TUNE_MADDPG_SET reruns MADDPG's pieces only.
             ${TUNE_MADDPG_SET:---set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
             --set maddpg.uav_noise_final=0.05
             --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05

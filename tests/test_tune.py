@@ -51,6 +51,24 @@ def test_tune_sweeps_every_method_through_one_grid(tmp_path):
     both = json.loads((tmp_path / "all.json").read_text())
     assert {m: r["chosen"] for m, r in both["methods"].items()} == \
         {m: r["chosen"] for m, r in res["methods"].items()}
+    # MADDPG's own fields need only agree among the pieces that trained it: an IPPO piece
+    # run with other maddpg.* fields still combines, and the result keeps MADDPG's.
+    ippo = json.loads(parts[0].read_text())
+    assert "maddpg" not in ippo["methods"]
+    ippo["overrides"] = {**ippo["overrides"], "maddpg.ugv_entropy": 0.7}
+    parts[0].write_text(json.dumps(ippo))
+    tune.main([str(tmp_path / "all2.json"), *map(str, parts)])
+    again = json.loads((tmp_path / "all2.json").read_text())
+    assert again["overrides"] == both["overrides"] and "maddpg.ugv_entropy" not in again["overrides"]
+    mad_piece = json.loads(parts[1].read_text())
+    other = {**mad_piece, "overrides": {**mad_piece["overrides"], "maddpg.ugv_entropy": 0.7}}
+    (tmp_path / "mad2.json").write_text(json.dumps(other))
+    with pytest.raises(ValueError, match="maddpg.* overrides"):
+        tune.combine([str(parts[1]), str(tmp_path / "mad2.json")])
+    with pytest.raises(ValueError, match="overrides"):  # a field every method reads
+        ippo["overrides"]["hidden"] = 7
+        parts[0].write_text(json.dumps(ippo))
+        tune.combine(list(map(str, parts)))
     with pytest.raises(ValueError, match="sweeps"):
         tune.run_tune(("garl",), overrides={"ent_coef": 0.1})
 

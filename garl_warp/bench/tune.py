@@ -202,16 +202,38 @@ def markdown(result: dict) -> str:
     return "\n\n".join([head, *(format_method(m, r) for m, r in result["methods"].items())]) + "\n"
 
 
+def _shared_overrides(piece: dict) -> dict:
+    """A piece's ``--set`` overrides that every method reads (all but ``maddpg.*``)."""
+    return {k: v for k, v in piece.get("overrides", {}).items() if not k.startswith("maddpg.")}
+
+
+def _maddpg_overrides(piece: dict) -> dict:
+    """A piece's ``maddpg.*`` overrides (MADDPG's own fields)."""
+    return {k: v for k, v in piece.get("overrides", {}).items() if k.startswith("maddpg.")}
+
+
 def combine(paths: list[str]) -> dict:
     """One sweep from pieces run apart (``bench tune`` per method, or per setting of a
-    method that trains run by run) on the same map, budget and held-out episodes."""
+    method that trains run by run) on the same map, budget and held-out episodes; the
+    ``maddpg.*`` overrides need only agree among the pieces that trained MADDPG (the
+    result carries theirs)."""
     import json
     from pathlib import Path
 
     parts = [json.loads(Path(p).read_text()) for p in paths]
     first = parts[0]
-    check_same_benchmark(paths, parts)
+    # The IPPO methods ignore MADDPG's own fields (maddpg.*): pieces must agree on the rest,
+    # and the pieces that trained MADDPG on those too, so that MADDPG's recipe can change
+    # without retraining the other methods' pieces.
+    check_same_benchmark(paths, [{**p, "overrides": _shared_overrides(p)} for p in parts])
+    own = [(path, _maddpg_overrides(p)) for path, p in zip(paths, parts, strict=True)
+           if "maddpg" in p["methods"]]
+    for path, fields in own[1:]:
+        if fields != own[0][1]:
+            raise ValueError(f"{path}: its maddpg.* overrides {fields!r} differ from "
+                             f"{own[0][0]}'s {own[0][1]!r}")
     out = {k: v for k, v in first.items() if k != "methods"}
+    out["overrides"] = {**_shared_overrides(first), **(own[0][1] if own else {})}
     out["machine"] = [p["machine"] for p in parts]
     # each piece may sweep part of an axis (one step size, one setting): the union
     out["axes"] = {k: sorted({x for p in parts for x in p.get("axes", {}).get(k, [])})
