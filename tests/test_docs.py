@@ -254,7 +254,7 @@ def test_readme_maddpg_full_budget_account_is_its_record():
     start = readme.index("A stronger bonus, `ugv_entropy` 0.5")
     text5 = readme[start:readme.index("## Benchmarks", start)]
     runs5 = {r["seed"]: r for r in res5["runs"]}
-    assert sorted(runs5) == [0, 1] and "seeds 1 and 0 so far" in text5
+    assert sorted(runs5) == [0, 1, 2] and "three seeds, each alone on the box" in text5
     f5 = {s: mean(r["final"]["efficiency"]) for s, r in runs5.items()}
     assert f"at λ {f5[1]:.3f} ({final[1]:.3f} with 0.1)" in text5
     assert (f"{tens('collection_ratio', 111, runs5[1]['curve']):.3f} over its last 10 iterations "
@@ -264,9 +264,17 @@ def test_readme_maddpg_full_budget_account_is_its_record():
     assert f"at {f5[0]:.3f} ({final[0]:.3f})" in text5
     assert (f"at {runs5[0]['swap']['learned_ugv+greedy_uav']:.3f} "
             f"({runs[0]['swap']['learned_ugv+greedy_uav']:.3f})") in text5
-    e = res5["summary"]["maddpg"]["final_efficiency"]
-    assert f"λ {_pm(e)}, an interval that still includes random" in text5
-    assert e["mean"] - e["ci95"] < res5["eval"]["random"]["efficiency"]["mean"]
+    assert f"Seed 2 ends at {f5[2]:.3f} ({final[2]:.3f} with 0.1)" in text5
+    e, rnd = res5["summary"]["maddpg"]["final_efficiency"], res5["eval"]["random"]["efficiency"]
+    assert f"λ is {_pm(e)}, an interval that excludes random ({rnd['mean']:.3f})" in text5
+    assert e["mean"] - e["ci95"] > rnd["mean"]
+    assert f"where 0.1 gave {_pm(res['summary']['maddpg']['final_efficiency'])}" in text5
+    sc = res5["summary"]["maddpg"]
+    assert (f"normalised score, {_pm(sc['final_normalised_score'])} (`best.pt` "
+            f"{_pm(sc['best_normalised_score'])}, a mean of "
+            f"{sc['best_normalised_score']['mean']:.4f}), is just under the 0.3") in text5
+    assert sc["final_normalised_score"]["mean"] < sc["best_normalised_score"]["mean"] < 0.3
+    assert f"(greedy UGV × learned UAV {sc['swap_greedy_ugv+learned_uav']['mean']:.3f})" in text5
 
 
 def test_readme_methods_table_is_the_combined_result():
