@@ -231,9 +231,12 @@ if has tune; then
             --run-dir "${TUNE_RUN_DIR:-$out/tune/runs}"
             --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${TUNE_SEEDS:-2}"
             --eval-episodes "${TUNE_EVAL_EPISODES:-50}" ${TUNE_SET:---set hidden=32 --set epochs=4}
-            # MADDPG is swept with its fixes against the collapse on, the UGV entropy bonus
-            # included (the maddpg part measures each; on the CPU 0.1 gave its first runs
-            # above random); the IPPO methods ignore maddpg.* fields, and pieces combine when
+            # MADDPG is swept from its recipe that the CPU measured above random on three
+            # seeds of three at this budget (README): its fixes against the collapse, the
+            # UGV entropy bonus 0.5, a replay of 256 episodes, a gradient step every 25
+            # world-steps on 256 transitions (set here, since a card's defaults are 8192
+            # and 1024; with those and the bonus at 0.1 its greedy UGVs never released on
+            # an H200). The IPPO methods ignore maddpg.* fields, and pieces combine when
             # the MADDPG pieces agree on them (python -m garl_warp.bench.tune), so another
             # TUNE_MADDPG_SET reruns MADDPG's pieces only.
             ${TUNE_MADDPG_SET:---set maddpg.reward_norm=true --set maddpg.warmup_iterations=5
@@ -241,7 +244,8 @@ if has tune; then
             --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05
             --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
             --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true
-            --set maddpg.ugv_entropy=0.1})
+            --set maddpg.ugv_entropy=0.5 --set maddpg.buffer_episodes=256
+            --set maddpg.update_every=25 --set maddpg.batch_size=256})
     # One process per piece; a piece whose JSON is already in $out/tune is skipped, so a sweep
     # can span machines by carrying those JSONs (a few hundred kB each) and rerunning the part.
     # At most TUNE_JOBS pieces at a time (ours, default 8), so that in a short time on a card the first

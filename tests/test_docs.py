@@ -994,14 +994,17 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     assert at["garl"] == 96 and at["cubicmap"] == 72 and last["ic3net"]["finished"]
     assert all(at[m] == 120 and not last[m]["finished"] for m in ("dgn", "gam", "gat"))
     assert "GARL at 96, CubicMap at 72" in readme
+    # MADDPG's finished pieces are kept apart: the sweep has since moved to another recipe.
     kept = sorted(f.stem for f in (res / "tune-cuda-trainsh").glob("*.json"))
-    assert kept == h200["calls"][-1]["pieces_finished_after"]
-    assert (sum(k.startswith("ae-comm") for k in kept), sum(k.startswith("maddpg") for k in kept)
-            ) == (6, 2) and "ic3net" in kept
+    apart = sorted(f.stem for f in (res / "tune-cuda-trainsh-maddpg-entropy-0.1").glob("*.json"))
+    assert sorted(kept + apart) == h200["calls"][-1]["pieces_finished_after"]
+    assert all(k.startswith("maddpg") for k in apart) and len(apart) == 2
+    assert sum(k.startswith("ae-comm") for k in kept) == 6 and "ic3net" in kept
     assert "finished AE-Comm's 6 settings, IC3Net's whole grid and 2 of MADDPG's 6" in readme
     mb = h200["population_run_folder_mb"].values()
     assert f"run folders ({min(mb)}-{max(mb)} MB each)" in readme
-    paths = [str(res / "tune-cuda-trainsh" / f"{k}.json") for k in kept]
+    paths = [str(res / "tune-cuda-trainsh" / f"{k}.json") for k in kept] + [
+        str(res / "tune-cuda-trainsh-maddpg-entropy-0.1" / f"{k}.json") for k in apart]
     for p in paths:
         piece = json.loads(Path(p).read_text())
         assert piece["device"].startswith("cuda") and piece["methods"] and piece["world_steps"] == 192_000
@@ -1012,6 +1015,17 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     assert all(r["final"]["efficiency"] == 0 for r in md["runs"])
     assert f"at most {max(r['best']['efficiency'] for r in md['runs']):.3f})" in readme
     assert {r["config"]["maddpg"]["buffer_episodes"] for r in md["runs"]} == {8192}
+    assert {r["config"]["maddpg"]["ugv_entropy"] for r in md["runs"]} == {0.1}
+    # The sweep's recipe for MADDPG now is the one measured above random on the CPU.
+    gpu = (ROOT / "benchmarks" / "gpu.sh").read_text()
+    cpu = json.loads((res / "learn-cpu-trainsh-maddpg-ugv-entropy-0.5.json").read_text())
+    recipe = {k: v for k, v in cpu["overrides"].items()
+              if k.startswith("maddpg.") and k != "maddpg.uav_noise"}  # the noise is swept
+    mine = gpu[gpu.index("${TUNE_MADDPG_SET:-"):]
+    mine = " ".join(mine[:mine.index("})")].split())
+    for k, v in recipe.items():
+        assert f"--set {k}={str(v).lower()}" in mine, k
+    assert "--set maddpg.batch_size=256" in mine  # the CPU's default, a card's is 1024
     for m in ("ae-comm", "ic3net"):
         rec = sweep["methods"][m]
         assert len(rec["settings"]) == 6 and rec["chosen"] == {"lr_ugv": 3e-3, "lr_uav": 3e-3,
