@@ -184,6 +184,8 @@ if has maddpg; then
          --set maddpg.ugv_epsilon=0.3 --set maddpg.ugv_epsilon_final=0.05
          --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
          --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true)
+    # cpu-recipe: the one measured above random on three CPU seeds of three (README) and the
+    # tune part's; the others keep a card's replay defaults (8192 episodes, batch 1024).
     declare -A variants=(
         [reference]=""
         [all]="${all[*]}"
@@ -194,6 +196,7 @@ if has maddpg; then
         [update-every-10]="${all[*]} --set maddpg.update_every=10"
         [ugv-entropy-0.1]="${all[*]} --set maddpg.ugv_entropy=0.1"
         [ugv-entropy-0.5]="${all[*]} --set maddpg.ugv_entropy=0.5"
+        [cpu-recipe]="${all[*]} --set maddpg.ugv_entropy=0.5 --set maddpg.buffer_episodes=256 --set maddpg.update_every=25 --set maddpg.batch_size=256"
         [ugv-entropy-0.5-epsilon-floor]="$(echo "${all[*]}" | sed 's/maddpg.ugv_epsilon_final=0.05/maddpg.ugv_epsilon_final=0.3/') --set maddpg.ugv_entropy=0.5"
         [square-bound]="${all[*]/maddpg.uav_bound=disc/maddpg.uav_bound=square}"
         [no-critic-warmup]="${all[*]/maddpg.critic_warmup=true/maddpg.critic_warmup=false}"
@@ -230,7 +233,10 @@ if has tune; then
     common=(--device cuda --map "${TUNE_MAP:-kaist-like}" --world-steps "${TUNE_WORLD_STEPS:-192000}"
             --run-dir "${TUNE_RUN_DIR:-$out/tune/runs}"
             --learn-worlds "${TUNE_WORLDS:-16}" --seeds "${TUNE_SEEDS:-2}"
-            --eval-episodes "${TUNE_EVAL_EPISODES:-50}" ${TUNE_SET:---set hidden=32 --set epochs=4}
+            --eval-episodes "${TUNE_EVAL_EPISODES:-50}"
+            # population_calls=vmap: what the committed pieces ran with (each IPPO method's
+            # runs called under vmap); pieces of another TUNE_SET do not combine with them.
+            ${TUNE_SET:---set hidden=32 --set epochs=4 --set population_calls=vmap}
             # MADDPG is swept from its recipe that the CPU measured above random on three
             # seeds of three at this budget (README): its fixes against the collapse, the
             # UGV entropy bonus 0.5, a replay of 256 episodes, a gradient step every 25
@@ -279,6 +285,11 @@ if has tune; then
             [[ -s "$out/tune/$m.json" ]] && { echo "tune: $m is done, skipped"; continue; }
             for lr in $lrs; do piece "$m-$lr" --methods "$m" --lr "$lr" --ent "${ents// /,}"; done
         else
+            # pieces split by step size would train their runs twice: go on with those instead
+            if compgen -G "$out/tune/$m-[0-9]*.json" > /dev/null; then
+                echo "tune: $m has pieces split by step size; not trained as a whole (TUNE_SPLIT=lr goes on with them)"
+                continue
+            fi
             piece "$m" --methods "$m" --lr "${lrs// /,}" --ent "${ents// /,}"
         fi
     done
@@ -296,6 +307,8 @@ if has tune; then
                         piece "$m-$lr-$x-seed$s" --methods "$m" --lr "$lr" "${second[0]}" "$x" \
                             --seeds 1 --seed-start "$s"
                     done
+                elif compgen -G "$out/tune/$m-$lr-$x-seed*.json" > /dev/null; then
+                    echo "tune: $m-$lr-$x has pieces split by seed; not trained as a whole (TUNE_SPLIT=lr goes on with them)"
                 else
                     piece "$m-$lr-$x" --methods "$m" --lr "$lr" "${second[0]}" "$x"
                 fi

@@ -274,7 +274,9 @@ def test_readme_maddpg_full_budget_account_is_its_record():
             f"{_pm(sc['best_normalised_score'])}, a mean of "
             f"{sc['best_normalised_score']['mean']:.4f}), is just under the 0.3") in text5
     assert sc["final_normalised_score"]["mean"] < sc["best_normalised_score"]["mean"] < 0.3
-    assert f"(greedy UGV × learned UAV {sc['swap_greedy_ugv+learned_uav']['mean']:.3f})" in text5
+    assert (f"(learned UGV × greedy UAV {sc['swap_learned_ugv+greedy_uav']['mean']:.3f}, greedy UGV "
+            f"× learned UAV {sc['swap_greedy_ugv+learned_uav']['mean']:.3f}; greedy "
+            f"{res5['eval']['greedy']['efficiency']['mean']:.3f})") in text5
 
 
 def test_readme_methods_table_is_the_combined_result():
@@ -974,8 +976,10 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     pops = [p["world_steps_per_s_in_all"] for p in h100["calls"][-1]["pieces"].values()
             if "runs" in p]
     assert len(pops) == 6
-    assert f"last iterations ran at {sum(pops):.2e} world-steps/s together".replace(
-        "e+04", "e4") in readme
+    lines = [sum(p["world_steps_per_s_in_all"] for p in c["pieces"].values() if "runs" in p)
+             for c in h200["calls"][1:]]
+    assert (f"summed to {sum(pops):.2e} world-steps/s on the H100 and to {lines[0]:.2e} and "
+            f"{lines[1]:.2e} in the H200's second and third runs").replace("e+04", "e4") in readme
     busy = [u for c in h200["calls"] for u in c["gpu_utilization_percent_samples"][1:] if u > 50]
     assert f"the H200 {min(busy)}-{max(busy)} % busy while they ran" in readme
     walls = []
@@ -996,22 +1000,26 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     assert "GARL at 96, CubicMap at 72" in readme
     # MADDPG's finished pieces are kept apart: the sweep has since moved to another recipe.
     kept = sorted(f.stem for f in (res / "tune-cuda-trainsh").glob("*.json"))
-    apart = sorted(f.stem for f in (res / "tune-cuda-trainsh-maddpg-entropy-0.1").glob("*.json"))
+    apart = sorted(f.stem for f in (res / "tune-cuda-trainsh-maddpg-first-recipe").glob("*.json"))
     assert sorted(kept + apart) == h200["calls"][-1]["pieces_finished_after"]
     assert all(k.startswith("maddpg") for k in apart) and len(apart) == 2
     assert sum(k.startswith("ae-comm") for k in kept) == 6 and "ic3net" in kept
-    assert "finished AE-Comm's 6 settings, IC3Net's whole grid and 2 of MADDPG's 6" in readme
+    cards = sorted(json.loads((res / "tune-cuda-trainsh" / f"{k}.json").read_text())["machine"]["gpu"]
+                   for k in kept if k.startswith("ae-comm"))
+    assert [cards.count(c) for c in sorted(set(cards))] == [3, 3]
+    assert ("finished AE-Comm's 6 settings (3 on each card; training code the same at both "
+            "commits), IC3Net's whole grid and 2 of MADDPG's 6 settings") in readme
     mb = h200["population_run_folder_mb"].values()
-    assert f"run folders ({min(mb)}-{max(mb)} MB each)" in readme
+    assert f"GARL's and CubicMap's too ({min(mb)}-{max(mb)} MB each, too large to keep)" in readme
     paths = [str(res / "tune-cuda-trainsh" / f"{k}.json") for k in kept] + [
-        str(res / "tune-cuda-trainsh-maddpg-entropy-0.1" / f"{k}.json") for k in apart]
+        str(res / "tune-cuda-trainsh-maddpg-first-recipe" / f"{k}.json") for k in apart]
     for p in paths:
         piece = json.loads(Path(p).read_text())
         assert piece["device"].startswith("cuda") and piece["methods"] and piece["world_steps"] == 192_000
     sweep = tune.combine(paths)
     md = sweep["methods"]["maddpg"]
     tail = [x for r in md["runs"] for x in r["curve"]["efficiency"][-5:]]
-    assert f"train at λ {min(tail):.2f}-{max(tail):.2f} with exploration" in readme
+    assert f"trains at λ {min(tail):.2f}-{max(tail):.2f} with exploration" in readme
     assert all(r["final"]["efficiency"] == 0 for r in md["runs"])
     assert f"at most {max(r['best']['efficiency'] for r in md['runs']):.3f})" in readme
     assert {r["config"]["maddpg"]["buffer_episodes"] for r in md["runs"]} == {8192}

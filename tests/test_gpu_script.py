@@ -62,6 +62,21 @@ def test_tune_part_caps_skips_and_splits(tmp_path):
             for r in rows if r[0] == "S"] == ["maddpg-3e-3-0.3-seed1.json"]
 
 
+def test_tune_part_splits_lone_methods_per_seed(tmp_path):
+    rows = _run(tmp_path, TUNE_SEEDS="3", TUNE_LRS="1e-3", TUNE_NOISES="0.3", TUNE_METHODS=" ",
+                TUNE_LONE="maddpg")
+    starts = sorted(r[2].split("--seed-start ")[1].split()[0] for r in rows if r[0] == "S")
+    assert starts == ["0", "1", "2"]
+
+
+def test_tune_part_method_split_leaves_split_pieces_alone(tmp_path):
+    # Pieces split by step size or seed, done earlier, are not trained again as a whole.
+    _run(tmp_path, TUNE_JOBS="4", TUNE_METHODS="garl", TUNE_LONE="maddpg")
+    rows = _run(tmp_path, TUNE_SPLIT="method", TUNE_JOBS="4", TUNE_METHODS="garl",
+                TUNE_LONE="maddpg")
+    assert [r for r in rows if r[0] == "S"] == []
+
+
 def test_tune_part_whole_pieces_count_for_split_ones(tmp_path):
     # A method's whole grid (TUNE_SPLIT=method) or a setting's two seeds in one piece, done
     # earlier, are not trained again piece by piece.

@@ -52,18 +52,25 @@ def test_tune_sweeps_every_method_through_one_grid(tmp_path):
     assert {m: r["chosen"] for m, r in both["methods"].items()} == \
         {m: r["chosen"] for m, r in res["methods"].items()}
     # MADDPG's own fields need only agree among the pieces that trained it: an IPPO piece
-    # run with other maddpg.* fields still combines, and the result keeps MADDPG's.
-    ippo = json.loads(parts[0].read_text())
-    assert "maddpg" not in ippo["methods"]
-    ippo["overrides"] = {**ippo["overrides"], "maddpg.ugv_entropy": 0.7}
+    # run with other maddpg.* fields (first, so that its fields would be the ones a careless
+    # combine keeps) still combines, and the result keeps MADDPG's, which its registry
+    # setting carries.
+    ippo, mad_piece = (json.loads(p.read_text()) for p in parts)
+    assert "maddpg" not in ippo["methods"] and "maddpg" in mad_piece["methods"]
+    ippo["overrides"] = {**ippo["overrides"], "maddpg.ugv_entropy": 0.1}
     parts[0].write_text(json.dumps(ippo))
+    mad_piece["overrides"] = {**mad_piece["overrides"], "maddpg.ugv_entropy": 0.5}
+    parts[1].write_text(json.dumps(mad_piece))
     tune.main([str(tmp_path / "all2.json"), *map(str, parts)])
     again = json.loads((tmp_path / "all2.json").read_text())
-    assert again["overrides"] == both["overrides"] and "maddpg.ugv_entropy" not in again["overrides"]
-    mad_piece = json.loads(parts[1].read_text())
+    assert again["overrides"]["maddpg.ugv_entropy"] == 0.5
+    assert {k: v for k, v in again["overrides"].items() if not k.startswith("maddpg.")} == \
+        {k: v for k, v in both["overrides"].items() if not k.startswith("maddpg.")}
+    assert tune.tuned_setting("maddpg", again)["maddpg.ugv_entropy"] == 0.5
+    assert "maddpg.ugv_entropy" not in tune.tuned_setting("garl-no-mc-e", again)
     other = {**mad_piece, "overrides": {**mad_piece["overrides"], "maddpg.ugv_entropy": 0.7}}
     (tmp_path / "mad2.json").write_text(json.dumps(other))
-    with pytest.raises(ValueError, match="maddpg.* overrides"):
+    with pytest.raises(ValueError, match=r"maddpg\.\* overrides"):
         tune.combine([str(parts[1]), str(tmp_path / "mad2.json")])
     with pytest.raises(ValueError, match="overrides"):  # a field every method reads
         ippo["overrides"]["hidden"] = 7
