@@ -1034,6 +1034,13 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     for k, v in recipe.items():
         assert f"--set {k}={str(v).lower()}" in mine, k
     assert "--set maddpg.batch_size=256" in mine  # the CPU's default, a card's is 1024
+    # The part's default TUNE_SET is what the committed pieces ran with, or the next
+    # machine's pieces would not combine with them.
+    tset = gpu[gpu.index("${TUNE_SET:-") + len("${TUNE_SET:-"):]
+    tset = dict(x.strip().split("=", 1) for x in tset[:tset.index("}")].split("--set")[1:])
+    for p in paths:
+        piece = json.loads(Path(p).read_text())["overrides"]
+        assert {k: str(v) for k, v in piece.items() if not k.startswith("maddpg.")} == tset, p
     for m in ("ae-comm", "ic3net"):
         rec = sweep["methods"][m]
         assert len(rec["settings"]) == 6 and rec["chosen"] == {"lr_ugv": 3e-3, "lr_uav": 3e-3,
