@@ -274,6 +274,8 @@ def test_readme_maddpg_full_budget_account_is_its_record():
             f"{_pm(sc['best_normalised_score'])}, a mean of "
             f"{sc['best_normalised_score']['mean']:.4f}), is just under the 0.3") in text5
     assert sc["final_normalised_score"]["mean"] < sc["best_normalised_score"]["mean"] < 0.3
+    assert (f"its three seeds at this budget score {_pm(sc['final_normalised_score'])}, "
+            f"λ {_pm(e)})") in readme  # beside the every-method table
     assert (f"(learned UGV × greedy UAV {sc['swap_learned_ugv+greedy_uav']['mean']:.3f}, greedy UGV "
             f"× learned UAV {sc['swap_greedy_ugv+learned_uav']['mean']:.3f}; greedy "
             f"{res5['eval']['greedy']['efficiency']['mean']:.3f})") in text5
