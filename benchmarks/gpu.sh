@@ -185,7 +185,8 @@ if has maddpg; then
          --set maddpg.uav_bound=disc --set maddpg.critic_warmup=true
          --set maddpg.uav_flight_terminal=true --set maddpg.critic_own_action=true)
     # cpu-recipe: the one measured above random on three CPU seeds of three (README) and the
-    # tune part's; the others keep a card's replay defaults (8192 episodes, batch 1024).
+    # tune part's; cpu-recipe-entropy-to-0.1 lets its bonus fall to 0.1 over the run; the
+    # others keep a card's replay defaults (8192 episodes, batch 1024).
     declare -A variants=(
         [reference]=""
         [all]="${all[*]}"
@@ -197,6 +198,7 @@ if has maddpg; then
         [ugv-entropy-0.1]="${all[*]} --set maddpg.ugv_entropy=0.1"
         [ugv-entropy-0.5]="${all[*]} --set maddpg.ugv_entropy=0.5"
         [cpu-recipe]="${all[*]} --set maddpg.ugv_entropy=0.5 --set maddpg.buffer_episodes=256 --set maddpg.update_every=25 --set maddpg.batch_size=256"
+        [cpu-recipe-entropy-to-0.1]="${all[*]} --set maddpg.ugv_entropy=0.5 --set maddpg.ugv_entropy_final=0.1 --set maddpg.buffer_episodes=256 --set maddpg.update_every=25 --set maddpg.batch_size=256"
         [ugv-entropy-0.5-epsilon-floor]="$(echo "${all[*]}" | sed 's/maddpg.ugv_epsilon_final=0.05/maddpg.ugv_epsilon_final=0.3/') --set maddpg.ugv_entropy=0.5"
         [square-bound]="${all[*]/maddpg.uav_bound=disc/maddpg.uav_bound=square}"
         [no-critic-warmup]="${all[*]/maddpg.critic_warmup=true/maddpg.critic_warmup=false}"

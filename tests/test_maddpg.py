@@ -245,6 +245,32 @@ def test_exploration_schedules_fall_linearly(tmp_path):
     assert tr.schedule(2)[2] == pytest.approx(0.3)
     with pytest.raises(ValueError, match="ugv_epsilon"):
         MADDPGConfig(ugv_epsilon=1.5).validate()
+    assert [tr.entropy_weight(i) for i in (0, 4)] == [0.0, 0.0]  # no bonus, no schedule
+
+
+def test_ugv_entropy_schedule_falls_linearly_and_reaches_the_loss(tmp_path):
+    """ugv_entropy_final: the weight falls linearly, and the update's actor loss uses the
+    iteration's weight: at the last iteration a 0.5 -> 0 schedule's loss is the loss
+    without a bonus, at the first it is not."""
+    def learner(sub, **kw):
+        m = MADDPGConfig(buffer_episodes=4, batch_size=16, **kw)
+        return make_trainer(TrainConfig(method="maddpg", run_dir=str(tmp_path / sub),
+                                        **{**TINY, "iterations": 5, "maddpg": m})).learner
+
+    sched, none = learner("s", ugv_entropy=0.5, ugv_entropy_final=0.0), learner("n")
+    assert [sched.entropy_weight(i) for i in (0, 2, 4)] == pytest.approx([0.5, 0.25, 0.0])
+    losses = {}
+    for name, tr in (("sched", sched), ("none", none)):
+        for it in (4, 0):
+            torch.manual_seed(0)
+            tr.rollout(0)
+            torch.manual_seed(1)
+            out = tr.update(it, torch.Generator())
+            losses[name, it] = float(out["ugv_actor"])
+            assert float(out["ugv_entropy_weight"]) == pytest.approx(tr.entropy_weight(it))
+    assert losses["sched", 4] == losses["none", 4] and losses["sched", 0] != losses["none", 0]
+    with pytest.raises(ValueError, match="ugv_entropy_final"):
+        MADDPGConfig(ugv_entropy_final=-0.1).validate()
 
 
 def test_uav_bounds():

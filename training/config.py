@@ -63,6 +63,11 @@ class MADDPGConfig:
     is below a drive's keeps a probability that falls with the gap instead of saturating
     to none, so the actor can turn back once the UAVs and stop choices make releases pay
     (ours; 0 = none, the reference code's actor loss)."""
+    ugv_entropy_final: float | None = None
+    """Where set, the entropy weight falls linearly from ``ugv_entropy`` (the first
+    iteration) to this (the last), as the exploration schedules do: a strong bonus early
+    keeps releases alive while the UAV actors are poor, a weak one late lets the stop
+    choices sharpen (ours; None = constant)."""
     reward_norm: bool = False
     """Critics learn returns in running standard units: each agent type's rewards are
     divided by the running standard deviation of its stored semi-MDP returns (updated
@@ -139,6 +144,9 @@ class MADDPGConfig:
         for name in ("reg", "uav_noise", "ugv_entropy"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"MADDPGConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.ugv_entropy_final is not None and not self.ugv_entropy_final >= 0:
+            raise ValueError(f"MADDPGConfig.ugv_entropy_final must be >= 0, got "
+                             f"{self.ugv_entropy_final!r}")
         return self
 
 

@@ -163,6 +163,7 @@ class MADDPG(Learner):
               "uav_critic": m.lr_critic}
         self.opts = {k: torch.optim.Adam(v.parameters(), lr=lr[k]) for k, v in self.nets.items()}
         self._tau = m.gumbel_tau  # the actor loss's temperature, set per iteration
+        self._ent = m.ugv_entropy  # the UGV actor's entropy weight, set per iteration
         # Per agent type: the scale of its returns (MADDPGConfig.reward_norm).
         self.ret_norm = {k: ReturnNormaliser(cfg.value_norm_decay).to(self.device)
                          for k in ("ugv", "uav")}
@@ -180,6 +181,15 @@ class MADDPG(Learner):
 
         return (lerp(m.gumbel_tau, m.gumbel_tau_final), lerp(m.uav_noise, m.uav_noise_final),
                 lerp(m.ugv_epsilon, m.ugv_epsilon_final))
+
+    def entropy_weight(self, iteration: int) -> float:
+        """The UGV actor's entropy weight at ``iteration`` (from 0): ``ugv_entropy``,
+        falling linearly to ``ugv_entropy_final`` at the last iteration where it is set."""
+        m = self.cfg.maddpg
+        if m.ugv_entropy_final is None:
+            return m.ugv_entropy
+        frac = min(1.0, iteration / max(1, self.cfg.iterations - 1))
+        return m.ugv_entropy + (m.ugv_entropy_final - m.ugv_entropy) * frac
 
     def warming_up(self, iteration: int) -> bool:
         """Whether ``iteration`` acts uniformly and takes no actor step (nor any critic
@@ -370,8 +380,8 @@ class MADDPG(Learner):
             own = ugv_choice(logits, self._tau)
             ja_ugv = ja_ugv * (1 - sel) + own.unsqueeze(1) * sel
             reg = logits.masked_fill(~mask, 0.0).pow(2).sum() / mask.sum()
-            if m.ugv_entropy > 0:
-                bonus = m.ugv_entropy * ugv_entropy(logits, mask).mean()
+            if self._ent > 0:
+                bonus = self._ent * ugv_entropy(logits, mask).mean()
         else:
             pre = self.uav_actor(f["uav_crop"][rows, t, a], f["uav_vec"][rows, t, a])
             own = torch.cat([uav_squash(pre, m.uav_bound), torch.ones_like(pre[:, :1])], dim=-1)
@@ -413,6 +423,7 @@ class MADDPG(Learner):
         type has any transition yet."""
         env, m = self.env, self.cfg.maddpg
         self._tau, noise, eps = self.schedule(iteration)
+        self._ent = self.entropy_weight(iteration)
         warm = self.warming_up(iteration)
         kinds = () if warm and not m.critic_warmup else tuple(
             k for k in ("ugv", "uav") if float(self.samplers[k].count) > 0)
@@ -426,7 +437,7 @@ class MADDPG(Learner):
         out = {k: torch.stack(v).mean() for k, v in logs.items()}
         out["beta"] = torch.tensor(beta)
         out["gumbel_tau"], out["uav_noise"] = torch.tensor(self._tau), torch.tensor(noise)
-        out["ugv_epsilon"] = torch.tensor(eps)
+        out["ugv_epsilon"], out["ugv_entropy_weight"] = torch.tensor(eps), torch.tensor(self._ent)
         if m.reward_norm:
             out["ugv_return_std"] = self.ret_norm["ugv"].std.detach().clone()
             out["uav_return_std"] = self.ret_norm["uav"].std.detach().clone()
