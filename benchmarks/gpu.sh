@@ -187,6 +187,8 @@ if has maddpg; then
     # cpu-recipe: the one measured above random on three CPU seeds of three (README) and the
     # tune part's; cpu-recipe-entropy-to-0.1 lets its bonus fall to 0.1 over the run; the
     # others keep a card's replay defaults (8192 episodes, batch 1024).
+    recipe=("${all[@]}" --set maddpg.ugv_entropy=0.5 --set maddpg.buffer_episodes=256
+            --set maddpg.update_every=25 --set maddpg.batch_size=256)
     declare -A variants=(
         [reference]=""
         [all]="${all[*]}"
@@ -197,8 +199,8 @@ if has maddpg; then
         [update-every-10]="${all[*]} --set maddpg.update_every=10"
         [ugv-entropy-0.1]="${all[*]} --set maddpg.ugv_entropy=0.1"
         [ugv-entropy-0.5]="${all[*]} --set maddpg.ugv_entropy=0.5"
-        [cpu-recipe]="${all[*]} --set maddpg.ugv_entropy=0.5 --set maddpg.buffer_episodes=256 --set maddpg.update_every=25 --set maddpg.batch_size=256"
-        [cpu-recipe-entropy-to-0.1]="${all[*]} --set maddpg.ugv_entropy=0.5 --set maddpg.ugv_entropy_final=0.1 --set maddpg.buffer_episodes=256 --set maddpg.update_every=25 --set maddpg.batch_size=256"
+        [cpu-recipe]="${recipe[*]}"
+        [cpu-recipe-entropy-to-0.1]="${recipe[*]} --set maddpg.ugv_entropy_final=0.1"
         [ugv-entropy-0.5-epsilon-floor]="$(echo "${all[*]}" | sed 's/maddpg.ugv_epsilon_final=0.05/maddpg.ugv_epsilon_final=0.3/') --set maddpg.ugv_entropy=0.5"
         [square-bound]="${all[*]/maddpg.uav_bound=disc/maddpg.uav_bound=square}"
         [no-critic-warmup]="${all[*]/maddpg.critic_warmup=true/maddpg.critic_warmup=false}"

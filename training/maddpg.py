@@ -174,22 +174,23 @@ class MADDPG(Learner):
         each falls linearly to its ``_final`` value at the last iteration where one is
         set."""
         m = self.cfg.maddpg
-        frac = min(1.0, iteration / max(1, self.cfg.iterations - 1))
-
-        def lerp(a, b):
-            return a if b is None else a + (b - a) * frac
-
-        return (lerp(m.gumbel_tau, m.gumbel_tau_final), lerp(m.uav_noise, m.uav_noise_final),
-                lerp(m.ugv_epsilon, m.ugv_epsilon_final))
+        return (self._lerp(iteration, m.gumbel_tau, m.gumbel_tau_final),
+                self._lerp(iteration, m.uav_noise, m.uav_noise_final),
+                self._lerp(iteration, m.ugv_epsilon, m.ugv_epsilon_final))
 
     def entropy_weight(self, iteration: int) -> float:
         """The UGV actor's entropy weight at ``iteration`` (from 0): ``ugv_entropy``,
         falling linearly to ``ugv_entropy_final`` at the last iteration where it is set."""
         m = self.cfg.maddpg
-        if m.ugv_entropy_final is None:
-            return m.ugv_entropy
+        return self._lerp(iteration, m.ugv_entropy, m.ugv_entropy_final)
+
+    def _lerp(self, iteration: int, first: float, last: float | None) -> float:
+        """``first`` at iteration 0, falling linearly to ``last`` at the run's last
+        iteration; ``first`` throughout where ``last`` is None."""
+        if last is None:
+            return first
         frac = min(1.0, iteration / max(1, self.cfg.iterations - 1))
-        return m.ugv_entropy + (m.ugv_entropy_final - m.ugv_entropy) * frac
+        return first + (last - first) * frac
 
     def warming_up(self, iteration: int) -> bool:
         """Whether ``iteration`` acts uniformly and takes no actor step (nor any critic
