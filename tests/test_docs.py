@@ -1001,7 +1001,9 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     assert all(at[m] == 120 and not last[m]["finished"] for m in ("dgn", "gam", "gat"))
     assert "GARL at 96, CubicMap at 72" in readme
     # MADDPG's finished pieces are kept apart: the sweep has since moved to another recipe.
-    kept = sorted(f.stem for f in (res / "tune-cuda-trainsh").glob("*.json"))
+    later = json.loads((res / "h100-tune-sweep-2026-12-23.json").read_text())
+    kept = sorted(f.stem for f in (res / "tune-cuda-trainsh").glob("*.json")
+                  if f.stem not in later["pieces_finished_after"])
     apart = sorted(f.stem for f in (res / "tune-cuda-trainsh-maddpg-first-recipe").glob("*.json"))
     assert sorted(kept + apart) == h200["calls"][-1]["pieces_finished_after"]
     assert all(k.startswith("maddpg") for k in apart) and len(apart) == 2
@@ -1053,6 +1055,41 @@ def test_readme_gpu_sweep_numbers_are_its_records():
         for s in rec["settings"]:  # every interval overlaps the choice's
             o = s["best_normalised_score"]
             assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], (m, s["setting"])
+
+
+def test_readme_dgn_sweep_is_its_record():
+    """README's account of DGN's sweep on an H100 (pieces, rate, choice) is its record's and
+    its pieces', and the committed pieces are the ones that call finished."""
+    import json
+
+    from garl_warp.bench import tune
+
+    res = ROOT / "benchmarks" / "results"
+    rec = json.loads((res / "h100-tune-sweep-2026-12-23.json").read_text())
+    readme = _flat("README.md")
+    assert "H100" in rec["card"] and f"commit {rec['commit']}, one call" in readme
+    (call,) = rec["calls"]
+    ps = call["pieces"].values()
+    assert all(p["finished"] for p in ps) and len(ps) == 3
+    assert rec["pieces_finished_after"] == ["dgn-1e-3", "dgn-3e-3", "dgn-3e-4"]
+    paths = [res / "tune-cuda-trainsh" / f"{k}.json" for k in rec["pieces_finished_after"]]
+    assert all(json.loads(p.read_text())["machine"]["gpu"] == rec["card"] for p in paths)
+    walls = sum((p["iteration"] - p["first_iteration"]) * p["runs"] * 16 * 100
+                / (p["seconds"] - p["first_seconds"]) for p in ps)
+    slowest = max(p["piece_seconds"] for p in ps)
+    busy = [u for u in call["gpu_utilization_percent_samples"] if u > 50]
+    assert (f"all three finished, the slowest in {slowest} s, their 12 runs' wall-clock progress "
+            f"{walls:.1e} world-steps/s together (the H100 {min(busy)}-{max(busy)} % busy)"
+            ).replace("e+04", "e4") in readme
+    sweep = tune.combine([str(p) for p in paths])["methods"]["dgn"]
+    assert len(sweep["settings"]) == 6
+    assert sweep["chosen"] == {"lr_ugv": 1e-3, "lr_uav": 1e-3, "ent_coef": 0.003}
+    pick = next(s for s in sweep["settings"] if s["setting"] == sweep["chosen"])
+    b = pick["best_normalised_score"]
+    assert f"DGN chooses lr 1e-3 with c_2 0.003 (`best.pt` normalised score {_pm(b)}" in readme
+    for s in sweep["settings"]:  # every interval overlaps the choice's
+        o = s["best_normalised_score"]
+        assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], s["setting"]
 
 
 def test_readme_gpu_numbers_are_the_h200_record():
