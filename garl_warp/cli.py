@@ -175,7 +175,7 @@ def _float_list(flag: str, text: str | None, default: tuple[float, ...]) -> tupl
 def _bench(a: argparse.Namespace) -> None:
     from .bench.env_bench import DEFAULT_WORLDS, QUICK_WORLDS, run_env_bench
     from .bench.suite import PARTS
-    from .bench.train_bench import TRAIN_WORLDS, TRAIN_WORLDS_CPU
+    from .bench.train_bench import TRAIN_ITERATIONS, TRAIN_WORLDS, TRAIN_WORLDS_CPU
     from .console import check_maps, check_methods
     from .io import check_output_path, check_run_dir
     from .training.config import check_device
@@ -193,6 +193,12 @@ def _bench(a: argparse.Namespace) -> None:
         if bad or not a.parts:
             raise ValueError(f"--parts {','.join(a.parts)!r}: unknown part(s) {bad}; choose from "
                              f"{','.join(PARTS)}")
+    if a.what == "flops":
+        from .bench.flops import FLOPS_ITERATIONS, FLOPS_WORLDS
+
+        a.train_worlds = FLOPS_WORLDS if a.train_worlds is None else a.train_worlds
+        a.train_iterations = FLOPS_ITERATIONS if a.train_iterations is None else a.train_iterations
+    a.train_iterations = TRAIN_ITERATIONS if a.train_iterations is None else a.train_iterations
     if a.train_worlds is None:
         # CUDA's default where training runs on a card, else the CPU's (16: 2048 worlds of
         # training take minutes per iteration on a CPU).
@@ -212,7 +218,7 @@ def _bench(a: argparse.Namespace) -> None:
         from .bench.tune import TUNE_SEEDS
 
         a.seeds = TUNE_SEEDS if a.what == "tune" else LEARN_SEEDS
-    if a.what in ("learn", "train", "tune"):
+    if a.what in ("learn", "train", "tune", "flops"):
         # Before any work: learn evaluates random and greedy for minutes first.
         check_methods(tuple(x for x in a.methods.split(",") if x), "--methods")
     if a.what == "soak":
@@ -267,6 +273,15 @@ def _bench(a: argparse.Namespace) -> None:
                  int(a.world_steps or LEARN_WORLD_STEPS), a.learn_worlds, a.map, a.device,
                  a.eval_episodes, parse_overrides(a.set), parse_overrides(a.env, env=True),
                  a.out, a.population, a.run_dir)
+    elif a.what == "flops":
+        from .bench.flops import run_flops_bench
+        from .bench.learn_bench import parse_overrides
+
+        run_flops_bench(tuple(a.methods.split(",")), a.map, a.train_worlds,
+                        a.train_iterations,
+                        out=a.out, env_overrides=parse_overrides(a.env, env=True),
+                        **parse_overrides(a.set))
+        print(f"wrote {a.out}")
     elif a.what == "train":
         from .bench.learn_bench import parse_overrides
         from .bench.train_bench import run_train_bench
@@ -315,6 +330,7 @@ def _sci(x: float) -> str:
 def build_parser() -> argparse.ArgumentParser:
     # The defaults shown here are the functions' own, read from where they are defined.
     from .bench.env_bench import DEFAULT_WORLDS, QUICK_WORLDS
+    from .bench.flops import FLOPS_ITERATIONS
     from .bench.learn_bench import LEARN_SEEDS, LEARN_WORLD_STEPS, LEARN_WORLDS
     from .bench.soak import SOAK_WORLD_STEPS, SOAK_WORLDS
     from .bench.train_bench import TRAIN_ITERATIONS, TRAIN_WORLDS, TRAIN_WORLDS_CPU
@@ -393,7 +409,8 @@ def build_parser() -> argparse.ArgumentParser:
     bp = sub.add_parser("bench", help="benchmarks (tables + JSON)", formatter_class=fmt,
                         description="throughput benchmarks and the soak test; each prints a "
                                     "table and writes JSON to --out")
-    bp.add_argument("what", nargs="?", choices=("all", "env", "train", "learn", "tune", "soak"),
+    bp.add_argument("what", nargs="?", choices=("all", "env", "train", "learn", "tune", "soak",
+                                                    "flops"),
                     default="all",
                     help="all: every throughput part in one run; env: env throughput only; "
                          "train: training iterations only; learn: methods x seeds trained "
@@ -401,7 +418,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "every method through one grid of step sizes x exploration weights "
                          "at learn's budget, the best setting per method; soak: a "
                          "long random-action run checking NaN/inf, metric invariants and "
-                         "memory drift")
+                         "memory drift; flops: the networks' matmul and convolution work per "
+                         "world-step of a training iteration, counted on the CPU")
     bp.add_argument("--quick", action="store_true", help="a < 1 minute run on the CPU")
     bp.add_argument("--map", default="kaist-like", help="built-in name, map file or folder")
     bp.add_argument("--worlds", help=f"comma-separated world counts (default: "
@@ -415,8 +433,9 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--train-worlds", type=int, default=None,
                     help=f"worlds per training run of 'train' and of the training part "
                          f"(default: {TRAIN_WORLDS} on CUDA, {TRAIN_WORLDS_CPU} on the CPU)")
-    bp.add_argument("--train-iterations", type=int, default=TRAIN_ITERATIONS,
-                    help="iterations of the training part")
+    bp.add_argument("--train-iterations", type=int, default=None,
+                    help=f"iterations of the training part (default: {TRAIN_ITERATIONS}; "
+                         f"flops: {FLOPS_ITERATIONS}, the last one counted)")
     bp.add_argument("--populations", default=None, metavar="R,R,...",
                     help="train: time populations of these sizes (R runs of --train-worlds "
                          "worlds each in one process, garl-warp train --seeds) against one "

@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import pytest
 import torch
 
 from garl_warp.models.registry import method_names
@@ -121,9 +122,10 @@ def test_profile_covers_the_pipeline(monkeypatch):
 def test_command_line_defaults_are_the_functions():
     import inspect
 
+    from garl_warp.bench.flops import FLOPS_ITERATIONS, run_flops_bench
     from garl_warp.bench.learn_bench import LEARN_SEEDS, run_learn_bench
     from garl_warp.bench.soak import run_soak
-    from garl_warp.bench.train_bench import TRAIN_WORLDS, run_train_bench
+    from garl_warp.bench.train_bench import TRAIN_ITERATIONS, TRAIN_WORLDS, run_train_bench
     from garl_warp.bench.tune import TUNE_SEEDS, run_tune
     from garl_warp.cli import build_parser
 
@@ -144,7 +146,36 @@ def test_command_line_defaults_are_the_functions():
     assert a.soak_worlds == default(run_soak, "num_worlds")
     assert a.train_worlds is None  # resolved by device: CUDA's default, or the CPU's
     assert default(run_train_bench, "num_worlds") == TRAIN_WORLDS
-    assert a.train_iterations == default(run_train_bench, "iterations")
+    # --train-iterations is resolved per command: train's, or flops' FLOPS_ITERATIONS.
+    assert a.train_iterations is None
+    assert default(run_train_bench, "iterations") == TRAIN_ITERATIONS
+    assert default(run_flops_bench, "iterations") == FLOPS_ITERATIONS
+def test_bench_flops_counts_the_uav_cnn_of_every_rollout_call(tmp_path):
+    """The rollout calls the UAV CNN on every UAV at every slot and once more for the
+    bootstrap value at the episode's end: its convolution FLOPs are exactly that many
+    crops times one crop's multiply-adds (x2) from the layers' shapes."""
+    from garl_warp.env import EnvConfig
+
+    out = tmp_path / "flops.json"
+    _run("flops", "--methods", "garl", "--train-worlds", "2", "--train-iterations", "1",
+         "--set", "hidden=8", "--set", "mc_layers=1", "--set", "e_layers=1",
+         "--env", "episode_slots=8", "--out", str(out))
+    (rec,) = json.loads(out.read_text())["records"]
+    env = EnvConfig.from_kwargs(episode_slots=8)
+    s, macs, c_in = env.crop_cells, 0, 3
+    for c_out, stride in ((16, 1), (32, 2), (32, 2)):  # models.uav_encoder.UAVEncoder.cnn
+        s = (s + 2 - 3) // stride + 1
+        macs += s * s * c_out * c_in * 9
+        c_in = c_out
+    crops = (env.episode_slots + 1) * 2 * env.num_uavs
+    assert rec["rollout_by_op"]["convolution"] == 2 * macs * crops
+    assert rec["world_steps"] == 2 * env.episode_slots
+    # The update's work is forward and backward of the minibatches it stepped.
+    assert rec["update_by_op"]["convolution_backward"] > 0 and rec["update_steps"]["uav_steps"] > 0
+    assert rec["flops_per_world_step"] == pytest.approx(
+        (rec["rollout_flops"] + rec["update_flops"]) / rec["world_steps"])
+
+
 def test_bench_learn_runs_maddpg(tmp_path):
     out = tmp_path / "learn.json"
     _run("learn", "--methods", "maddpg", "--seeds", "1", "--world-steps", "32", "--learn-worlds",

@@ -1384,6 +1384,40 @@ def test_learning_doc_fast_defaults_row_is_the_result():
     assert new["population"] and new["overrides"] == {"hidden": 32, "epochs": 4}
 
 
+def test_benchmarks_doc_flops_account_is_its_records():
+    """docs/benchmarks.md's account of the work per world-step (the card's rate over the
+    counted work, the target's ask, the UAV network's share) is the two records'."""
+    import json
+
+    res = ROOT / "benchmarks" / "results"
+    flops = {r["method"]: r for r in json.loads((res / "flops-cpu.json").read_text())["records"]}
+    card = json.loads((res / "h100-2026-12-23.json").read_text())
+    assert "H100" in card["card"]["cuda_device"]
+    rate = {r["method"]: r["world_steps_per_s"] for r in card["train"]}
+    assert {r["worlds"] for r in card["train"]} == {8192}
+    doc = _flat("docs/benchmarks.md")
+    g, d = (flops[m]["flops_per_world_step"] * rate[m] / 1e12 for m in ("garl", "dgn"))
+    assert (f"GARL trained {_g3(rate['garl'])} world-steps/s and DGN {_g3(rate['dgn'])}: with the "
+            f"counted work, {g:.1f} and {d:.1f} TFLOP/s") in doc
+    assert f"{g / 989:.1%} and {d / 989:.1%} of the 989 dense bfloat16 TFLOP/s" in doc
+    garl = flops["garl"]
+    assert (f"1e6 world-steps/s asks {garl['tflops_at_target']:.1f} TFLOP/s of GARL's networks, "
+            f"{1e6 / rate['garl']:.1f}× what they reach") in doc
+    conv = garl["rollout_by_op"]["convolution"] / garl["world_steps"] / 1e6
+    share = sum(v for k, v in garl["update_by_op"].items() if k.startswith("convolution"))
+    assert (f"costs {conv:.2f} MFLOP per world-step in the rollout alone (8 UAVs at every slot, "
+            f"flying or not) and {share / garl['update_flops']:.0%} of GARL's update") in doc
+    assert f"ends GARL's UGV epochs after {garl['update_steps']['ugv_steps']:g} of its 64 steps" in doc
+    assert {r["worlds"] for r in flops.values()} == {64} and "--train-worlds 64" in doc
+    readme = _flat("README.md")
+    assert (f"GARL's is {garl['flops_per_world_step'] / 1e6:.1f} MFLOP at the default settings "
+            f"(`benchmarks/results/flops-cpu.json`), so 1e6 world-steps/s would ask "
+            f"{garl['tflops_at_target']:.1f} TFLOP/s of small convolutions and GEMMs, "
+            f"{1e6 / rate['garl']:.1f}× what one H100 reaches on them ({_g3(rate['garl'])} "
+            f"world-steps/s at 8,192 worlds") in readme
+    assert not garl["overrides"]
+
+
 def test_benchmarks_doc_cuda_graphs_is_its_record():
     """docs/benchmarks.md's CUDA-graphs section (and the README's sentence) quotes its
     records, and the estimates it gives are what ``experiment --dry-run`` computes from

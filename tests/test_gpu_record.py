@@ -49,6 +49,19 @@ def test_docs_population_tables_are_generated_from_their_records():
         assert body == population_table(rec["records"]), f"table of {path} is stale"
 
 
+def test_docs_flops_tables_are_generated_from_their_records():
+    """Every table of the networks' work in the docs is what ``flops_table`` renders from
+    the JSON record its marker names."""
+    from garl_warp.bench.flops import flops_table
+
+    text = (ROOT / "docs" / "benchmarks.md").read_text()
+    blocks = re.findall(r"<!-- flops-record (\S+) .*?-->\n(.*?)<!-- /flops-record -->", text, re.S)
+    assert blocks, "docs/benchmarks.md has no generated flops table"
+    for path, body in blocks:
+        rec = json.loads((ROOT / path).read_text())
+        assert body == flops_table(rec["records"]), f"table of {path} is stale"
+
+
 def test_population_part_reaches_the_record_and_the_estimate(tmp_path):
     """A GPU run's population part lands in its record (and its Markdown), and
     ``experiment --dry-run`` estimates from a record's training rows as from a bench JSON."""
