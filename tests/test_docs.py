@@ -281,6 +281,49 @@ def test_readme_maddpg_full_budget_account_is_its_record():
             f"{res5['eval']['greedy']['efficiency']['mean']:.3f})") in text5
 
 
+def test_readme_maddpg_entropy_schedule_account_is_its_record():
+    """README's account of the UGV bonus falling 0.5 -> 0.1 (line, table, seeds beside the
+    constant 0.5, the three-seed intervals) is read off the two JSONs."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_summary
+
+    res = ROOT / "benchmarks" / "results"
+    new = json.loads((res / "learn-cpu-trainsh-maddpg-ugv-entropy-0.5-to-0.1.json").read_text())
+    old = json.loads((res / "learn-cpu-trainsh-maddpg-ugv-entropy-0.5.json").read_text())
+    assert format_summary(new).rstrip("\n") in (ROOT / "README.md").read_text()
+    readme = _flat("README.md")
+    start = readme.index("Letting the bonus fall from 0.5 to 0.1 over the run")
+    text = readme[start:readme.index("## Benchmarks", start)]
+    assert new["overrides"] == {**old["overrides"], "maddpg.ugv_entropy_final": 0.1}
+    assert new["seeds"] == old["seeds"] == [0, 1, 2]
+
+    def mean(x):
+        return x["mean"] if isinstance(x, dict) else x
+
+    rn, ro = ({r["seed"]: r for r in x["runs"]} for x in (new, old))
+    assert all(r["iterations"] == 120 for r in rn.values())
+    fin = {s: (mean(rn[s]["final"]["efficiency"]), mean(ro[s]["final"]["efficiency"])) for s in rn}
+    assert (f"seed 0 {fin[0][0]:.3f} ({fin[0][1]:.3f}), seed 1 {fin[1][0]:.3f} ({fin[1][1]:.3f}), "
+            f"seed 2 {fin[2][0]:.3f} ({fin[2][1]:.3f})") in text
+    assert fin[0][0] > fin[0][1] and fin[1][0] < fin[1][1] and fin[2][0] < fin[2][1]
+    assert (f"reaches {rn[0]['swap']['learned_ugv+greedy_uav']:.3f} "
+            f"({ro[0]['swap']['learned_ugv+greedy_uav']:.3f} with 0.5)") in text
+    h, g = rn[1]["final"], ro[1]["final"]
+    assert (f"(held-out ψ {mean(h['collection_ratio']):.3f}, β {mean(h['energy_ratio']):.3f}; "
+            f"{mean(g['collection_ratio']):.3f} and {mean(g['energy_ratio']):.3f} with 0.5)") in text
+    sn, so = new["summary"]["maddpg"], old["summary"]["maddpg"]
+    assert (f"normalised score is {_pm(sn['final_normalised_score'])} (`best.pt` "
+            f"{_pm(sn['best_normalised_score'])}; {_pm(so['final_normalised_score'])} with 0.5) and "
+            f"λ {_pm(sn['final_efficiency'])}: **the mean passes 0.3, but on one seed of three, and "
+            "λ's interval no longer excludes random**") in text
+    rnd, top = new["eval"]["random"]["efficiency"]["mean"], new["eval"]["greedy"]["efficiency"]["mean"]
+    scores = [(mean(r["final"]["efficiency"]) - rnd) / (top - rnd) for r in rn.values()]
+    assert sn["final_normalised_score"]["mean"] >= 0.3 and sum(x >= 0.3 for x in scores) == 1
+    e = sn["final_efficiency"]
+    assert e["mean"] - e["ci95"] <= rnd < so["final_efficiency"]["mean"] - so["final_efficiency"]["ci95"]
+
+
 def test_readme_methods_table_is_the_combined_result():
     """README's every-method table at the train.sh budget is format_summary of the
     combined file, and that file is the combination of its pieces."""
