@@ -1490,11 +1490,11 @@ def test_benchmarks_doc_cuda_graphs_is_its_record():
             f"from {old['rollout_s']:.2f} s to {new['rollout_s']:.2f} s, the update from "
             f"{old['update_s']:.2f} s to {new['update_s']:.2f} s. Graphs alone gave "
             f"{_g3(nocl['world_steps_per_s'])}, channels-last the rest. At 8,192 worlds "
-            f"{_g3(w8['world_steps_per_s'])}, the fastest one run measured here") in doc
+            f"{_g3(w8['world_steps_per_s'])}, the fastest GARL run measured here") in doc
     files = [json.loads(f.read_text()) for f in res.glob("*.json")]
     assert max(r["world_steps_per_s"] for d in files if isinstance(d, dict)
                for r in (d.get("train") or []) + (d.get("records") or [])
-               if isinstance(r, dict) and r.get("kind") == "train"
+               if isinstance(r, dict) and r.get("kind") == "train" and r.get("method") == "garl"
                and str(r.get("device", "")).startswith("cuda")) == w8["world_steps_per_s"] < 1e5
     assert (f"the step from {_g3(nocl['world_steps_per_s'])} to "
             f"{_g3(new['world_steps_per_s'])} above") in doc
@@ -1510,7 +1510,7 @@ def test_benchmarks_doc_cuda_graphs_is_its_record():
     plans = {n: build_plan([n], available=tuple(method_names())) for n in ("table3", "all")}
     est = {n: estimate_seconds(p, "cuda")[0] for n, p in plans.items()}
     assert (f"Table III (40 runs, 8.2e7 world-steps) {est['table3'] / 60:.1f} minutes of "
-            f"training on one H200, `experiment all` (1,510 runs, 3.1e9) "
+            f"training on one card, `experiment all` (1,510 runs, 3.1e9) "
             f"{est['all'] / 3600:.1f} hours") in doc
     assert len(plans["table3"].trained_runs) == 40 and len(plans["all"].trained_runs) == 1510
     readme = " ".join((ROOT / "README.md").read_text().split())
