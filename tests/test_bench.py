@@ -150,6 +150,8 @@ def test_command_line_defaults_are_the_functions():
     assert a.train_iterations is None
     assert default(run_train_bench, "iterations") == TRAIN_ITERATIONS
     assert default(run_flops_bench, "iterations") == FLOPS_ITERATIONS
+
+
 def test_bench_flops_counts_the_uav_cnn_of_every_rollout_call(tmp_path):
     """The rollout calls the UAV CNN on every UAV at every slot and once more for the
     bootstrap value at the episode's end: its convolution FLOPs are exactly that many

@@ -252,14 +252,19 @@ class Trainer:
         """Whether any rank was interrupted (every rank stops at the same iteration)."""
         return ddp.sum_over_ranks(int(signum is not None), self.device) > 0
 
+    def seed_iteration(self, it: int) -> torch.Generator:
+        """Seed torch's global generator for iteration ``it`` and return the update's
+        generator: a resumed run repeats exactly what it would have done. Sampling seeds
+        are offset by rank; the env seed is not (world_offset already gives each rank its
+        own worlds)."""
+        seed = self.cfg.seed
+        torch.manual_seed(seed * 1_000_003 + it + 104_729 * self.rank)
+        return torch.Generator().manual_seed(seed * 7_919 + it + 15_485_863 * self.rank)
+
     def _iterate(self, steps_per_iter: int) -> dict:
         """One training iteration; appends and returns its history row."""
-        cfg, it = self.cfg, self.iteration
-        # Seeds per iteration: a resumed run repeats exactly what it would have done.
-        # Sampling seeds are offset by rank; the env seed is not (world_offset
-        # already gives each rank its own worlds).
-        torch.manual_seed(cfg.seed * 1_000_003 + it + 104_729 * self.rank)
-        gen = torch.Generator().manual_seed(cfg.seed * 7_919 + it + 15_485_863 * self.rank)
+        it = self.iteration
+        gen = self.seed_iteration(it)
         t0 = time.perf_counter()
         metrics = self.learner.rollout(it)
         t1 = time.perf_counter()

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import tempfile
 
-import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from ..io import write_json
@@ -70,9 +69,7 @@ def count_flops(method: str = "garl", map_name: str = "kaist-like",
         tr = make_trainer(cfg)
         learner = tr.learner
         for it in range(iterations):
-            # The loop's per-iteration seeds (training.loop.Trainer._iterate).
-            torch.manual_seed(cfg.seed * 1_000_003 + it)
-            gen = torch.Generator().manual_seed(cfg.seed * 7_919 + it)
+            gen = tr.seed_iteration(it)  # the loop's seeds for this iteration
             if it < iterations - 1:
                 learner.rollout(it)
                 learner.update(it, gen)
