@@ -268,7 +268,8 @@ if has tune; then
     if [[ -n "${TUNE_PIECES:-}" ]]; then
         compgen -G "$TUNE_PIECES/*.json" > /dev/null ||
             { echo "gpu.sh: TUNE_PIECES $TUNE_PIECES holds no piece (*.json)" >&2; exit 2; }
-        cp -n "$TUNE_PIECES"/*.json "$out/tune/"
+        # (not cp -n, whose meaning newer coreutils are changing)
+        for f in "$TUNE_PIECES"/*.json; do [[ -e "$out/tune/${f##*/}" ]] || cp "$f" "$out/tune/"; done
     fi
     piece() {
         local name=$1; shift

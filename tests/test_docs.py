@@ -1044,9 +1044,9 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     assert all(at[m] == 120 and not last[m]["finished"] for m in ("dgn", "gam", "gat"))
     assert "GARL at 96, CubicMap at 72" in readme
     # MADDPG's finished pieces are kept apart: the sweep has since moved to another recipe.
-    later = json.loads((res / "h100-tune-sweep-2026-12-23.json").read_text())
-    kept = sorted(f.stem for f in (res / "tune-cuda-trainsh").glob("*.json")
-                  if f.stem not in later["pieces_finished_after"])
+    later = [p for f in ("h100-tune-sweep-2026-12-23.json", "h200-tune-sweep-2026-12-23.json")
+             for p in json.loads((res / f).read_text())["pieces_finished_after"]]
+    kept = sorted(f.stem for f in (res / "tune-cuda-trainsh").glob("*.json") if f.stem not in later)
     apart = sorted(f.stem for f in (res / "tune-cuda-trainsh-maddpg-first-recipe").glob("*.json"))
     assert sorted(kept + apart) == h200["calls"][-1]["pieces_finished_after"]
     assert all(k.startswith("maddpg") for k in apart) and len(apart) == 2
@@ -1133,6 +1133,66 @@ def test_readme_dgn_sweep_is_its_record():
     for s in sweep["settings"]:  # every interval overlaps the choice's
         o = s["best_normalised_score"]
         assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], s["setting"]
+
+
+def test_readme_h200_sweep_is_its_record():
+    """README's account of the H200's three sweep calls (pieces, rates, choices) is its
+    record's and its pieces'; the combined sweep is those pieces combined, and the registry
+    holds the choice of every method whose grid is whole."""
+    import json
+
+    from garl_warp.bench import tune
+    from garl_warp.models import registry
+
+    res = ROOT / "benchmarks" / "results"
+    rec = json.loads((res / "h200-tune-sweep-2026-12-23.json").read_text())
+    readme = _flat("README.md")
+    assert rec["card"] == "NVIDIA H200" and f"(commit {rec['commit']}," in readme
+    paths = [res / "tune-cuda-trainsh" / f"{k}.json" for k in rec["pieces_finished_after"]]
+    assert all(json.loads(p.read_text())["machine"]["gpu"] == rec["card"] for p in paths)
+    one, two, three = rec["calls"]
+    slow, rate, busy = [], [], []
+    for call in (one, two):
+        ps = call["pieces"].values()
+        assert len(ps) == 6 and all(p["finished"] and p["runs"] == 4 for p in ps)
+        slow.append(max(p["piece_seconds"] for p in ps))
+        rate.append(sum((p["iteration"] - p["first_iteration"]) * p["runs"] * 16 * 100
+                        / (p["seconds"] - p["first_seconds"]) for p in ps))
+        u = [x for x in call["gpu_utilization_percent_samples"] if x > 50]
+        busy.append(f"{min(u)}-{max(u)}")
+    assert (f"all finished, the slowest in {slow[0]} and {slow[1]} s, each call's 24 runs "
+            f"{rate[0]:.2e} and {rate[1]:.2e} world-steps/s together (the H200 {busy[0]} and "
+            f"{busy[1]} % busy)").replace("e+04", "e4") in readme
+    done = [p for p in three["pieces"].values() if p["finished"]]
+    assert len(done) == 6 and len(three["pieces"]) == 12
+    assert (f"MADDPG's first six per-seed pieces finished in {min(p['piece_seconds'] for p in done)}-"
+            f"{max(p['piece_seconds'] for p in done)} s each") in readme
+    assert all(p["iteration"] < 120 for p in three["pieces"].values() if not p["finished"])
+    # The combined sweep: every committed piece, the curves left out.
+    pieces = sorted(str(p) for p in (res / "tune-cuda-trainsh").glob("*.json"))
+    whole = tune.combine(pieces)
+    for m in whole["methods"].values():
+        m["runs"] = [{k: v for k, v in r.items() if k != "curve"} for r in m["runs"]]
+    kept = json.loads((res / "tune-cuda-trainsh.json").read_text())
+    assert json.loads(json.dumps(whole)) == kept
+    names = {"cubicmap": "CubicMap", "gam": "GAM", "gat": "GAT", "garl": "GARL"}
+    for m, rec_m in kept["methods"].items():
+        b = next(s for s in rec_m["settings"] if s["setting"] == rec_m["chosen"])["best_normalised_score"]
+        for s in rec_m["settings"]:  # every interval overlaps the choice's
+            o = s["best_normalised_score"]
+            assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], (m, s["setting"])
+        if m in names:
+            c = rec_m["chosen"]
+            assert f"{names[m]} " in readme and f"c_2 {c['ent_coef']:g} ({_pm(b)})" in readme, m
+            lr = f"{c['lr_ugv']:.0e}".replace("e-0", "e-")
+            assert f"lr {lr} with c_2 {c['ent_coef']:g} ({_pm(b)})" in readme, m
+    # The registry: every method whose grid is whole, none other.
+    whole_grids = {m for m, r in kept["methods"].items() if len(r["settings"]) == 6}
+    assert set(registry.TUNED) == whole_grids and "maddpg" not in whole_grids
+    assert all(path == "benchmarks/results/tune-cuda-trainsh.json" for _, path in registry.TUNED.values())
+    md = kept["methods"]["maddpg"]
+    best = next(s for s in md["settings"] if s["setting"] == md["chosen"])["best_normalised_score"]
+    assert len(md["settings"]) == 3 and f"noise 0.1, scores {_pm(best)})" in readme
 
 
 def test_readme_gpu_numbers_are_the_h200_record():

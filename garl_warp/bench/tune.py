@@ -276,7 +276,9 @@ def registry_lines(result: dict, path: str) -> str:
 def main(argv: list[str] | None = None) -> None:
     """``python -m garl_warp.bench.tune OUT.json IN.json [IN.json ...]``: combine a sweep
     run in pieces; ``--registry FILE``: print the registry entries of a sweep;
-    ``--markdown FILE``: print its documentation block."""
+    ``--markdown FILE``: print its documentation block; ``--no-curves``: leave each run's
+    learning curve out of the combined file (the pieces keep theirs), which is then a
+    fraction of their size."""
     import argparse
     import json
     from pathlib import Path
@@ -288,6 +290,8 @@ def main(argv: list[str] | None = None) -> None:
                       help="print the TUNED entries of the one sweep file given")
     show.add_argument("--markdown", action="store_true",
                       help="print the documentation block of the one sweep file given")
+    ap.add_argument("--no-curves", action="store_true",
+                    help="combine without each run's learning curve (kept in the pieces)")
     a = ap.parse_args(argv)
     if a.registry or a.markdown:
         if len(a.files) != 1:
@@ -300,6 +304,9 @@ def main(argv: list[str] | None = None) -> None:
         ap.error("combining needs OUT.json and at least one piece (IN.json ...)")
     out, *inputs = a.files
     result = combine(inputs)
+    if a.no_curves:
+        for rec in result["methods"].values():
+            rec["runs"] = [{k: v for k, v in r.items() if k != "curve"} for r in rec["runs"]]
     for m, rec in result["methods"].items():
         print(format_method(m, rec))
     print(f"wrote {write_json(out, result)}")

@@ -31,7 +31,19 @@ from .baselines import (
 from .ugv_base import UGVActorCritic
 from .ugv_policy import UGVGraph, UGVPolicy
 
-TUNED: dict[str, tuple[dict, str]] = {}
+# The seven IPPO methods' whole grids on CUDA cards (H100 and H200, commits a2e5c07 to
+# 5c85220, whose training code is the same). MADDPG has no entry: 3 of its 6 settings are
+# swept so far, and it keeps its recipe's defaults under --tuned until the rest are.
+_SWEEP = "benchmarks/results/tune-cuda-trainsh.json"
+TUNED: dict[str, tuple[dict, str]] = {
+    'ae-comm': ({'lr_ugv': 0.003, 'lr_uav': 0.003, 'ent_coef': 0.01}, _SWEEP),
+    'cubicmap': ({'lr_ugv': 0.001, 'lr_uav': 0.001, 'ent_coef': 0.003}, _SWEEP),
+    'dgn': ({'lr_ugv': 0.001, 'lr_uav': 0.001, 'ent_coef': 0.003}, _SWEEP),
+    'gam': ({'lr_ugv': 0.003, 'lr_uav': 0.003, 'ent_coef': 0.003}, _SWEEP),
+    'garl': ({'lr_ugv': 0.001, 'lr_uav': 0.001, 'ent_coef': 0.01}, _SWEEP),
+    'gat': ({'lr_ugv': 0.003, 'lr_uav': 0.003, 'ent_coef': 0.003}, _SWEEP),
+    'ic3net': ({'lr_ugv': 0.003, 'lr_uav': 0.003, 'ent_coef': 0.01}, _SWEEP),
+}
 """method -> (the setting ``garl-warp bench tune`` chose: TrainConfig fields,
 ``maddpg.FIELD`` for MADDPG's own -> value, for MADDPG with the ``maddpg.*`` fields the
 sweep ran with, :func:`garl_warp.bench.tune.tuned_setting`; the sweep's JSON under
