@@ -340,6 +340,49 @@ def test_readme_methods_table_is_the_combined_result():
     assert combine(pieces)["summary"] == methods["summary"]
 
 
+def test_readme_tuned_rows_are_their_results():
+    """README's --tuned rows are format_summary of their combined file, that file is its
+    pieces combined, each trained with its registry setting, and the seed-paired
+    differences with the default rows and the population timing are the records'."""
+    import json
+
+    from garl_warp.bench.learn_bench import _interval_dict, combine, format_summary
+    from garl_warp.models import registry
+
+    res = ROOT / "benchmarks" / "results"
+    raw = (ROOT / "README.md").read_text()
+    readme = _flat("README.md")
+    tuned = json.loads((res / "learn-cpu-trainsh-tuned.json").read_text())
+    assert tuned["tuned"] and format_summary(tuned) in raw
+    pieces = [str(res / f"learn-cpu-trainsh-tuned-{m}.json") for m in tuned["methods"]]
+    assert combine(pieces)["summary"] == tuned["summary"]
+    names = {"gam": "GAM", "cubicmap": "CubicMap"}
+    deltas = {"final": [], "best": []}
+    for m in tuned["methods"]:
+        setting = registry.get_method(m).tuned
+        runs = [r for r in tuned["runs"] if r["method"] == m]
+        assert all(r["config"][k] == v for r in runs for k, v in setting.items()), m
+        default = json.loads((res / f"learn-cpu-trainsh-{m}.json").read_text())
+        assert not default.get("tuned") and default["overrides"] == tuned["overrides"]
+        assert default["eval"] == tuned["eval"], m  # the same held-out episodes
+        for which in deltas:
+            d = [r[which]["efficiency"] - o[which]["efficiency"] for r in runs
+                 for o in default["runs"] if o["seed"] == r["seed"]]
+            assert len(d) == 3
+            i = _interval_dict(d)
+            deltas[which].append(f"{i['mean']:+.2f} ± {i['ci95']:.2f}".replace("-", "−"))
+    gam, cub = (n for n in names)
+    assert (f"tuned − default final λ is {deltas['final'][0]} for {names[gam]} and "
+            f"{deltas['final'][1]} for {names[cub]} (`best.pt`: {deltas['best'][0]} and "
+            f"{deltas['best'][1]})") in readme
+    rec = json.loads((res / "cpu-cubicmap-population-vs-lone.json").read_text())
+    lone = rec["lone_seconds_at_24"]
+    assert (f"{rec['population_seconds_at_24']} s for its first 24 iterations, where the three "
+            f"lone runs took {lone[0]}, {lone[1]} and {lone[2]} s ({sum(lone)} s in turn") in readme
+    walls = [round(r["wall_s"]) for r in tuned["runs"] if r["method"] == "cubicmap"]
+    assert f"{walls[0]}, {walls[1]} and {walls[2]} s" in readme
+
+
 def test_readme_release_table_is_the_result():
     """README's table of what a release nets a UGV is what the behaviour benchmark prints
     of its JSON."""
