@@ -33,7 +33,7 @@ from .ugv_policy import UGVGraph, UGVPolicy
 
 # The seven IPPO methods' whole grids on CUDA cards (H100 and H200, commits a2e5c07 to
 # 5c85220, whose training code is the same). MADDPG has no entry: 3 of its 6 settings are
-# swept so far, and it keeps its recipe's defaults under --tuned until the rest are.
+# swept so far, so --tuned leaves it at its defaults (its recipe comes as --set flags).
 _SWEEP = "benchmarks/results/tune-cuda-trainsh.json"
 TUNED: dict[str, tuple[dict, str]] = {
     'ae-comm': ({'lr_ugv': 0.003, 'lr_uav': 0.003, 'ent_coef': 0.01}, _SWEEP),
