@@ -40,6 +40,23 @@ def _pm(stat: dict) -> str:
     return f"{stat['mean']:.3f} ± {stat['ci95']:.3f}"
 
 
+def _chosen_score(method: dict) -> dict:
+    """A sweep method's chosen setting's ``best.pt`` normalised score, after checking that
+    every setting's 95 % interval overlaps it (two seeds do not tell them apart)."""
+    b = next(s for s in method["settings"] if s["setting"] == method["chosen"])["best_normalised_score"]
+    for s in method["settings"]:
+        o = s["best_normalised_score"]
+        assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], s["setting"]
+    return b
+
+
+def _wall_rate(pieces) -> float:
+    """Sweep pieces' wall-clock progress together (world-steps/s, 16 worlds x 100 slots an
+    iteration per run), between each piece's first and last progress lines."""
+    return sum((p["iteration"] - p["first_iteration"]) * p["runs"] * 16 * 100
+               / (p["seconds"] - p["first_seconds"]) for p in pieces)
+
+
 def _g3(x: float) -> str:
     """A throughput as the docs' prose prints it: 3 significant digits, "4.93e4"."""
     return f"{x:.3g}".replace("e+0", "e")
@@ -356,7 +373,6 @@ def test_readme_tuned_rows_are_their_results():
     assert tuned["tuned"] and format_summary(tuned) in raw
     pieces = [str(res / f"learn-cpu-trainsh-tuned-{m}.json") for m in tuned["methods"]]
     assert combine(pieces)["summary"] == tuned["summary"]
-    names = {"gam": "GAM", "cubicmap": "CubicMap"}
     deltas = {"final": [], "best": []}
     for m in tuned["methods"]:
         setting = registry.get_method(m).tuned
@@ -371,9 +387,9 @@ def test_readme_tuned_rows_are_their_results():
             assert len(d) == 3
             i = _interval_dict(d)
             deltas[which].append(f"{i['mean']:+.2f} ± {i['ci95']:.2f}".replace("-", "−"))
-    gam, cub = (n for n in names)
-    assert (f"tuned − default final λ is {deltas['final'][0]} for {names[gam]} and "
-            f"{deltas['final'][1]} for {names[cub]} (`best.pt`: {deltas['best'][0]} and "
+    assert tuned["methods"] == ["gam", "cubicmap"]  # the order the README names them in
+    assert (f"tuned − default final λ is {deltas['final'][0]} for GAM and "
+            f"{deltas['final'][1]} for CubicMap (`best.pt`: {deltas['best'][0]} and "
             f"{deltas['best'][1]})") in readme
     rec = json.loads((res / "cpu-cubicmap-population-vs-lone.json").read_text())
     lone = rec["lone_seconds_at_24"]
@@ -1074,8 +1090,7 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     for c in h200["calls"][1:]:
         ps = [p for p in c["pieces"].values() if "runs" in p]
         assert len(ps) == 6
-        walls.append(sum((p["iteration"] - p["first_iteration"]) * p["runs"] * 16 * 100
-                         / (p["seconds"] - p["first_seconds"]) for p in ps))
+        walls.append(_wall_rate(ps))
     assert (f"was {walls[0]:.1e} and {walls[1]:.1e} world-steps/s together".replace("e+03", "e3")
             in readme)
     total = 6 * 12 * 192_000  # six population methods x 12 runs at the train.sh budget
@@ -1135,12 +1150,7 @@ def test_readme_gpu_sweep_numbers_are_its_records():
         rec = sweep["methods"][m]
         assert len(rec["settings"]) == 6 and rec["chosen"] == {"lr_ugv": 3e-3, "lr_uav": 3e-3,
                                                               "ent_coef": 0.01}
-        pick = next(s for s in rec["settings"] if s["setting"] == rec["chosen"])
-        b = pick["best_normalised_score"]
-        assert _pm(b) in readme
-        for s in rec["settings"]:  # every interval overlaps the choice's
-            o = s["best_normalised_score"]
-            assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], (m, s["setting"])
+        assert _pm(_chosen_score(rec)) in readme, m
 
 
 def test_readme_dgn_sweep_is_its_record():
@@ -1160,8 +1170,7 @@ def test_readme_dgn_sweep_is_its_record():
     assert rec["pieces_finished_after"] == ["dgn-1e-3", "dgn-3e-3", "dgn-3e-4"]
     paths = [res / "tune-cuda-trainsh" / f"{k}.json" for k in rec["pieces_finished_after"]]
     assert all(json.loads(p.read_text())["machine"]["gpu"] == rec["card"] for p in paths)
-    walls = sum((p["iteration"] - p["first_iteration"]) * p["runs"] * 16 * 100
-                / (p["seconds"] - p["first_seconds"]) for p in ps)
+    walls = _wall_rate(ps)
     slowest = max(p["piece_seconds"] for p in ps)
     busy = [u for u in call["gpu_utilization_percent_samples"] if u > 50]
     assert (f"all three finished, the slowest in {slowest} s, their 12 runs' wall-clock progress "
@@ -1170,12 +1179,8 @@ def test_readme_dgn_sweep_is_its_record():
     sweep = tune.combine([str(p) for p in paths])["methods"]["dgn"]
     assert len(sweep["settings"]) == 6
     assert sweep["chosen"] == {"lr_ugv": 1e-3, "lr_uav": 1e-3, "ent_coef": 0.003}
-    pick = next(s for s in sweep["settings"] if s["setting"] == sweep["chosen"])
-    b = pick["best_normalised_score"]
+    b = _chosen_score(sweep)
     assert f"DGN chooses lr 1e-3 with c_2 0.003 (`best.pt` normalised score {_pm(b)}" in readme
-    for s in sweep["settings"]:  # every interval overlaps the choice's
-        o = s["best_normalised_score"]
-        assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], s["setting"]
 
 
 def test_readme_h200_sweep_is_its_record():
@@ -1199,8 +1204,7 @@ def test_readme_h200_sweep_is_its_record():
         ps = call["pieces"].values()
         assert len(ps) == 6 and all(p["finished"] and p["runs"] == 4 for p in ps)
         slow.append(max(p["piece_seconds"] for p in ps))
-        rate.append(sum((p["iteration"] - p["first_iteration"]) * p["runs"] * 16 * 100
-                        / (p["seconds"] - p["first_seconds"]) for p in ps))
+        rate.append(_wall_rate(ps))
         u = [x for x in call["gpu_utilization_percent_samples"] if x > 50]
         busy.append(f"{min(u)}-{max(u)}")
     assert (f"all finished, the slowest in {slow[0]} and {slow[1]} s, each call's 24 runs "
@@ -1213,17 +1217,11 @@ def test_readme_h200_sweep_is_its_record():
     assert all(p["iteration"] < 120 for p in three["pieces"].values() if not p["finished"])
     # The combined sweep: every committed piece, the curves left out.
     pieces = sorted(str(p) for p in (res / "tune-cuda-trainsh").glob("*.json"))
-    whole = tune.combine(pieces)
-    for m in whole["methods"].values():
-        m["runs"] = [{k: v for k, v in r.items() if k != "curve"} for r in m["runs"]]
     kept = json.loads((res / "tune-cuda-trainsh.json").read_text())
-    assert json.loads(json.dumps(whole)) == kept
+    assert json.loads(json.dumps(tune.without_curves(tune.combine(pieces)))) == kept
     names = {"cubicmap": "CubicMap", "gam": "GAM", "gat": "GAT", "garl": "GARL"}
     for m, rec_m in kept["methods"].items():
-        b = next(s for s in rec_m["settings"] if s["setting"] == rec_m["chosen"])["best_normalised_score"]
-        for s in rec_m["settings"]:  # every interval overlaps the choice's
-            o = s["best_normalised_score"]
-            assert abs(o["mean"] - b["mean"]) <= o["ci95"] + b["ci95"], (m, s["setting"])
+        b = _chosen_score(rec_m)
         if m in names:
             c = rec_m["chosen"]
             assert f"{names[m]} " in readme and f"c_2 {c['ent_coef']:g} ({_pm(b)})" in readme, m
@@ -1234,8 +1232,7 @@ def test_readme_h200_sweep_is_its_record():
     assert set(registry.TUNED) == whole_grids and "maddpg" not in whole_grids
     assert all(path == "benchmarks/results/tune-cuda-trainsh.json" for _, path in registry.TUNED.values())
     md = kept["methods"]["maddpg"]
-    best = next(s for s in md["settings"] if s["setting"] == md["chosen"])["best_normalised_score"]
-    assert len(md["settings"]) == 3 and f"noise 0.1, scores {_pm(best)})" in readme
+    assert len(md["settings"]) == 3 and f"noise 0.1, scores {_pm(_chosen_score(md))})" in readme
 
 
 def test_readme_gpu_numbers_are_the_h200_record():

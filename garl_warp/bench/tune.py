@@ -265,6 +265,14 @@ def tuned_setting(method: str, result: dict) -> dict:
     return {**fixed, **result["methods"][method]["chosen"]}
 
 
+def without_curves(result: dict) -> dict:
+    """``result`` (a combined sweep) with each run's learning curve left out, in place
+    (the pieces keep theirs); returns ``result``."""
+    for rec in result["methods"].values():
+        rec["runs"] = [{k: v for k, v in r.items() if k != "curve"} for r in rec["runs"]]
+    return result
+
+
 def registry_lines(result: dict, path: str) -> str:
     """The :data:`garl_warp.models.registry.TUNED` entries a sweep's result gives."""
     lines = ["TUNED = {"]
@@ -303,10 +311,7 @@ def main(argv: list[str] | None = None) -> None:
     if len(a.files) < 2:
         ap.error("combining needs OUT.json and at least one piece (IN.json ...)")
     out, *inputs = a.files
-    result = combine(inputs)
-    if a.no_curves:
-        for rec in result["methods"].values():
-            rec["runs"] = [{k: v for k, v in r.items() if k != "curve"} for r in rec["runs"]]
+    result = without_curves(combine(inputs)) if a.no_curves else combine(inputs)
     for m, rec in result["methods"].items():
         print(format_method(m, rec))
     print(f"wrote {write_json(out, result)}")
