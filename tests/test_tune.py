@@ -222,3 +222,31 @@ def test_tune_cli_refuses_what_it_cannot_do(capsys):
         with pytest.raises(SystemExit) as e:
             tune.main(argv)
         assert e.value.code == 2 and says in capsys.readouterr().err
+
+
+def test_paired_differences_are_seed_by_seed(capsys):
+    """--tuned rows against the default rows: per method the mean and interval of the
+    per-seed differences, on the same held-out episodes only."""
+    from garl_warp.bench import learn_bench
+
+    res = ROOT / "benchmarks" / "results"
+    tuned_path, default_path = res / "learn-cpu-trainsh-tuned-dgn.json", res / "learn-cpu-trainsh-dgn.json"
+    tuned, default = (json.loads(p.read_text()) for p in (tuned_path, default_path))
+    (row,) = learn_bench.paired_differences(tuned, default)
+    by_seed = {r["seed"]: r for r in default["runs"]}
+    d = [r["best"]["efficiency"] - by_seed[r["seed"]]["best"]["efficiency"] for r in tuned["runs"]]
+    assert row["method"] == "dgn" and row["seeds"] == [0, 1, 2]
+    assert row["best_lambda"] == learn_bench._interval_dict(d)
+    # one seed fewer on the second side: the pairs are the seeds both ran
+    fewer = {**default, "runs": [r for r in default["runs"] if r["seed"] != 1]}
+    assert learn_bench.paired_differences(tuned, fewer)[0]["seeds"] == [0, 2]
+    with pytest.raises(ValueError, match="other held-out episodes"):
+        learn_bench.paired_differences(tuned, {**default, "eval": {**default["eval"], "episodes": 49}})
+    with pytest.raises(ValueError, match="share no method and seed"):
+        learn_bench.paired_differences(tuned, {**default, "runs": []})
+    learn_bench.main(["--paired", str(tuned_path), str(res / "learn-cpu-trainsh-gam.json"),
+                      str(default_path)])
+    assert learn_bench.format_paired([row]) in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        learn_bench.main(["--paired", str(tuned_path), str(res / "learn-cpu-trainsh-gam.json")])
+    assert e.value.code == 2 and "ran a method of" in capsys.readouterr().err

@@ -790,6 +790,48 @@ def format_paper_table(result: dict, campus: str, method: str = "garl") -> str:
     return "\n".join(lines)
 
 
+def paired_differences(first: dict, second: dict) -> list[dict]:
+    """Per method that both bench learn results ran, ``first`` − ``second`` seed by seed
+    (the seeds both ran): final and ``best.pt`` held-out λ and the final normalised score,
+    each a mean with its 95 % interval. E.g. ``--tuned`` rows against the default rows.
+
+    Raises:
+        ValueError: the two were evaluated on other held-out episodes, or share no method
+            and seed.
+    """
+    if first["eval"] != second["eval"]:
+        raise ValueError("the two results were evaluated on other held-out episodes "
+                         f"(greedy λ {first['eval']['greedy']['efficiency']['mean']} vs "
+                         f"{second['eval']['greedy']['efficiency']['mean']})")
+    rows = []
+    for method in first["methods"]:
+        other = {r["seed"]: r for r in second["runs"] if r["method"] == method}
+        pairs = [(r, other[r["seed"]]) for r in first["runs"]
+                 if r["method"] == method and r["seed"] in other]
+        if not pairs:
+            continue
+        rows.append({"method": method, "seeds": [a["seed"] for a, _ in pairs], **{
+            key: _interval_dict([a[which][metric] - b[which][metric] for a, b in pairs])
+            for key, which, metric in (("final_lambda", "final", "efficiency"),
+                                       ("best_lambda", "best", "efficiency"),
+                                       ("final_score", "final", "normalised_score"))}})
+    if not rows:
+        raise ValueError("the two results share no method and seed")
+    return rows
+
+
+def format_paired(rows: list[dict]) -> str:
+    """A markdown table of :func:`paired_differences`'s rows."""
+    def cell(d):
+        return f"{d['mean']:+.2f} ± {d['ci95']:.2f}" if d["n"] > 1 else f"{d['mean']:+.2f}"
+
+    lines = ["| method | seeds | final λ, first − second | `best.pt` λ, first − second | "
+             "final score, first − second |", "|---" * 5 + "|"]
+    lines += [f"| {r['method']} | {len(r['seeds'])} | {cell(r['final_lambda'])} | "
+              f"{cell(r['best_lambda'])} | {cell(r['final_score'])} |" for r in rows]
+    return "\n".join(lines)
+
+
 def format_transfer(table: dict) -> str:
     """A markdown table of :func:`transfer_table`'s rows."""
     def cell(d):
@@ -834,7 +876,29 @@ def main(argv: list[str] | None = None) -> None:
                     help="print the garl runs of the one file given (a bench learn result) "
                          "beside the paper's Table III on CAMPUS (kaist or ucla) and the "
                          "authors' released model")
+    ap.add_argument("--paired", action="store_true",
+                    help="print the seed-paired differences of the first file's runs from the "
+                         "same methods' runs in the other files (e.g. --tuned rows against "
+                         "the default rows), evaluated on the same held-out episodes")
     a = ap.parse_args(argv)
+    if a.paired:
+        first, *others = (json.loads(Path(p).read_text()) for p in [a.out, *a.inputs])
+        if not others:
+            ap.error("--paired: give the first result and at least one to pair it with")
+        # Each method is paired with the first of the other files that ran it.
+        rows, seen = [], set()
+        for path, o in zip(a.inputs, others, strict=True):
+            methods = [m for m in first["methods"] if m in o["methods"] and m not in seen]
+            if methods:
+                try:
+                    rows += paired_differences({**first, "methods": methods}, o)
+                except ValueError as e:
+                    ap.error(f"{path}: {e}")
+                seen.update(methods)
+        if not rows:
+            ap.error(f"--paired: no file of {a.inputs} ran a method of {a.out}")
+        print(format_paired(rows))
+        return
     if a.brief:
         print(format_brief(json.loads(Path(a.out).read_text()), a.brief))
         return
