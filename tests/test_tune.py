@@ -250,3 +250,12 @@ def test_paired_differences_are_seed_by_seed(capsys):
     with pytest.raises(SystemExit) as e:
         learn_bench.main(["--paired", str(tuned_path), str(res / "learn-cpu-trainsh-gam.json")])
     assert e.value.code == 2 and "ran a method of" in capsys.readouterr().err
+    # --against: every method of the first file against one method's runs of the second
+    garl = json.loads((res / "learn-cpu-trainsh-population.json").read_text())
+    (vs,) = learn_bench.paired_differences(tuned, garl, against="garl")
+    g = {r["seed"]: r for r in garl["runs"]}
+    assert vs["against"] == "garl" and vs["final_lambda"] == learn_bench._interval_dict(
+        [r["final"]["efficiency"] - g[r["seed"]]["final"]["efficiency"] for r in tuned["runs"]])
+    learn_bench.main(["--paired", str(tuned_path), str(res / "learn-cpu-trainsh-population.json"),
+                      "--against", "garl"])
+    assert learn_bench.format_paired([vs]) in capsys.readouterr().out

@@ -790,10 +790,12 @@ def format_paper_table(result: dict, campus: str, method: str = "garl") -> str:
     return "\n".join(lines)
 
 
-def paired_differences(first: dict, second: dict) -> list[dict]:
+def paired_differences(first: dict, second: dict, against: str | None = None) -> list[dict]:
     """Per method that both bench learn results ran, ``first`` − ``second`` seed by seed
     (the seeds both ran): final and ``best.pt`` held-out λ and the final normalised score,
     each a mean with its 95 % interval. E.g. ``--tuned`` rows against the default rows.
+    With ``against``, every method of ``first`` is paired with ``second``'s runs of that
+    method instead (e.g. each tuned baseline against GARL).
 
     Raises:
         ValueError: the two were evaluated on other held-out episodes, or share no method
@@ -805,12 +807,13 @@ def paired_differences(first: dict, second: dict) -> list[dict]:
                          f"{second['eval']['greedy']['efficiency']['mean']})")
     rows = []
     for method in first["methods"]:
-        other = {r["seed"]: r for r in second["runs"] if r["method"] == method}
+        other = {r["seed"]: r for r in second["runs"] if r["method"] == (against or method)}
         pairs = [(r, other[r["seed"]]) for r in first["runs"]
                  if r["method"] == method and r["seed"] in other]
         if not pairs:
             continue
-        rows.append({"method": method, "seeds": [a["seed"] for a, _ in pairs], **{
+        rows.append({"method": method, "against": against or method,
+                     "seeds": [a["seed"] for a, _ in pairs], **{
             key: _interval_dict([a[which][metric] - b[which][metric] for a, b in pairs])
             for key, which, metric in (("final_lambda", "final", "efficiency"),
                                        ("best_lambda", "best", "efficiency"),
@@ -825,9 +828,9 @@ def format_paired(rows: list[dict]) -> str:
     def cell(d):
         return f"{d['mean']:+.2f} ± {d['ci95']:.2f}" if d["n"] > 1 else f"{d['mean']:+.2f}"
 
-    lines = ["| method | seeds | final λ, first − second | `best.pt` λ, first − second | "
-             "final score, first − second |", "|---" * 5 + "|"]
-    lines += [f"| {r['method']} | {len(r['seeds'])} | {cell(r['final_lambda'])} | "
+    lines = ["| method | paired with | seeds | final λ, first − second | `best.pt` λ, "
+             "first − second | final score, first − second |", "|---" * 6 + "|"]
+    lines += [f"| {r['method']} | {r['against']} | {len(r['seeds'])} | {cell(r['final_lambda'])} | "
               f"{cell(r['best_lambda'])} | {cell(r['final_score'])} |" for r in rows]
     return "\n".join(lines)
 
@@ -856,7 +859,9 @@ def main(argv: list[str] | None = None) -> None:
     ``--transfer-maps`` beside results trained on those campuses. ``--paper-table CAMPUS
     RESULT.json``: :func:`format_paper_table` of a result. ``--brief METHOD RESULT.json``:
     :func:`format_brief`. ``--add-transfer MAP OUT.json RESULT.json CKPT ...``:
-    :func:`add_transfer`."""
+    :func:`add_transfer`. ``--paired FIRST.json SECOND.json [SECOND.json ...]``: the
+    seed-paired differences of FIRST's runs from the same methods' runs in the SECONDs
+    (:func:`paired_differences`; with ``--against METHOD``, from METHOD's runs)."""
     import argparse
     import json
 
@@ -880,18 +885,24 @@ def main(argv: list[str] | None = None) -> None:
                     help="print the seed-paired differences of the first file's runs from the "
                          "same methods' runs in the other files (e.g. --tuned rows against "
                          "the default rows), evaluated on the same held-out episodes")
+    ap.add_argument("--against", metavar="METHOD",
+                    help="--paired: pair every method of the first file with METHOD's runs")
     a = ap.parse_args(argv)
     if a.paired:
-        first, *others = (json.loads(Path(p).read_text()) for p in [a.out, *a.inputs])
+        try:
+            first, *others = (json.loads(Path(p).read_text()) for p in [a.out, *a.inputs])
+        except (OSError, ValueError) as e:
+            ap.error(f"--paired: {e}")
         if not others:
             ap.error("--paired: give the first result and at least one to pair it with")
         # Each method is paired with the first of the other files that ran it.
         rows, seen = [], set()
         for path, o in zip(a.inputs, others, strict=True):
-            methods = [m for m in first["methods"] if m in o["methods"] and m not in seen]
+            methods = [m for m in first["methods"] if m not in seen
+                       and (a.against or m) in o["methods"]]
             if methods:
                 try:
-                    rows += paired_differences({**first, "methods": methods}, o)
+                    rows += paired_differences({**first, "methods": methods}, o, a.against)
                 except ValueError as e:
                     ap.error(f"{path}: {e}")
                 seen.update(methods)
