@@ -363,7 +363,7 @@ def test_readme_tuned_rows_are_their_results():
     differences with the default rows and the population timing are the records'."""
     import json
 
-    from garl_warp.bench.learn_bench import _interval_dict, combine, format_summary
+    from garl_warp.bench.learn_bench import combine, format_paired, format_summary, paired_differences
     from garl_warp.models import registry
 
     res = ROOT / "benchmarks" / "results"
@@ -371,32 +371,42 @@ def test_readme_tuned_rows_are_their_results():
     readme = _flat("README.md")
     tuned = json.loads((res / "learn-cpu-trainsh-tuned.json").read_text())
     assert tuned["tuned"] and format_summary(tuned) in raw
+    # every baseline whose choice is not the defaults, in the order the README names them
+    assert tuned["methods"] == ["gam", "cubicmap", "dgn", "gat", "ic3net", "ae-comm"]
     pieces = [str(res / f"learn-cpu-trainsh-tuned-{m}.json") for m in tuned["methods"]]
     assert combine(pieces)["summary"] == tuned["summary"]
-    deltas = {"final": [], "best": []}
+    rows = []
     for m in tuned["methods"]:
         setting = registry.get_method(m).tuned
         runs = [r for r in tuned["runs"] if r["method"] == m]
         assert all(r["config"][k] == v for r in runs for k, v in setting.items()), m
         default = json.loads((res / f"learn-cpu-trainsh-{m}.json").read_text())
         assert not default.get("tuned") and default["overrides"] == tuned["overrides"]
-        assert default["eval"] == tuned["eval"], m  # the same held-out episodes
-        for which in deltas:
-            d = [r[which]["efficiency"] - o[which]["efficiency"] for r in runs
-                 for o in default["runs"] if o["seed"] == r["seed"]]
-            assert len(d) == 3
-            i = _interval_dict(d)
-            deltas[which].append(f"{i['mean']:+.2f} ± {i['ci95']:.2f}".replace("-", "−"))
-    assert tuned["methods"] == ["gam", "cubicmap"]  # the order the README names them in
-    assert (f"tuned − default final λ is {deltas['final'][0]} for GAM and "
-            f"{deltas['final'][1]} for CubicMap (`best.pt`: {deltas['best'][0]} and "
-            f"{deltas['best'][1]})") in readme
+        (row,) = paired_differences({**tuned, "methods": [m]}, default)
+        assert row["seeds"] == [0, 1, 2], m
+        rows.append(row)
+    assert format_paired(rows) in raw
+    garl = json.loads((res / "learn-cpu-trainsh-population.json").read_text())
+    vs = paired_differences(tuned, garl, against="garl")
+    assert format_paired(vs) in raw
+
+    def excludes_zero(d):
+        return abs(d["mean"]) > d["ci95"]
+
+    keys = ("final_lambda", "best_lambda", "final_score")
+    # "of the eighteen differences only DGN's best.pt λ excludes zero"; none against GARL
+    assert [(r["method"], k) for r in rows for k in keys if excludes_zero(r[k])] == [("dgn", "best_lambda")]
+    assert not [r for r in vs for k in keys if excludes_zero(r[k])]
+    train = json.loads((res / "cpu-cubicmap-population-train-bench.json").read_text())
+    (pop,) = [r for r in train["records"] if r["runner"] == "population"]
+    assert pop["population"] == 3 and f"{pop['wall_ratio_vs_one']:.2f}× one run's wall time" in readme
     rec = json.loads((res / "cpu-cubicmap-population-vs-lone.json").read_text())
     lone = rec["lone_seconds_at_24"]
     assert (f"{rec['population_seconds_at_24']} s for its first 24 iterations, where the three "
             f"lone runs took {lone[0]}, {lone[1]} and {lone[2]} s ({sum(lone)} s in turn") in readme
-    walls = [round(r["wall_s"]) for r in tuned["runs"] if r["method"] == "cubicmap"]
-    assert f"{walls[0]}, {walls[1]} and {walls[2]} s" in readme
+    for m in tuned["methods"][1:]:  # seeds one after the other: their walls are named
+        walls = [round(r["wall_s"]) for r in tuned["runs"] if r["method"] == m]
+        assert f"{walls[0]:,}, {walls[1]:,} and {walls[2]:,} s" in readme, m
 
 
 def test_readme_release_table_is_the_result():
