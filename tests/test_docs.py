@@ -40,6 +40,11 @@ def _pm(stat: dict) -> str:
     return f"{stat['mean']:.3f} ± {stat['ci95']:.3f}"
 
 
+def _signed(stat: dict) -> str:
+    """A difference as the docs' prose prints it: signed, 2 decimals, a true minus sign."""
+    return f"{stat['mean']:+.2f} ± {stat['ci95']:.2f}".replace("-", "−")
+
+
 def _chosen_score(method: dict) -> dict:
     """A sweep method's chosen setting's ``best.pt`` normalised score, after checking that
     every setting's 95 % interval overlaps it (two seeds do not tell them apart)."""
@@ -1628,3 +1633,26 @@ def test_benchmarks_doc_cuda_graphs_is_its_record():
             f"worlds ({_g3(old['world_steps_per_s'])} without them in the same call) and "
             f"{_g3(w8['world_steps_per_s'])} at 8,192; two runs of 4,096 worlds in one "
             f"process take {p2['wall_ratio_vs_one']:.2f}× one run's wall time") in readme
+
+
+def test_results_md_baselines_bullet_is_the_results():
+    """docs/results.md's summary of the baselines against GARL: the untuned pair, the tuned
+    pairs (none excludes zero) and MADDPG's recipe row, from their result files."""
+    import json
+
+    from garl_warp.bench.learn_bench import paired_differences
+
+    res = ROOT / "benchmarks" / "results"
+    docs = _flat("docs/results.md")
+    untuned = json.loads((res / "learn-cpu-trainsh-methods.json").read_text())
+    tuned = json.loads((res / "learn-cpu-trainsh-tuned.json").read_text())
+    garl = json.loads((res / "learn-cpu-trainsh-population.json").read_text())
+    vs = {r["method"]: r for r in paired_differences(tuned, garl, against="garl")}
+    assert all(abs(r[k]["mean"]) <= r[k]["ci95"] for r in vs.values()
+               for k in ("final_lambda", "best_lambda", "final_score"))
+    d = untuned["paired_final_lambda"]["garl - ic3net"]
+    assert abs(d["mean"]) > d["ci95"] and f"GARL − IC3Net {_signed(d)} λ" in docs
+    assert f"IC3Net − GARL {_signed(vs['ic3net']['final_lambda'])} λ" in docs
+    mad = json.loads((res / "learn-cpu-trainsh-maddpg-ugv-entropy-0.5.json").read_text())
+    e = mad["summary"]["maddpg"]["final_efficiency"]
+    assert f"(λ {e['mean']:.3f} ± {e['ci95']:.3f}, its own section)" in docs
