@@ -45,6 +45,11 @@ def _signed(stat: dict) -> str:
     return f"{stat['mean']:+.2f} ± {stat['ci95']:.2f}".replace("-", "−")
 
 
+def _excludes_zero(stat: dict) -> bool:
+    """Whether a difference's 95 % interval leaves zero out."""
+    return abs(stat["mean"]) > stat["ci95"]
+
+
 def _chosen_score(method: dict) -> dict:
     """A sweep method's chosen setting's ``best.pt`` normalised score, after checking that
     every setting's 95 % interval overlaps it (two seeds do not tell them apart)."""
@@ -394,14 +399,10 @@ def test_readme_tuned_rows_are_their_results():
     garl = json.loads((res / "learn-cpu-trainsh-population.json").read_text())
     vs = paired_differences(tuned, garl, against="garl")
     assert format_paired(vs) in raw
-
-    def excludes_zero(d):
-        return abs(d["mean"]) > d["ci95"]
-
     keys = ("final_lambda", "best_lambda", "final_score")
     # "of the eighteen differences only DGN's best.pt λ excludes zero"; none against GARL
-    assert [(r["method"], k) for r in rows for k in keys if excludes_zero(r[k])] == [("dgn", "best_lambda")]
-    assert not [r for r in vs for k in keys if excludes_zero(r[k])]
+    assert [(r["method"], k) for r in rows for k in keys if _excludes_zero(r[k])] == [("dgn", "best_lambda")]
+    assert not [r for r in vs for k in keys if _excludes_zero(r[k])]
     train = json.loads((res / "cpu-cubicmap-population-train-bench.json").read_text())
     (pop,) = [r for r in train["records"] if r["runner"] == "population"]
     assert pop["population"] == 3 and f"{pop['wall_ratio_vs_one']:.2f}× one run's wall time" in readme
@@ -1648,10 +1649,10 @@ def test_results_md_baselines_bullet_is_the_results():
     tuned = json.loads((res / "learn-cpu-trainsh-tuned.json").read_text())
     garl = json.loads((res / "learn-cpu-trainsh-population.json").read_text())
     vs = {r["method"]: r for r in paired_differences(tuned, garl, against="garl")}
-    assert all(abs(r[k]["mean"]) <= r[k]["ci95"] for r in vs.values()
-               for k in ("final_lambda", "best_lambda", "final_score"))
+    assert not any(_excludes_zero(r[k]) for r in vs.values()
+                   for k in ("final_lambda", "best_lambda", "final_score"))
     d = untuned["paired_final_lambda"]["garl - ic3net"]
-    assert abs(d["mean"]) > d["ci95"] and f"GARL − IC3Net {_signed(d)} λ" in docs
+    assert _excludes_zero(d) and f"GARL − IC3Net {_signed(d)} λ" in docs
     assert f"IC3Net − GARL {_signed(vs['ic3net']['final_lambda'])} λ" in docs
     mad = json.loads((res / "learn-cpu-trainsh-maddpg-ugv-entropy-0.5.json").read_text())
     e = mad["summary"]["maddpg"]["final_efficiency"]

@@ -562,6 +562,14 @@ def run_parallel(methods: tuple[str, ...], seeds: tuple[int, ...], jobs: int, ar
     return report(result, out, plot)
 
 
+def _seed_pairs(runs: list[dict], method: str, other_runs: list[dict], other: str
+                ) -> list[tuple[dict, dict]]:
+    """``method``'s runs in ``runs`` with ``other``'s run of the same seed in
+    ``other_runs``, in the order of ``runs``; seeds only one side ran are left out."""
+    return [(x, y) for x in runs if x["method"] == method
+            for y in other_runs if y["method"] == other and y["seed"] == x["seed"]]
+
+
 def summarise_runs(result: dict) -> dict:
     """Fill ``summary`` (per method, over seeds) and ``paired_final_lambda`` (per pair of
     methods, over the seeds both ran) from ``result["runs"]``; returns ``result``."""
@@ -588,10 +596,9 @@ def summarise_runs(result: dict) -> dict:
     paired = {}
     for i, a in enumerate(methods):
         for b in methods[i + 1:]:
-            diff = [ra["final"]["efficiency"] - rb["final"]["efficiency"]
-                    for ra in runs if ra["method"] == a
-                    for rb in runs if rb["method"] == b and rb["seed"] == ra["seed"]]
-            paired[f"{a} - {b}"] = _interval_dict(diff)
+            paired[f"{a} - {b}"] = _interval_dict(
+                [x["final"]["efficiency"] - y["final"]["efficiency"]
+                 for x, y in _seed_pairs(runs, a, runs, b)])
     result["summary"], result["paired_final_lambda"] = summary, paired
     return result
 
@@ -807,9 +814,7 @@ def paired_differences(first: dict, second: dict, against: str | None = None) ->
                          f"{second['eval']['greedy']['efficiency']['mean']})")
     rows = []
     for method in first["methods"]:
-        other = {r["seed"]: r for r in second["runs"] if r["method"] == (against or method)}
-        pairs = [(r, other[r["seed"]]) for r in first["runs"]
-                 if r["method"] == method and r["seed"] in other]
+        pairs = _seed_pairs(first["runs"], method, second["runs"], against or method)
         if not pairs:
             continue
         rows.append({"method": method, "against": against or method,
