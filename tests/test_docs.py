@@ -1657,3 +1657,26 @@ def test_results_md_baselines_bullet_is_the_results():
     mad = json.loads((res / "learn-cpu-trainsh-maddpg-ugv-entropy-0.5.json").read_text())
     e = mad["summary"]["maddpg"]["final_efficiency"]
     assert f"(λ {e['mean']:.3f} ± {e['ci95']:.3f}, its own section)" in docs
+
+
+def test_benchmarks_doc_cpu_population_ceiling_is_its_record():
+    """docs/benchmarks.md's account of why 3 CPU runs cannot take 1.5x one run's wall time on
+    the 2-core box: every number is recomputed from its record."""
+    import json
+
+    d = json.loads((ROOT / "benchmarks" / "results" / "population-threads-cpu-2core.json").read_text())
+    recs = d["records"]
+    one = {r["threads"]: r for r in recs if r["runner"] == "alone"}
+    pop = {r["threads"]: r for r in recs if r["runner"] == "population"}
+    pair = [r["aggregate_world_steps_per_s"] for r in recs if r["runner"] == "alone, two at once"]
+    assert len(pair) == 2 and pop[1]["population"] == pop[2]["population"] == 3
+    a2, a1 = one[2]["aggregate_world_steps_per_s"], one[1]["aggregate_world_steps_per_s"]
+    ceiling, need = sum(pair), 3 * a2 / 1.5
+    doc = _flat("docs/benchmarks.md")
+    assert (f"One run trains {a2:.1f} world-steps/s on both cores and {a1:.1f} on one") in doc
+    assert (f"side by side, train {pair[0]:.1f} and {pair[1]:.1f}, together {ceiling:.1f} "
+            "world-steps/s") in doc
+    assert f"need 3 x {a2:.1f} / 1.5 = {need:.1f} world-steps/s in all, {need / ceiling:.2f}x" in doc
+    assert (f"at least {3 * a2 / ceiling:.2f}x one run's wall time, against the population's "
+            f"{pop[2]['wall_ratio_vs_one']:.2f}x ({pop[1]['wall_ratio_vs_one']:.2f}x on one thread") in doc
+    assert max(pair) < a1 and 3 * a2 / ceiling > 1.5  # the claim: the target is out of reach
