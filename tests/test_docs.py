@@ -1118,7 +1118,8 @@ def test_readme_gpu_sweep_numbers_are_its_records():
     assert all(at[m] == 120 and not last[m]["finished"] for m in ("dgn", "gam", "gat"))
     assert "GARL at 96, CubicMap at 72" in readme
     # MADDPG's finished pieces are kept apart: the sweep has since moved to another recipe.
-    later = [p for f in ("h100-tune-sweep-2026-12-23.json", "h200-tune-sweep-2026-12-23.json")
+    later = [p for f in ("h100-tune-sweep-2026-12-23.json", "h200-tune-sweep-2026-12-23.json",
+                         "h200-tune-sweep-2026-12-24.json")
              for p in json.loads((res / f).read_text())["pieces_finished_after"]]
     kept = sorted(f.stem for f in (res / "tune-cuda-trainsh").glob("*.json") if f.stem not in later)
     apart = sorted(f.stem for f in (res / "tune-cuda-trainsh-maddpg-first-recipe").glob("*.json"))
@@ -1243,12 +1244,75 @@ def test_readme_h200_sweep_is_its_record():
             assert f"{names[m]} " in readme and f"c_2 {c['ent_coef']:g} ({_pm(b)})" in readme, m
             lr = f"{c['lr_ugv']:.0e}".replace("e-0", "e-")
             assert f"lr {lr} with c_2 {c['ent_coef']:g} ({_pm(b)})" in readme, m
-    # The registry: every method whose grid is whole, none other.
+    # The registry: every method, each from its whole grid.
     whole_grids = {m for m, r in kept["methods"].items() if len(r["settings"]) == 6}
-    assert set(registry.TUNED) == whole_grids and "maddpg" not in whole_grids
+    assert set(registry.TUNED) == whole_grids == set(kept["methods"]) and "maddpg" in whole_grids
     assert all(path == "benchmarks/results/tune-cuda-trainsh.json" for _, path in registry.TUNED.values())
-    md = kept["methods"]["maddpg"]
-    assert len(md["settings"]) == 3 and f"noise 0.1, scores {_pm(_chosen_score(md))})" in readme
+
+
+def test_readme_maddpg_sweep_is_its_record_and_its_tuned_row_the_recipe_row():
+    """README's account of the H200 calls that finished MADDPG's grid is their record's and
+    the pieces'; its choice is the configuration the CPU recipe row trained with, so that
+    row is its --tuned row, as README and its MADDPG section say."""
+    import json
+    from dataclasses import asdict
+
+    from garl_warp.models import registry
+    from garl_warp.training.config import TrainConfig
+
+    res = ROOT / "benchmarks" / "results"
+    rec = json.loads((res / "h200-tune-sweep-2026-12-24.json").read_text())
+    readme = _flat("README.md")
+    first, second = rec["calls"]
+    cut, done = first["pieces"].values(), second["pieces"].values()
+    assert len(cut) == len(done) == 6 and not any(p["finished"] for p in cut)
+    assert all(p["finished"] and p["iteration"] == 120 for p in done)
+    at = sorted({p["iteration"] for p in cut})
+    secs = [p["seconds"] for p in cut]
+    u = [x for x in first["gpu_utilization_percent_samples"] if x > 50]
+    assert (f"(commit {rec['commit']}, `benchmarks/results/h200-tune-sweep-2026-12-24.json`") in readme
+    assert (f"reached iteration {at[0]} at {min(secs)}-{max(secs)} s (the H200 {min(u)}-{max(u)} % busy;"
+            ) in readme and len(at) == 1
+    pieces = {k: json.loads((res / "tune-cuda-trainsh" / f"{k}.json").read_text())
+              for k in rec["pieces_finished_after"]}
+    cont = sorted({r["continued_from_iteration"] for p in pieces.values()
+                   for r in p["methods"]["maddpg"]["runs"]})
+    assert f"the iteration it was in, {cont[0]} or {cont[-1]})" in readme and len(cont) == 2
+    walls = [p["seconds"] for p in done]
+    assert f"finished all six in {min(walls)}-{max(walls)} s of training" in readme
+    assert all(p["machine"]["gpu"] == rec["card"] for p in pieces.values())
+    md = json.loads((res / "tune-cuda-trainsh.json").read_text())["methods"]["maddpg"]
+    assert len(md["settings"]) == 6
+    assert md["chosen"] == {"maddpg.lr_actor": 1e-3, "maddpg.lr_critic": 1e-3, "maddpg.uav_noise": 0.3}
+    b = _chosen_score(md)
+    assert (f"MADDPG chooses lr 1e-3 with noise 0.3 (`best.pt` normalised score {_pm(b)} "
+            "over 2 seeds)") in readme
+    lr3 = sorted(s["best_normalised_score"]["mean"] for s in md["settings"]
+                 if s["setting"]["maddpg.lr_actor"] == 3e-3)
+    assert f"both lr 3e-3 settings score about zero ({lr3[0]:.3f} and {lr3[1]:.3f})" in readme
+    assert max(s["best_normalised_score"]["mean"] for s in md["settings"]) == b["mean"]
+    assert f"the best mean `best.pt` score of any setting is {b['mean']:.3f} (2 seeds)" in readme
+    # The --tuned configuration is the one every run of the recipe row trained with.
+    row = json.loads((res / "learn-cpu-trainsh-maddpg-ugv-entropy-0.5.json").read_text())
+    tuned = TrainConfig(method="maddpg", **{k: v for k, v in row["overrides"].items()
+                                            if "." not in k and k != "max_minutes"})
+    for k, v in registry.get_method("maddpg").tuned.items():
+        setattr(tuned.maddpg, k.split(".", 1)[1], v)
+    # (a field added since the row ran, e.g. ugv_entropy_final, counts at its default)
+    want, default = asdict(tuned.maddpg), asdict(TrainConfig(method="maddpg").maddpg)
+    for run in row["runs"]:
+        got = run["config"]["maddpg"]
+        assert set(got) <= set(want) and {k: got.get(k, default[k]) for k in want} == want
+        assert run["config"]["hidden"] == tuned.hidden and run["config"]["epochs"] == tuned.epochs
+        assert run["iterations"] == row["iterations"] == 120  # max_minutes did not cut it
+    s = row["summary"]["maddpg"]
+    assert (f"its `--tuned` row is the recipe row of its section: normalised score "
+            f"{_pm(s['final_normalised_score'])}, λ {_pm(s['final_efficiency'])}") in readme
+    # "every IPPO method's tuned row scores above 1": the tuned rows and GARL's (its choice is its defaults)
+    ippo = json.loads((res / "learn-cpu-trainsh-tuned.json").read_text())["summary"]
+    garl = json.loads((res / "learn-cpu-trainsh-population.json").read_text())["summary"]["garl"]
+    assert set(ippo) | {"garl"} == set(registry.TUNED) - {"maddpg"}
+    assert min(r["final_normalised_score"]["mean"] for r in [*ippo.values(), garl]) > 1
 
 
 def test_readme_gpu_numbers_are_the_h200_record():

@@ -31,9 +31,9 @@ from .baselines import (
 from .ugv_base import UGVActorCritic
 from .ugv_policy import UGVGraph, UGVPolicy
 
-# The seven IPPO methods' whole grids on CUDA cards (H100 and H200, commits a2e5c07 to
-# 5c85220, whose training code is the same). MADDPG has no entry: 3 of its 6 settings are
-# swept so far, so --tuned leaves it at its defaults (its recipe comes as --set flags).
+# Every method's whole grid on CUDA cards (H100 and H200, commits a2e5c07 to 3aaca03, whose
+# training code is the same). MADDPG's entry holds its chosen setting and the maddpg.* fields
+# its sweep ran with (its recipe against the collapse), as tuned_setting gives them.
 _SWEEP = "benchmarks/results/tune-cuda-trainsh.json"
 TUNED: dict[str, tuple[dict, str]] = {
     'ae-comm': ({'lr_ugv': 0.003, 'lr_uav': 0.003, 'ent_coef': 0.01}, _SWEEP),
@@ -43,6 +43,14 @@ TUNED: dict[str, tuple[dict, str]] = {
     'garl': ({'lr_ugv': 0.001, 'lr_uav': 0.001, 'ent_coef': 0.01}, _SWEEP),
     'gat': ({'lr_ugv': 0.003, 'lr_uav': 0.003, 'ent_coef': 0.003}, _SWEEP),
     'ic3net': ({'lr_ugv': 0.003, 'lr_uav': 0.003, 'ent_coef': 0.01}, _SWEEP),
+    'maddpg': ({'maddpg.reward_norm': True, 'maddpg.warmup_iterations': 5,
+                'maddpg.uav_noise_final': 0.05, 'maddpg.ugv_epsilon': 0.3,
+                'maddpg.ugv_epsilon_final': 0.05, 'maddpg.uav_bound': 'disc',
+                'maddpg.critic_warmup': True, 'maddpg.uav_flight_terminal': True,
+                'maddpg.critic_own_action': True, 'maddpg.ugv_entropy': 0.5,
+                'maddpg.buffer_episodes': 256, 'maddpg.update_every': 25,
+                'maddpg.batch_size': 256, 'maddpg.lr_actor': 0.001, 'maddpg.lr_critic': 0.001,
+                'maddpg.uav_noise': 0.3}, _SWEEP),
 }
 """method -> (the setting ``garl-warp bench tune`` chose: TrainConfig fields,
 ``maddpg.FIELD`` for MADDPG's own -> value, for MADDPG with the ``maddpg.*`` fields the
