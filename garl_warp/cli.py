@@ -56,12 +56,14 @@ def _maps(a: argparse.Namespace) -> None:
         return
     opts = {}
     if a.stop_spacing is not None:
+        _positive("--stop-spacing", a.stop_spacing)
         opts["stop_spacing"] = a.stop_spacing
     if a.num_sensors is not None:
         opts["num_sensors"] = a.num_sensors
     if a.drop_highways:
         opts["drop_highways"] = tuple(a.drop_highways.split(","))
     if a.connect_gaps is not None:
+        _positive("--connect-gaps", a.connect_gaps, allow_zero=True)
         opts["connect_gaps"] = a.connect_gaps
     for name in ("campus_only", "join_edge_cuts", "drop_dead_ends"):
         if getattr(a, name):
@@ -224,6 +226,8 @@ def _bench(a: argparse.Namespace) -> None:
     if a.what == "soak":
         from .bench.soak import SOAK_WORLD_STEPS, run_soak
 
+        _positive("--soak-worlds", a.soak_worlds)
+        _positive("--world-steps", a.world_steps)
         run_soak(map_name=a.map, backend=a.backend, device=(devices or ("cpu",))[0],
                  world_steps=a.world_steps or SOAK_WORLD_STEPS, num_worlds=a.soak_worlds,
                  seed=a.seed, out=a.out)
@@ -308,10 +312,16 @@ def _methods(a: argparse.Namespace) -> None:
 
     for name in method_names():
         m = get_method(name)
-        tuned = (", ".join(f"{k}={v:g}" for k, v in m.tuned.items()) + f" ({m.tuned_by})"
+        tuned = (", ".join(f"{k}={_value(v)}" for k, v in m.tuned.items()) + f" ({m.tuned_by})"
                  if m.tuned else "none (no sweep yet: the defaults)")
         print(f"{name:<13} {m.kind:<8} replaces: {m.replaces}\n{'':<22} {m.description}\n"
               f"{'':<22} source: {m.source}\n{'':<22} tuned: {tuned}")
+
+
+def _value(v) -> str:
+    """A setting's value as --set takes it: numbers short (1e-3, not 0.001000), the rest as is
+    (MADDPG's tuned fields hold flags and names, e.g. uav_bound=disc)."""
+    return f"{v:g}" if isinstance(v, float) else str(v).lower() if isinstance(v, bool) else str(v)
 
 
 def _floats(xs: tuple[float, ...]) -> str:
@@ -636,6 +646,13 @@ def _dispatch(argv: list[str], cmd: str | None, prog: str, verbose: bool) -> int
             from .training_cli import eval_main
 
             eval_main(a.rest)
+    except BrokenPipeError:
+        # The reader went away (`... | head`): nothing is wrong with the command; stop
+        # quietly, and keep Python's exit flush from failing on the closed pipe again.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except (ValueError, OSError) as e:
         # One line, no traceback: the message names the file/field and the problem.
         print(f"{prog}: error: {' '.join(_message(e).split())}", file=sys.stderr)

@@ -1744,3 +1744,17 @@ def test_benchmarks_doc_cpu_population_ceiling_is_its_record():
     assert (f"at least {3 * a2 / ceiling:.2f}x one run's wall time, against the population's "
             f"{pop[2]['wall_ratio_vs_one']:.2f}x ({pop[1]['wall_ratio_vs_one']:.2f}x on one thread") in doc
     assert max(pair) < a1 and 3 * a2 / ceiling > 1.5  # the claim: the target is out of reach
+
+
+def test_readme_smoke_preset_is_the_preset():
+    """README's description of `experiment --preset smoke` is the preset's fields."""
+    from garl_warp.experiments.plan import PRESETS
+
+    p = PRESETS["smoke"]
+    seeds = " and ".join(str(s) for s in p.seeds)
+    want = (f"(`smoke`: {p.budget} world-steps per run on {p.num_worlds} worlds, seeds {seeds}, "
+            f"`{p.maps[0]}` only, {p.eval_episodes} evaluation episodes, "
+            f"U in {{{', '.join(map(str, p.ugv_counts))}}}, "
+            f"V' in {{{', '.join(map(str, p.uav_counts))}}}, "
+            f"layers {' and '.join(map(str, p.layers))}, hidden {p.hidden}:")
+    assert len(p.maps) == 1 and want in _flat("README.md")

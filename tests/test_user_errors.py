@@ -60,6 +60,20 @@ def test_checkpoint_errors(tmp_path):
     _one_line_error(["eval", str(other)], "not a garl_warp checkpoint")
     _one_line_error(["train", "--resume", str(other)], "not a garl_warp checkpoint")
     _one_line_error(["eval", str(tmp_path / "none")], "no checkpoint")
+    # A run shorter than its best-window has a checkpoint.pt but no best.pt: say so.
+    run = tmp_path / "short-run"
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(b"")
+    err = _one_line_error(["eval", str(run / "best.pt")], "--best-window")
+    assert str(run / "checkpoint.pt") in err
+
+
+def test_a_closed_pipe_ends_quietly():
+    """`garl-warp methods | head -1`: the reader leaving is not an error of the command."""
+    r = subprocess.run(f"{sys.executable} -m garl_warp methods | head -1", shell=True,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.count("\n") == 1
+    assert "error" not in r.stderr.lower() and "Traceback" not in r.stderr, r.stderr
 
 
 def test_damaged_checkpoint_is_refused(tmp_path):
@@ -88,8 +102,10 @@ def test_eval_on_missing_cuda_names_the_device(tmp_path):
     (["rollout", "--render", "/no/such/folder/x.png"], "/no/such/folder"),
     (["rollout", "--render", "traj.txt"], "unsupported file type"),
     (["maps", "show", "kaist-like", "-o", "/no/such/folder/m.png"], "/no/such/folder"),
-    (["maps", "show", "kaist-like", "-o", "m.png", "--connect-gaps", "-1"], "connect_gaps"),
-    (["maps", "show", "kaist-like", "-o", "m.png", "--stop-spacing", "0"], "stop_spacing"),
+    (["maps", "show", "kaist-like", "-o", "m.png", "--connect-gaps", "-1"], "--connect-gaps"),
+    (["maps", "show", "kaist-like", "-o", "m.png", "--stop-spacing", "0"], "--stop-spacing"),
+    (["bench", "soak", "--world-steps", "-5"], "--world-steps"),
+    (["bench", "soak", "--soak-worlds", "0"], "--soak-worlds"),
     (["maps", "build", "kaist-like", "-o", "m.png"], "unsupported file type"),
     (["bench", "all", "--parts", "bogus"], "bogus"),
     (["bench", "env", "--parts", "backends"], "--parts"),

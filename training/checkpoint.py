@@ -59,6 +59,12 @@ def find_checkpoint(path: str | Path) -> Path:
     if p.is_dir():
         p = p / CHECKPOINT
     if not p.is_file():
+        last = p.parent / CHECKPOINT
+        if p.name == BEST_CHECKPOINT and last.is_file():
+            # A run writes best.pt once it has a full window of iterations to average.
+            raise FileNotFoundError(f"{p}: no checkpoint found (a run writes {BEST_CHECKPOINT} "
+                                    f"only after --best-window iterations, default 10; its "
+                                    f"last checkpoint is {last})")
         raise FileNotFoundError(f"{p}: no checkpoint found")
     return p
 
