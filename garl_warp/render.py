@@ -92,6 +92,24 @@ def plot_trajectories(
     return _save(fig, path)
 
 
+def road_route(m: Map, xy: np.ndarray) -> np.ndarray:
+    """The stops a UGV passed, in order, from its position at every slot: a UGV can drive
+    past several stops in one slot (up to ``ugv_max_travel``), so consecutive positions are
+    joined along the stop graph's shortest path (``next_hop``, the route the world drives),
+    not by a straight line across what lies between.
+
+    Shapes: xy (T, 2) metres, each at a stop -> (K,) stop indices, K >= 1."""
+    pos = m.stops.pos
+    at = np.argmin(((xy[:, None, :] - pos[None, :, :]) ** 2).sum(-1), axis=1)
+    route = [int(at[0])]
+    for tar in at[1:]:
+        cur = route[-1]
+        while cur != tar:
+            cur = int(m.stops.next_hop[cur, tar])
+            route.append(cur)
+    return np.asarray(route, dtype=np.int64)
+
+
 def draw_trajectories(ax, m: Map, ugv_xy: np.ndarray, uav_xy: np.ndarray, uav_out: np.ndarray,
                       sensor_left: np.ndarray) -> None:
     """Draw one world's trajectories on ``ax`` (shapes as in :func:`plot_trajectories`)."""
@@ -104,8 +122,8 @@ def draw_trajectories(ax, m: Map, ugv_xy: np.ndarray, uav_xy: np.ndarray, uav_ou
     num_ugvs = ugv_xy.shape[1]
     per = uav_xy.shape[1] // num_ugvs
     for u in range(num_ugvs):
-        ax.plot(ugv_xy[:, u, 0], ugv_xy[:, u, 1], color=cmap(u), lw=2.5, zorder=6,
-                label=f"UGV {u}")
+        route = m.stops.pos[road_route(m, ugv_xy[:, u])]
+        ax.plot(route[:, 0], route[:, 1], color=cmap(u), lw=2.5, zorder=6, label=f"UGV {u}")
         for k in range(per):
             v = u * per + k
             xy = uav_xy[:, v].copy()

@@ -497,3 +497,31 @@ def test_mix_campus_takes_both_kinds_in_turn():
         assert mix.ugv_reward_factor == same.ugv_reward_factor
     assert not np.array_equal(load_map("kaist-mix", seed=2).sensors,
                               load_map("kaist-mix", seed=0).sensors)
+
+
+def test_rendered_ugv_route_follows_the_stop_graph():
+    """--render draws a UGV's drive along the stop graph (it can pass several stops in one
+    slot), not as straight chords: consecutive stops of the route are neighbours, and the
+    route passes every stop the UGV stood at, in order."""
+    from garl_warp.maps import load_map
+    from garl_warp.policies.heuristics import GreedyPolicy
+    from garl_warp.render import road_route
+    from garl_warp.rollout import rollout
+
+    env = garl_warp.make_env("kaist-like", num_worlds=1, device="cpu", seed=0)
+    pol = GreedyPolicy(env)
+    tr = rollout(env, lambda obs, info: pol(obs, info), record_world=0)["trajectory"]
+    m = load_map("kaist-like")
+    nbr = {(int(a), int(b)) for a, b in m.stops.edges} | {(int(b), int(a)) for a, b in m.stops.edges}
+    jumps = 0
+    for u in range(tr["ugv_xy"].shape[1]):
+        xy = np.asarray(tr["ugv_xy"][:, u], dtype=np.float64)
+        route = road_route(m, xy)
+        assert all((a, b) in nbr for a, b in zip(route[:-1], route[1:], strict=True))
+        at = np.argmin(((xy[:, None] - m.stops.pos[None]) ** 2).sum(-1), axis=1)
+        assert np.allclose(m.stops.pos[at], xy, atol=1e-3)  # every slot's position is a stop
+        stood = [int(s) for k, s in enumerate(at) if k == 0 or s != at[k - 1]]
+        it = iter(route.tolist())
+        assert all(any(s == r for r in it) for s in stood)  # in order
+        jumps += int(sum((a, b) not in nbr and a != b for a, b in zip(at[:-1], at[1:], strict=True)))
+    assert jumps > 0  # the drives this draws differently from a straight line do happen
