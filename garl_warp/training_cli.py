@@ -110,6 +110,8 @@ def parse_train_args(argv: list[str]):
 
     err, out = io.StringIO(), io.StringIO()
     helping = bool({"-h", "--help"} & set(argv))
+    if helping:
+        _unindent_field_docs()
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(
                 out if helping else sys.stdout):
@@ -120,6 +122,41 @@ def parse_train_args(argv: list[str]):
             raise
         raise ValueError(f"{tyro_error_line(err.getvalue())} (see garl-warp train --help)"
                          ) from None
+
+
+def _unindent_field_docs() -> None:
+    """Make tyro reflow our field docstrings into paragraphs in ``--help``.
+
+    tyro joins a docstring's lines only where the next one starts with a letter; before
+    Python 3.13 an attribute docstring keeps its source indentation, so each of our wrapped
+    lines began with spaces and became a line of its own, wrapped again at the terminal's
+    width. The indentation is cleaned first (``inspect.cleandoc``, what Python 3.13 does when
+    compiling) and a paragraph's lines joined. Only for ``--help``; a tyro without this
+    helper keeps its own behaviour."""
+    import inspect
+
+    try:
+        from tyro import _strings
+    except ImportError:  # pragma: no cover - another tyro layout: leave it as it is
+        return
+    join = getattr(_strings, "remove_single_line_breaks", None)
+    if join is None or getattr(join, "unindents", False):
+        return
+
+    def unindented(text: str) -> str:
+        # Lines of a paragraph joined (tyro would keep a break before one starting with a
+        # digit or a bracket); blank lines and "- " items stay breaks.
+        lines = inspect.cleandoc(text).split("\n")
+        out = lines[:1]
+        for line in lines[1:]:
+            if line and out[-1] and not line.startswith(("- ", "* ")):
+                out[-1] += " " + line
+            else:
+                out.append(line)
+        return join("\n".join(out))
+
+    unindented.unindents = True
+    _strings.remove_single_line_breaks = unindented
 
 
 def help_text(text: str) -> str:
