@@ -110,8 +110,7 @@ def parse_train_args(argv: list[str]):
 
     err, out = io.StringIO(), io.StringIO()
     helping = bool({"-h", "--help"} & set(argv))
-    if helping:
-        _unindent_field_docs()
+    _unindent_field_docs()  # before tyro reads (and caches) any docstring
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(
                 out if helping else sys.stdout):
@@ -131,8 +130,8 @@ def _unindent_field_docs() -> None:
     Python 3.13 an attribute docstring keeps its source indentation, so each of our wrapped
     lines began with spaces and became a line of its own, wrapped again at the terminal's
     width. The indentation is cleaned first (``inspect.cleandoc``, what Python 3.13 does when
-    compiling) and a paragraph's lines joined. Only for ``--help``; a tyro without this
-    helper keeps its own behaviour."""
+    compiling) and a paragraph's lines joined. It changes help texts only; a tyro without
+    this helper keeps its own behaviour."""
     import inspect
 
     try:

@@ -327,3 +327,17 @@ def test_help_texts():
         assert rc == 0 and "(default: None)" not in out, out
     rc, out, _ = _main("experiment", "--help")
     assert rc == 0 and "the experiment:" in out
+
+
+def test_train_help_reflows_field_docstrings():
+    """An attribute docstring's wrapped, indented lines read as one paragraph in --help
+    (tyro alone kept each apart before Python 3.13: they start with spaces or digits)."""
+    from tyro import _strings
+
+    from garl_warp.training_cli import _unindent_field_docs
+
+    _unindent_field_docs()
+    _unindent_field_docs()  # twice is once
+    doc = "Training iterations; default by\n    device:\n    300 on CUDA.\n\n    Second."
+    assert _strings.remove_single_line_breaks(doc) == \
+        "Training iterations; default by device: 300 on CUDA.\n\nSecond."
