@@ -223,11 +223,11 @@ def _bench(a: argparse.Namespace) -> None:
     if a.what in ("learn", "train", "tune", "flops"):
         # Before any work: learn evaluates random and greedy for minutes first.
         check_methods(tuple(x for x in a.methods.split(",") if x), "--methods")
+    _positive("--world-steps", a.world_steps)
     if a.what == "soak":
         from .bench.soak import SOAK_WORLD_STEPS, run_soak
 
         _positive("--soak-worlds", a.soak_worlds)
-        _positive("--world-steps", a.world_steps)
         run_soak(map_name=a.map, backend=a.backend, device=(devices or ("cpu",))[0],
                  world_steps=a.world_steps or SOAK_WORLD_STEPS, num_worlds=a.soak_worlds,
                  seed=a.seed, out=a.out)
@@ -319,8 +319,8 @@ def _methods(a: argparse.Namespace) -> None:
 
 
 def _value(v) -> str:
-    """A setting's value as --set takes it: numbers short (1e-3, not 0.001000), the rest as is
-    (MADDPG's tuned fields hold flags and names, e.g. uav_bound=disc)."""
+    """A setting's value as --set takes it: floats in ``%g`` (0.001, 3e-05), flags as
+    true/false, the rest as is (MADDPG's tuned fields hold names, e.g. uav_bound=disc)."""
     return f"{v:g}" if isinstance(v, float) else str(v).lower() if isinstance(v, bool) else str(v)
 
 
@@ -585,6 +585,17 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGINT, previous)
 
 
+def _stdout_closed() -> bool:
+    """Whether standard output is a pipe whose reader has gone (a flush fails with EPIPE)."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return True
+    except (OSError, ValueError):
+        return False
+    return False
+
+
 def _end_on_sigint(prog: str):
     """Make SIGINT end the process at once with the one line and status 130; returns the
     handler it replaced.
@@ -646,9 +657,12 @@ def _dispatch(argv: list[str], cmd: str | None, prog: str, verbose: bool) -> int
             from .training_cli import eval_main
 
             eval_main(a.rest)
-    except BrokenPipeError:
-        # The reader went away (`... | head`): nothing is wrong with the command; stop
-        # quietly, and keep Python's exit flush from failing on the closed pipe again.
+    except BrokenPipeError as e:
+        if not _stdout_closed():  # another pipe (a subprocess's, a socket): a real error
+            print(f"{prog}: error: {' '.join(_message(e).split())}", file=sys.stderr)
+            return 2
+        # The reader of our output went away (`... | head`): nothing is wrong with the
+        # command; stop quietly, and keep Python's exit flush from failing on it again.
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -92,15 +92,26 @@ def plot_trajectories(
     return _save(fig, path)
 
 
-def road_route(m: Map, xy: np.ndarray) -> np.ndarray:
+AT_STOP_M = 1.0
+"""How far (metres) a recorded UGV position may lie from a stop of the drawn map and still
+count as standing there (positions are float32 copies of stop coordinates)."""
+
+
+def road_route(m: Map, xy: np.ndarray) -> np.ndarray | None:
     """The stops a UGV passed, in order, from its position at every slot: a UGV can drive
     past several stops in one slot (up to ``ugv_max_travel``), so consecutive positions are
-    joined along the stop graph's shortest path (``next_hop``, the route the world drives),
-    not by a straight line across what lies between.
+    joined along a shortest path of the stop graph (``next_hop``; the world drives one too,
+    towards its target), not by a straight line across what lies between.
 
-    Shapes: xy (T, 2) metres, each at a stop -> (K,) stop indices, K >= 1."""
+    Shapes: xy (T, 2) metres -> (K,) stop indices (empty for T = 0), or None where a
+    position is not at a stop of ``m`` (a trajectory of another map: draw it as it is)."""
     pos = m.stops.pos
-    at = np.argmin(((xy[:, None, :] - pos[None, :, :]) ** 2).sum(-1), axis=1)
+    if len(xy) == 0:
+        return np.zeros(0, dtype=np.int64)
+    d2 = ((xy[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
+    at = np.argmin(d2, axis=1)
+    if not (d2[np.arange(len(xy)), at] <= AT_STOP_M ** 2).all():
+        return None
     route = [int(at[0])]
     for tar in at[1:]:
         cur = route[-1]
@@ -122,7 +133,8 @@ def draw_trajectories(ax, m: Map, ugv_xy: np.ndarray, uav_xy: np.ndarray, uav_ou
     num_ugvs = ugv_xy.shape[1]
     per = uav_xy.shape[1] // num_ugvs
     for u in range(num_ugvs):
-        route = m.stops.pos[road_route(m, ugv_xy[:, u])]
+        stops = road_route(m, ugv_xy[:, u])
+        route = ugv_xy[:, u] if stops is None else m.stops.pos[stops]
         ax.plot(route[:, 0], route[:, 1], color=cmap(u), lw=2.5, zorder=6, label=f"UGV {u}")
         for k in range(per):
             v = u * per + k

@@ -1308,11 +1308,16 @@ def test_readme_maddpg_sweep_is_its_record_and_its_tuned_row_the_recipe_row():
     s = row["summary"]["maddpg"]
     assert (f"its `--tuned` row is the recipe row of its section: normalised score "
             f"{_pm(s['final_normalised_score'])}, λ {_pm(s['final_efficiency'])}") in readme
-    # "every IPPO method's tuned row scores above 1": the tuned rows and GARL's (its choice is its defaults)
-    ippo = json.loads((res / "learn-cpu-trainsh-tuned.json").read_text())["summary"]
-    garl = json.loads((res / "learn-cpu-trainsh-population.json").read_text())["summary"]["garl"]
-    assert set(ippo) | {"garl"} == set(registry.TUNED) - {"maddpg"}
-    assert min(r["final_normalised_score"]["mean"] for r in [*ippo.values(), garl]) > 1
+    # the IPPO methods' choices in the same sweep, on the same measure
+    sweep = json.loads((res / "tune-cuda-trainsh.json").read_text())["methods"]
+    ippo = [next(s for s in r["settings"] if s["setting"] == r["chosen"])["best_normalised_score"]["mean"]
+            for m, r in sweep.items() if m != "maddpg"]
+    assert len(ippo) == 7 and f"choice in the same sweep scores at least {min(ippo):.3f}." in readme
+    # the continuation is said to be inexact because the sweep kept no replay in its checkpoints
+    assert all(not p["methods"]["maddpg"]["runs"][0]["config"]["maddpg"]["checkpoint_replay"]
+               for p in pieces.values())
+    left = sorted({120 - c for c in cont})
+    assert f"each run's last {left[0]}-{left[-1]} of 120 iterations drew from a replay refilled" in readme
 
 
 def test_readme_gpu_numbers_are_the_h200_record():

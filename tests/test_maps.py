@@ -525,3 +525,6 @@ def test_rendered_ugv_route_follows_the_stop_graph():
         assert all(any(s == r for r in it) for s in stood)  # in order
         jumps += int(sum((a, b) not in nbr and a != b for a, b in zip(at[:-1], at[1:], strict=True)))
     assert jumps > 0  # the drives this draws differently from a straight line do happen
+    assert road_route(m, np.zeros((0, 2))).shape == (0,)
+    off = m.stops.pos[:2] + np.array([[0.0, 0.0], [5.0, 0.0]])  # the second is 5 m off a stop
+    assert road_route(m, off) is None  # drawn as recorded, not snapped to this map's stops

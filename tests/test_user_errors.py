@@ -68,12 +68,28 @@ def test_checkpoint_errors(tmp_path):
     assert str(run / "checkpoint.pt") in err
 
 
-def test_a_closed_pipe_ends_quietly():
-    """`garl-warp methods | head -1`: the reader leaving is not an error of the command."""
-    r = subprocess.run(f"{sys.executable} -m garl_warp methods | head -1", shell=True,
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and r.stdout.count("\n") == 1
-    assert "error" not in r.stderr.lower() and "Traceback" not in r.stderr, r.stderr
+def test_a_closed_pipe_ends_quietly(monkeypatch):
+    """`garl-warp methods | head -1`: the reader of our output leaving is not an error of
+    the command (status 141, nothing on stderr); another broken pipe still is one line."""
+    import os
+
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before the first line
+    out = os.fdopen(w, "w", buffering=1)
+    err = io.StringIO()
+    monkeypatch.setattr(sys, "stdout", out)
+    with contextlib.redirect_stderr(err):
+        rc = cli.main(["methods"])
+    assert rc == 141 and err.getvalue() == ""
+    out.close()
+
+    def broken(a):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(sys, "stdout", io.StringIO())
+    monkeypatch.setattr(cli, "_methods", broken)
+    rc, _, text = _main("methods")
+    assert rc == 2 and "garl-warp methods: error: Broken pipe" in text
 
 
 def test_damaged_checkpoint_is_refused(tmp_path):
@@ -106,6 +122,7 @@ def test_eval_on_missing_cuda_names_the_device(tmp_path):
     (["maps", "show", "kaist-like", "-o", "m.png", "--stop-spacing", "0"], "--stop-spacing"),
     (["bench", "soak", "--world-steps", "-5"], "--world-steps"),
     (["bench", "soak", "--soak-worlds", "0"], "--soak-worlds"),
+    (["bench", "learn", "--world-steps", "-5"], "--world-steps"),
     (["maps", "build", "kaist-like", "-o", "m.png"], "unsupported file type"),
     (["bench", "all", "--parts", "bogus"], "bogus"),
     (["bench", "env", "--parts", "backends"], "--parts"),

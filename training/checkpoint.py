@@ -62,9 +62,12 @@ def find_checkpoint(path: str | Path) -> Path:
         last = p.parent / CHECKPOINT
         if p.name == BEST_CHECKPOINT and last.is_file():
             # A run writes best.pt once it has a full window of iterations to average.
+            from .config import TrainConfig
+
+            window = TrainConfig.__dataclass_fields__["best_window"].default
             raise FileNotFoundError(f"{p}: no checkpoint found (a run writes {BEST_CHECKPOINT} "
-                                    f"only after --best-window iterations, default 10; its "
-                                    f"last checkpoint is {last})")
+                                    f"only after --best-window iterations, default {window}; "
+                                    f"its last checkpoint is {last})")
         raise FileNotFoundError(f"{p}: no checkpoint found")
     return p
 
