@@ -943,6 +943,8 @@ TRANSFER_SUMMARY = [
     ("`ucla-like`, one layout, relative scale, stay mask", "transfer-cpu-trainsh-ucla-like-relative.json"),
     ("a new layout every iteration, relative scale, stay mask, 256 worlds per run on an H100 "
      "(21 iterations: its 4-minute cap)", "transfer-h100-transfer-kaist-like.json"),
+    ("`ucla-like`, a new layout every iteration, relative scale, stay mask",
+     "transfer-cpu-trainsh-ucla-like-many-relative.json"),
 ]
 
 
@@ -1763,3 +1765,62 @@ def test_readme_smoke_preset_is_the_preset():
             f"V' in {{{', '.join(map(str, p.uav_counts))}}}, "
             f"layers {' and '.join(map(str, p.layers))}, hidden {p.hidden}:")
     assert len(p.maps) == 1 and want in _flat("README.md")
+
+
+def _ucla_many_text(learn: dict, one: dict, table: dict, one_table: dict) -> str:
+    """docs/transfer.md's sentence on the many-layout `ucla-like` runs (``learn``) beside the
+    relative-scale `kaist-like` runs with the stay mask and the one-layout `ucla-like` runs
+    with the same settings (``one``)."""
+    from garl_warp.training.evaluation import interval
+
+    head, mean, half = _against_relative_stay(learn)
+    mine, theirs = _on_kaist(learn), _on_kaist(one)
+    m2, h2 = interval([a - b for a, b in zip(mine, theirs, strict=True)])
+    k, k1 = _row_on(table, "kaist-like"), _row_on(one_table, "kaist-like")
+    s, b = learn["summary"]["garl"], one["summary"]["garl"]
+    return (f"{head} on `kaist-like` layouts with the mask (seed-paired {mean:+.3f} ± {half:.3f} "
+            f"λ) and {' / '.join(f'{x:.3f}' for x in theirs)} for one `ucla-like` layout with "
+            f"the same settings (seed-paired {m2:+.3f} ± {h2:.3f} λ). On `kaist-like` "
+            f"{_pm(k['lambda_transferred'])}, transfer score {k['transfer_score']:.3f} (one "
+            f"layout: {_pm(k1['lambda_transferred'])}, {k1['transfer_score']:.3f}). At home final "
+            f"λ {_pm(s['final_efficiency'])}, `best.pt` {_pm(s['best_efficiency'])}, normalised "
+            f"{_pm(s['final_normalised_score'])} (one layout: {_pm(b['final_efficiency'])}, "
+            f"{_pm(b['best_efficiency'])}, normalised {_pm(b['final_normalised_score'])})")
+
+
+def test_transfer_doc_ucla_many_relative_runs_are_the_result():
+    """docs/transfer.md's runs on a new `ucla-like` layout every iteration: its settings,
+    walls, transfer table and comparison sentence; README's summary row is checked with
+    the others (TRANSFER_SUMMARY)."""
+    import json
+
+    from garl_warp.bench.learn_bench import format_transfer
+
+    res = ROOT / "benchmarks" / "results"
+    learn = json.loads((res / "learn-cpu-trainsh-ucla-like-many-relative.json").read_text())
+    one = json.loads((res / "learn-cpu-trainsh-ucla-like-relative.json").read_text())
+    assert learn["map"] == "ucla-like" and [r["seed"] for r in learn["runs"]] == [0, 1, 2]
+    assert learn["overrides"] == {**one["overrides"], "map_seeds": 120}
+    assert learn["eval"] == one["eval"] and not learn["population"]
+    table = json.loads((res / "transfer-cpu-trainsh-ucla-like-many-relative.json").read_text())
+    one_table = json.loads((res / "transfer-cpu-trainsh-ucla-like-relative.json").read_text())
+    doc = _flat("docs/transfer.md")
+    assert format_transfer(table) in (ROOT / "docs" / "transfer.md").read_text()
+    walls = " / ".join(f"{r['wall_s']:,.0f}" for r in learn["runs"])
+    assert f"part of its run, {walls} s;" in doc
+    assert _ucla_many_text(learn, one, table, one_table) in doc
+    # "the highest transfer score of any table on this page", "below ... 0.583", "below greedy"
+    scores = [r["transfer_score"] for f in res.glob("transfer-*.json")
+              for r in json.loads(f.read_text())["rows"]]
+    k = _row_on(table, "kaist-like")["transfer_score"]
+    assert k == max(scores) and "runs trained there reach, the highest transfer score" in doc
+    best = sum(_relative_stay_on_kaist()) / 3 / _row_on(table, "kaist")["lambda_trained_there"]["mean"]
+    assert f"stays at {_row_on(table, 'kaist')['transfer_score']:.3f}, below the best `kaist-like` " \
+           f"recipe's {best:.3f}" in doc
+    s = learn["summary"]["garl"]
+    g = learn["eval"]["greedy"]["efficiency"]["mean"]
+    assert s["final_efficiency"]["mean"] < g and f"below greedy ({g:.3f})" in doc
+    assert s["final_efficiency"]["mean"] < one["summary"]["garl"]["final_efficiency"]["mean"]
+    assert (f"many `ucla-like` layouts reach {_row_on(table, 'kaist')['transfer_score']:.2f} on "
+            f"`kaist` but {k:.2f} on `kaist-like`, the highest transfer score measured between "
+            "two campuses") in _flat("README.md")
