@@ -103,6 +103,18 @@ def _per_seed(learn: dict) -> str:
     return ", ".join(f"{x:.3f}" for x in _on_kaist(learn))
 
 
+def _slashed(xs) -> str:
+    """Per-seed numbers as the docs set them beside others: "a / b / c", 3 decimals."""
+    return " / ".join(f"{x:.3f}" for x in xs)
+
+
+def _paired(first, second) -> tuple[float, float]:
+    """The seed-paired difference first - second (lists in seed order): mean and 95 % half."""
+    from garl_warp.training.evaluation import interval
+
+    return interval([a - b for a, b in zip(first, second, strict=True)])
+
+
 def _relative_stay_on_kaist() -> list[float]:
     """λ on `kaist` of the relative-scale many-layout runs (seeds 0-2) evaluated with the
     stay mask: the best recipe so far, which later recipes are set beside."""
@@ -116,13 +128,12 @@ def _relative_stay_on_kaist() -> list[float]:
 def _against_relative_stay(learn: dict) -> tuple[str, float, float]:
     """A run set's λ on `kaist` beside the relative-scale many-layout runs evaluated with the
     stay mask, as the README words it, and their seed-paired difference (mean, 95 % half)."""
-    from garl_warp.training.evaluation import interval
 
     stay = _relative_stay_on_kaist()
     mine = _on_kaist(learn)
-    mean, half = interval([a - b for a, b in zip(mine, stay, strict=True)])
-    return (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
-            f"{' / '.join(f'{x:.3f}' for x in stay)} for the relative-scale runs"), mean, half
+    mean, half = _paired(mine, stay)
+    return (f"on `kaist` per seed {_slashed(mine)} against {_slashed(stay)} for the "
+            "relative-scale runs"), mean, half
 
 
 def _swaps_against_relative(beh: dict) -> tuple[str, dict, dict]:
@@ -524,10 +535,8 @@ def test_readme_transfer_diagnosis_is_the_result():
         assert f"{_per_seed(d)} {setting}" in readme, name
         assert f"final λ {final(d)}" in readme, name
     assert f"{_per_seed(base)} with" in readme and final(base) in readme
-    from garl_warp.training.evaluation import interval
 
-    mean, half = interval([a - b for a, b in zip(_on_kaist(variants["memory-max"]), _on_kaist(base),
-                                                 strict=True)])
+    mean, half = _paired(_on_kaist(variants["memory-max"]), _on_kaist(base))
     assert f"the authors' scale minus ours is {mean:+.2f} ± {half:.2f} λ" in readme
 
 
@@ -537,7 +546,6 @@ def test_readme_many_layouts_is_the_result():
     scores, and the swaps set beside the one-layout run's."""
     import json
 
-    from garl_warp.training.evaluation import interval
 
     res = ROOT / "benchmarks" / "results"
     readme = _kaist_flat()
@@ -548,7 +556,7 @@ def test_readme_many_layouts_is_the_result():
     assert [r["seed"] for r in many["runs"]] == [r["seed"] for r in one["runs"]]
     assert (f"per seed {_per_seed(many)} on `kaist` against {_per_seed(one)} for the one-layout "
             "runs") in readme
-    mean, half = interval([a - b for a, b in zip(_on_kaist(many), _on_kaist(one), strict=True)])
+    mean, half = _paired(_on_kaist(many), _on_kaist(one))
     assert f"seed-paired {mean:+.2f} ± {half:.2f} λ" in readme
     walls = " / ".join(f"{r['wall_s']:,.0f}" for r in many["runs"])
     assert f"{walls} s" in readme
@@ -885,14 +893,13 @@ def test_readme_longer_budget_and_target_mask_are_the_result():
             "for the relative-scale runs at 120 iterations)") in readme
     stay = _relative_stay_on_kaist()
     mine = _on_kaist(long)
-    assert (f"per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
-            f"{' / '.join(f'{x:.3f}' for x in stay)} at 120 iterations with the mask "
+    assert (f"per seed {_slashed(mine)} against {_slashed(stay)} at 120 iterations with the mask "
             f"(seed-paired {spm([a - b for a, b in zip(mine, stay, strict=True)])} λ)") in readme
     ucla = [load(f"eval-ucla-like-2x-map-seeds-240-seed{k}.json") for k in range(3)]
     assert all(u["map"] == "ucla-like" and u["episodes"] == 50 for u in ucla)
     lu = [u["policies"]["garl"]["efficiency"]["mean"] for u in ucla]
     m, h = interval(lu)
-    assert f"λ {m:.3f} ± {h:.3f} (per seed {' / '.join(f'{x:.3f}' for x in lu)})" in readme
+    assert f"λ {m:.3f} ± {h:.3f} (per seed {_slashed(lu)})" in readme
     both = {"ugv_stay_needs_release": True, "ugv_targets_need_release": True}
     short = [f"eval-kaist-map-seeds-120-relative-seed{k}-targets.json" for k in range(3)]
     longer = [f"eval-kaist-2x-map-seeds-240-seed{k}-targets.json" for k in range(3)]
@@ -1046,14 +1053,13 @@ def _ucla_relative_text(learn: dict, base: dict, table: dict) -> str:
     """docs/transfer.md's sentence on the relative-scale `ucla-like` runs (``learn``) beside
     the mean-scale ones (``base``): per seed on `kaist`, their seed-paired difference, and
     the home scores of both."""
-    from garl_warp.training.evaluation import interval
 
     mine, theirs = _on_kaist(learn), _on_kaist(base)
-    mean, half = interval([a - b for a, b in zip(mine, theirs, strict=True)])
+    mean, half = _paired(mine, theirs)
     k = _row_on(table, "kaist-like")
     s, b = learn["summary"]["garl"], base["summary"]["garl"]
-    return (f"on `kaist` per seed {' / '.join(f'{x:.3f}' for x in mine)} against "
-            f"{' / '.join(f'{x:.3f}' for x in theirs)} with the mean scale (seed-paired "
+    return (f"on `kaist` per seed {_slashed(mine)} against {_slashed(theirs)} with the mean "
+            f"scale (seed-paired "
             f"{mean:+.3f} ± {half:.3f} λ); on `kaist-like` {_pm(k['lambda_transferred'])}, transfer "
             f"score {k['transfer_score']:.3f}. At home final λ {_pm(s['final_efficiency'])}, "
             f"`best.pt` {_pm(s['best_efficiency'])} (mean scale: {_pm(b['final_efficiency'])}, "
@@ -1771,15 +1777,14 @@ def _ucla_many_text(learn: dict, one: dict, table: dict, one_table: dict) -> str
     """docs/transfer.md's sentence on the many-layout `ucla-like` runs (``learn``) beside the
     relative-scale `kaist-like` runs with the stay mask and the one-layout `ucla-like` runs
     with the same settings (``one``)."""
-    from garl_warp.training.evaluation import interval
 
     head, mean, half = _against_relative_stay(learn)
-    mine, theirs = _on_kaist(learn), _on_kaist(one)
-    m2, h2 = interval([a - b for a, b in zip(mine, theirs, strict=True)])
+    theirs = _on_kaist(one)
+    m2, h2 = _paired(_on_kaist(learn), theirs)
     k, k1 = _row_on(table, "kaist-like"), _row_on(one_table, "kaist-like")
     s, b = learn["summary"]["garl"], one["summary"]["garl"]
     return (f"{head} on `kaist-like` layouts with the mask (seed-paired {mean:+.3f} ± {half:.3f} "
-            f"λ) and {' / '.join(f'{x:.3f}' for x in theirs)} for one `ucla-like` layout with "
+            f"λ) and {_slashed(theirs)} for one `ucla-like` layout with "
             f"the same settings (seed-paired {m2:+.3f} ± {h2:.3f} λ). On `kaist-like` "
             f"{_pm(k['lambda_transferred'])}, transfer score {k['transfer_score']:.3f} (one "
             f"layout: {_pm(k1['lambda_transferred'])}, {k1['transfer_score']:.3f}). At home final "
