@@ -145,6 +145,9 @@ if has transfer; then
     # budget, the transfer score's denominator. Without the real data (../shared/maps) the
     # kaist runs are skipped and the kept runs get kaist later:
     #   python -m garl_warp.bench.learn_bench --add-transfer kaist OUT.json RESULT.json CKPT...
+    # The runs' folders stay in TRANSFER_RUN_DIR where it is set (the part rerun with the
+    # same folder continues them: a run longer than one call), else they go into the archive.
+    rdir="${TRANSFER_RUN_DIR:-$out/transfer-runs}"
     w="${TRANSFER_WORLDS:-256}"
     steps=$((w * 100 * 120))
     has_kaist=$("$py" -c "from garl_warp.maps.real import REAL; print(int(REAL['kaist'].path.exists()))")
@@ -158,7 +161,7 @@ if has transfer; then
         timeout "${TRANSFER_TIMEOUT:-560}" "$py" -m garl_warp bench learn --device cuda --map "$m" \
             --learn-worlds "$w" --seeds "${TRANSFER_SEEDS:-3}" --world-steps "$steps" --methods garl \
             --set hidden=32 --set epochs=4 --set max_minutes="${TRANSFER_MINUTES:-6}" ${tset[$m]} \
-            --eval-episodes 50 --run-dir "$out/transfer-runs" --out "$out/learn-transfer-$m.json" \
+            --eval-episodes 50 --run-dir "$rdir" --out "$out/learn-transfer-$m.json" \
             2>&1 | grep -v "^Module " | tee -a "$out/transfer.log"
         stamp "transfer-$m" "${PIPESTATUS[0]}" $((SECONDS - t0))
     done
@@ -167,7 +170,8 @@ if has transfer; then
             "$out/learn-transfer-kaist-like.json" "$out/learn-transfer-kaist.json" 2>&1 | tee -a "$out/transfer.log"
     fi
     # Only a few files come back from a lent machine: the run folders travel as one archive.
-    tar -C "$out" -czf "$out/transfer-runs.tgz" transfer-runs && rm -rf "$out/transfer-runs"
+    tar -C "$(dirname "$rdir")" -czf "$out/transfer-runs.tgz" "$(basename "$rdir")" &&
+        { [[ -n "${TRANSFER_RUN_DIR:-}" ]] || rm -rf "$rdir"; }
 fi
 if has maddpg; then
     t0=$SECONDS
