@@ -464,7 +464,7 @@ def test_cli_maps(tmp_path, capsys):
                            f"{s['edge_p90_m']:.1f}", f"{s['road_km']:.2f}", "85", "138"]
     assert main(["maps", "list"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
-        "map", "kaist-like", "kaist-like-bands", "kaist-mix", "kaist-ring", "kaist-ring-bands",
+        "map", "campus-mix", "kaist-like", "kaist-like-bands", "kaist-mix", "kaist-ring", "kaist-ring-bands",
         "ucla-like", "real"]  # and a line on kaist
     # --map-seed draws another layout of a built-in campus, and only of one.
     assert main(["maps", "build", "kaist-ring", "--map-seed", "5", "-o", str(tmp_path / "r.geojson")]) == 0
@@ -497,6 +497,19 @@ def test_mix_campus_takes_both_kinds_in_turn():
         assert mix.ugv_reward_factor == same.ugv_reward_factor
     assert not np.array_equal(load_map("kaist-mix", seed=2).sensors,
                               load_map("kaist-mix", seed=0).sensors)
+
+
+def test_campus_mix_takes_both_campuses_in_turn_with_kaists_reward_factor():
+    """``campus-mix`` layout N is layout N // 2 of kaist-like (N even) or ucla-like (N
+    odd), every one with KAIST's f (ucla-like's own is 0.75)."""
+    assert load_map("ucla-like").ugv_reward_factor == 0.75
+    for seed, kind in ((0, "kaist-like"), (1, "ucla-like"), (6, "kaist-like"), (7, "ucla-like")):
+        mix, same = load_map("campus-mix", seed=seed), load_map(kind, seed=seed // 2)
+        assert mix.name == "campus-mix"
+        assert np.array_equal(mix.sensors, same.sensors)
+        assert np.array_equal(mix.stops.pos, same.stops.pos)
+        assert (mix.width, mix.height) == (same.width, same.height)
+        assert mix.ugv_reward_factor == 3.0
 
 
 def test_rendered_ugv_route_follows_the_stop_graph():

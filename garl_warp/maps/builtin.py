@@ -23,7 +23,9 @@ a ring road around hills (garl_warp/maps/ring.py); :data:`BUILTIN` lists them be
 
 ``kaist-mix`` (ours, for transfer): layout N is layout N // 2 of ``kaist-like`` (N even)
 or of ``kaist-ring`` (N odd), so training with ``map_seeds`` meets both kinds in turn and
-its layout 0, where it is evaluated at home, is ``kaist-like``'s.
+its layout 0, where it is evaluated at home, is ``kaist-like``'s. ``campus-mix`` (ours, for
+transfer) likewise takes ``kaist-like`` (N even) and ``ucla-like`` (N odd) layouts in turn,
+every one with KAIST's reward factor 3.
 """
 
 from __future__ import annotations
@@ -73,10 +75,13 @@ class CampusSpec:
 @dataclass(frozen=True)
 class MixSpec:
     """A campus whose layout ``seed`` is layout ``seed // len(kinds)`` of the built-in
-    campus ``kinds[seed % len(kinds)]`` (campuses with the same agents and reward factor)."""
+    campus ``kinds[seed % len(kinds)]`` (campuses with the same agents)."""
 
     name: str
     kinds: tuple[str, ...]
+    ugv_reward_factor: float | None = None
+    """f of the UGV reward on every layout; None: each kind's own. One f for all kinds keeps
+    the UGVs' return on one scale where the kinds imitate campuses of different f."""
 
 
 BUILTIN: dict[str, CampusSpec | RingSpec | MixSpec] = {
@@ -116,6 +121,9 @@ BUILTIN["kaist-like-bands"] = CampusSpec(
        "layout_of": "kaist-like"})
 BUILTIN.update(RING)  # the ring-road campuses (garl_warp/maps/ring.py)
 BUILTIN["kaist-mix"] = MixSpec("kaist-mix", ("kaist-like", "kaist-ring"))
+# Both procedural campuses in turn, with KAIST's f on every layout (the transfer target's).
+BUILTIN["campus-mix"] = MixSpec("campus-mix", ("kaist-like", "ucla-like"),
+                                ugv_reward_factor=BUILTIN["kaist-like"].ugv_reward_factor)
 _EXTRA_COUNT = {"kaist-like": 0, "ucla-like": 3}  # per layout (``layout_of or name``)
 
 
@@ -219,8 +227,10 @@ def builtin_map(name: str, options: MapOptions, seed: int = 0) -> Map:
     spec = BUILTIN[name]
     if isinstance(spec, MixSpec):
         n = len(spec.kinds)
-        return dataclasses.replace(builtin_map(spec.kinds[seed % n], options, seed // n),
-                                   name=name)
+        layout = builtin_map(spec.kinds[seed % n], options, seed // n)
+        return dataclasses.replace(layout, name=name, ugv_reward_factor=(
+            layout.ugv_reward_factor if spec.ugv_reward_factor is None
+            else spec.ugv_reward_factor))
     if isinstance(spec, RingSpec):
         return ring_map(spec, options, seed)
     layout = spec.layout_of or name
