@@ -952,6 +952,8 @@ TRANSFER_SUMMARY = [
      "(21 iterations: its 4-minute cap)", "transfer-h100-transfer-kaist-like.json"),
     ("`ucla-like`, a new layout every iteration, relative scale, stay mask",
      "transfer-cpu-trainsh-ucla-like-many-relative.json"),
+    ("`campus-mix` layouts (`kaist-like` and `ucla-like` in turn, f = 3), relative scale, stay mask",
+     "transfer-cpu-trainsh-campus-mix.json"),
 ]
 
 
@@ -1829,3 +1831,42 @@ def test_transfer_doc_ucla_many_relative_runs_are_the_result():
     assert (f"many `ucla-like` layouts reach {_row_on(table, 'kaist')['transfer_score']:.2f} on "
             f"`kaist` but {k:.2f} on `kaist-like`, the highest transfer score measured between "
             "two campuses") in _flat("README.md")
+
+
+def test_transfer_doc_campus_mix_runs_are_the_result():
+    """docs/transfer.md's runs on both procedural campuses in turn (``campus-mix``): settings,
+    wall, transfer table, the per-seed comparisons on `kaist`, `ucla-like` beside the
+    relative `kaist-like` runs, the home score; docs/results.md's line. README's summary row
+    is checked with the others (TRANSFER_SUMMARY)."""
+    import json
+
+    res = ROOT / "benchmarks" / "results"
+    rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    learn, table = _population_transfer(
+        "campus-mix", {**rel["overrides"], "ugv_stay_needs_release": True}, ", alone on the box;")
+    assert learn["population"] and learn["world_steps"] == 192000
+    doc = _flat("docs/transfer.md")
+    text, mean, half = _against_relative_stay(learn)
+    ucla = _on_kaist(json.loads((res / "learn-cpu-trainsh-ucla-like-many-relative.json").read_text()))
+    m2, h2 = _paired(_on_kaist(learn), ucla)
+    assert (f"{text} (seed-paired {_signed({'mean': mean, 'ci95': half})} λ) and {_slashed(ucla)} "
+            f"for many `ucla-like` layouts ({_signed({'mean': m2, 'ci95': h2})} λ); both intervals "
+            "include zero") in doc
+    assert abs(mean) < half and abs(m2) < h2
+    rel_t = json.loads((res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    mine_u, rel_u = (_row_on(t, "ucla-like")["lambda_transferred"] for t in (table, rel_t))
+    assert f"On `ucla-like` they reach {_pm(mine_u)} (the relative `kaist-like` runs {_pm(rel_u)})" in doc
+    h = _at_home(learn)
+    assert (f"At home (layout 0 is `kaist-like`'s: greedy {h['greedy']}, random {h['random']}) "
+            f"final λ {h['final']}, `best.pt` {h['best']}, normalised {h['normalised']} (the "
+            f"relative `kaist-like` runs: normalised {h['relative']})") in doc
+    # Layout 0 of campus-mix is kaist-like's: the home episodes are the kaist-like runs'.
+    assert learn["eval"]["greedy"] == rel["eval"]["greedy"]
+    home = learn["summary"]["garl"]["final_normalised_score"]["mean"]
+    assert home > rel["summary"]["garl"]["final_normalised_score"]["mean"]
+    k = _row_on(table, "kaist")
+    best = sum(_relative_stay_on_kaist()) / 3 / k["lambda_trained_there"]["mean"]
+    assert f"real campus: {k['transfer_score']:.3f}, below the best recipe's {best:.3f}" in doc
+    assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
+            f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
+    assert f"normalised {home:.2f} at home" in _flat("docs/results.md")
