@@ -95,6 +95,12 @@ def _maps(a: argparse.Namespace) -> None:
         ("buildings", "buildings"), ("mountains", "mountains"), ("lakes", "lakes"),
         ("boundarys", "boundary bands")))
     print(f"obstacles {s['obstacles']} ({kinds}); loaded in {m.meta['load_seconds']:.2f} s")
+    from .env.config import EnvConfig
+
+    r = m.sensor_reach(EnvConfig().sensing_range)
+    print(f"sensors to their nearest stop (straight line): mean {r['mean_m']:.0f} m, 90th "
+          f"percentile {r['p90_m']:.0f} m; {100 * r['within']:.0f} % within the sensing range "
+          f"({r['radius_m']:.0f} m), {100 * r['beyond_twice']:.0f} % beyond twice it")
     if a.maps_cmd == "show":
         from .render import plot_map
 

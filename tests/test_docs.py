@@ -1870,3 +1870,57 @@ def test_transfer_doc_campus_mix_runs_are_the_result():
     assert (f"λ {k['lambda_transferred']['mean']:.2f} ± {k['lambda_transferred']['ci95']:.2f} on "
             f"`kaist`, transfer score {k['transfer_score']:.2f}") in _flat("docs/results.md")
     assert f"normalised {home:.2f} at home" in _flat("docs/results.md")
+
+
+def _reach_table() -> str:
+    """docs/transfer.md's table of how far the sensors lie from the stops
+    (``Map.sensor_reach``): the real campus, and the mean over layouts 0-9 of each
+    procedural family trained on."""
+    import numpy as np
+
+    from garl_warp.maps import load_map
+
+    def row(label: str, reach: list[dict]) -> str:
+        m = {k: float(np.mean([r[k] for r in reach])) for k in ("mean_m", "p90_m", "within",
+                                                                   "beyond_twice")}
+        return (f"| {label} | {m['mean_m']:.1f} | {m['p90_m']:.1f} | {100 * m['within']:.1f} % | "
+                f"{100 * m['beyond_twice']:.1f} % |")
+
+    lines = ["| campus | mean m | 90th percentile m | within 60 m | beyond 120 m |",
+             "|---|---|---|---|---|", row("`kaist` (real)", [load_map("kaist").sensor_reach()])]
+    lines += [row(f"`{n}`, layouts 0-9", [load_map(n, seed=k).sensor_reach() for k in range(10)])
+              for n in ("kaist-like", "kaist-ring", "ucla-like")]
+    return "\n".join(lines)
+
+
+def test_transfer_doc_sensor_reach_is_the_maps():
+    """docs/transfer.md's sensor-reach table is ``Map.sensor_reach`` of the real campus and
+    of each family's layouts 0-9, and README's sentence on the real campus's reach is its
+    numbers; the families' transfer scores it cites are their tables'."""
+    import json
+
+    from garl_warp.maps import load_map
+    from garl_warp.maps.real import REAL
+
+    if not REAL["kaist"].path.exists():
+        pytest.skip("the real KAIST data is not beside the checkout")
+    table = _reach_table()
+    assert table in (ROOT / "docs" / "transfer.md").read_text()
+    beyond = {line.split(" | ")[0][2:]: float(line.split(" | ")[-1].rstrip(" %|"))
+              for line in table.splitlines()[2:]}
+    assert 20 < beyond["`kaist` (real)"] < 30  # "about a quarter"
+    assert f"stop, against {beyond['`kaist-like`, layouts 0-9']:.0f} % on `kaist-like` layouts" in \
+        _flat("docs/transfer.md")
+    r = load_map("kaist").sensor_reach()
+    assert (f"a sensor is {r['mean_m']:.0f} m from the nearest stop on average (theirs 80 m) and "
+            f"{100 * r['within']:.0f} % of the sensors lie within sensing range (60 m) of a stop"
+            ) in _flat("README.md")
+    res = ROOT / "benchmarks" / "results"
+    ring, ucla = (_row_on(json.loads((res / f"transfer-cpu-trainsh-{n}.json").read_text()), "kaist")
+                  for n in ("kaist-ring", "ucla-like-many-relative"))
+    best = sum(_relative_stay_on_kaist()) / 3 / ring["lambda_trained_there"]["mean"]
+    assert (f"({beyond['`kaist-ring`, layouts 0-9']:.0f} % beyond 120 m) and transfer worst of "
+            f"the three many-layout families ({ring['transfer_score']:.3f}, against {best:.3f} "
+            f"for `kaist-like` and {ucla['transfer_score']:.3f} for `ucla-like` with the same "
+            "recipe)") in _flat("docs/transfer.md")
+    assert ring["transfer_score"] < min(best, ucla["transfer_score"])

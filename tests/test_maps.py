@@ -462,6 +462,10 @@ def test_cli_maps(tmp_path, capsys):
     assert row.split() == ["kaist-like", "1433", "x", "1540", str(s["stops"]), str(s["edges"]),
                            f"{s['edge_median_m']:.1f}", f"{s['edge_p10_m']:.1f}",
                            f"{s['edge_p90_m']:.1f}", f"{s['road_km']:.2f}", "85", "138"]
+    reach = load_map("kaist-like").sensor_reach(60.0)
+    assert (f"sensors to their nearest stop (straight line): mean {reach['mean_m']:.0f} m, 90th "
+            f"percentile {reach['p90_m']:.0f} m; {100 * reach['within']:.0f} % within the sensing "
+            f"range (60 m), {100 * reach['beyond_twice']:.0f} % beyond twice it") in r.stdout
     assert main(["maps", "list"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
         "map", "campus-mix", "kaist-like", "kaist-like-bands", "kaist-mix", "kaist-ring", "kaist-ring-bands",
@@ -541,3 +545,20 @@ def test_rendered_ugv_route_follows_the_stop_graph():
     assert road_route(m, np.zeros((0, 2))).shape == (0,)
     off = m.stops.pos[:2] + np.array([[0.0, 0.0], [5.0, 0.0]])  # the second is 5 m off a stop
     assert road_route(m, off) is None  # drawn as recorded, not snapped to this map's stops
+
+
+def test_sensor_reach_measures_sensors_to_their_nearest_stop():
+    """``Map.sensor_reach``: straight-line distance of each sensor to its nearest stop;
+    a sensor on a stop is within any radius, one far off beyond twice it."""
+    import dataclasses
+
+    m = load_map("kaist-like")
+    stops = m.stops.pos
+    on_stops = dataclasses.replace(m, sensors=stops[:4].copy())
+    r = on_stops.sensor_reach(60.0)
+    assert r["mean_m"] == 0.0 and r["within"] == 1.0 and r["beyond_twice"] == 0.0
+    far = stops[0] + np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [1e4, 0.0]])
+    r = dataclasses.replace(m, sensors=far).sensor_reach(60.0)
+    d = np.linalg.norm(stops - far[3], axis=1).min()
+    assert r["within"] == 0.75 and r["beyond_twice"] == 0.25
+    assert r["mean_m"] == round(d / 4, 1) and r["radius_m"] == 60.0

@@ -152,6 +152,19 @@ class Map:
                                  for r in self.roads) / 1000.0, 2),
         }
 
+    def sensor_reach(self, radius: float = 60.0) -> dict:
+        """How far the sensors lie from the stops (straight lines, in metres): the mean and
+        the 90th percentile of each sensor's distance to its nearest stop, and the shares
+        of sensors within ``radius`` (default the env's sensing range) and beyond twice it.
+        A UAV released at a stop collects a sensor within ``radius`` without flying; one
+        beyond twice it costs a longer flight from any stop."""
+        d = np.linalg.norm(self.sensors[:, None, :] - self.stops.pos[None, :, :], axis=-1).min(1)
+        return {"mean_m": round(float(d.mean()), 1),
+                "p90_m": round(float(np.percentile(d, 90)), 1),
+                "within": round(float(np.mean(d <= radius)), 3),
+                "beyond_twice": round(float(np.mean(d > 2 * radius)), 3),
+                "radius_m": float(radius)}
+
 
 def _outline_point(rng: np.random.Generator, ring: np.ndarray, offset: float, inside):
     """A point drawn uniformly by length on ``ring``, pushed ``offset`` outward; None when
