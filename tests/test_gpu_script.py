@@ -1,6 +1,7 @@
-"""benchmarks/gpu.sh's tune part, run with a stand-in interpreter (no card, no training): its
-pieces are skipped once their JSON exists, run at most TUNE_JOBS at a time, and are not
-started when less than a minute of TUNE_TIMEOUT is left."""
+"""benchmarks/gpu.sh's tune and transfer parts, run with a stand-in interpreter (no card, no
+training): the tune pieces are skipped once their JSON exists, run at most TUNE_JOBS at a
+time, and are not started when less than a minute of TUNE_TIMEOUT is left; the transfer
+part's run folders stay where TRANSFER_RUN_DIR says."""
 
 import os
 import subprocess
@@ -14,7 +15,11 @@ if [[ "$1" == "-" ]]; then cat > /dev/null; echo '{}' > "$2"; exit 0; fi
 if [[ "$*" == *"bench tune"* ]]; then
   echo "S $(date +%s.%N) $*" >> "$CALLS"; sleep "${SLEEP:-1}"; echo "E $(date +%s.%N)" >> "$CALLS"
 fi
-prev=""; for a in "$@"; do [[ "$prev" == --out ]] && echo '{}' > "$a"; prev=$a; done
+prev=""; for a in "$@"; do
+  [[ "$prev" == --out ]] && echo '{}' > "$a"
+  [[ "$prev" == --run-dir ]] && mkdir -p "$a/run" && echo "$*" >> "$a/run/calls"
+  prev=$a
+done
 """
 
 
@@ -23,7 +28,7 @@ def _script(tmp_path: Path, **env) -> subprocess.CompletedProcess:
     fake = tmp_path / "py"
     fake.write_text(FAKE)
     fake.chmod(0o755)
-    keep = {k: v for k, v in os.environ.items() if not k.startswith(("TUNE_", "PARTS"))}
+    keep = {k: v for k, v in os.environ.items() if not k.startswith(("TUNE_", "TRANSFER_", "PARTS"))}
     return subprocess.run(["bash", str(ROOT / "benchmarks" / "gpu.sh"), str(tmp_path / "out")],
                           capture_output=True, text=True, timeout=120,
                           env={**keep, "PYTHON": str(fake), "PARTS": "tune", **env})
@@ -116,3 +121,24 @@ def test_tune_part_takes_pieces_finished_elsewhere(tmp_path):
     assert (tmp_path / "out" / "tune" / "garl-1e-3.json").read_text() == '{"from": "elsewhere"}'
     r = _script(tmp_path, TUNE_PIECES=str(tmp_path / "none"))
     assert r.returncode == 2 and "TUNE_PIECES" in r.stderr and "holds no piece" in r.stderr
+
+
+def test_transfer_part_keeps_its_run_folders_where_asked(tmp_path):
+    """The transfer part archives its runs' folders; TRANSFER_RUN_DIR keeps them there as
+    well, so the part rerun with the same folder continues them."""
+    import tarfile
+
+    out = tmp_path / "out"
+    _script(tmp_path, PARTS="transfer", TRANSFER_TRAIN="kaist-like").check_returncode()
+    assert not (out / "transfer-runs").exists()  # only in the archive
+    with tarfile.open(out / "transfer-runs.tgz") as t:
+        assert "transfer-runs/run/calls" in t.getnames()
+    kept = tmp_path / "kept"
+    for _ in range(2):
+        _script(tmp_path, PARTS="transfer", TRANSFER_TRAIN="kaist-like",
+                TRANSFER_RUN_DIR=str(kept)).check_returncode()
+    calls = (kept / "run" / "calls").read_text().splitlines()
+    assert len(calls) == 2 and all(f"--run-dir {kept} " in c for c in calls)
+    assert all("--map kaist-like " in c and "--learn-worlds 256 " in c for c in calls)
+    with tarfile.open(out / "transfer-runs.tgz") as t:
+        assert "kept/run/calls" in t.getnames()
