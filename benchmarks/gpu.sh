@@ -13,7 +13,8 @@
 #   transfer the best transfer recipe at the card's budget: trained on kaist-like layouts,
 #            evaluated on kaist (where the real data is beside the checkout) and ucla-like,
 #            beside GARL trained on kaist at the same budget  -> learn-transfer-MAP.json,
-#            transfer.json, transfer-runs.tgz (every run's folder, for --add-transfer)
+#            transfer.json, transfer-runs.tgz (every run's folder, for --add-transfer; with
+#            TRANSFER_RUN_DIR the folders stay there too, and a rerun continues them)
 #   maddpg   MADDPG's fixes for its collapse, each measured: the reference behaviour, all
 #            fixes, all but one, all with 4x and 10x the replay ratio and with the UGV entropy
 #            bonus, MADDPG_SEEDS seeds each at the train.sh budget (MADDPG_VARIANTS picks
