@@ -1909,6 +1909,8 @@ def test_transfer_doc_sensor_reach_is_the_maps():
     beyond = {line.split(" | ")[0][2:]: float(line.split(" | ")[-1].rstrip(" %|"))
               for line in table.splitlines()[2:]}
     assert 20 < beyond["`kaist` (real)"] < 30  # "about a quarter"
+    assert (f"({beyond['`kaist` (real)']:.0f} % beyond twice the sensing range, "
+            f"{beyond['`kaist-like`, layouts 0-9']:.0f} % on `kaist-like` layouts;") in _flat("README.md")
     assert f"stop, against {beyond['`kaist-like`, layouts 0-9']:.0f} % on `kaist-like` layouts" in \
         _flat("docs/transfer.md")
     r = load_map("kaist").sensor_reach()
