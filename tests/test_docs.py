@@ -93,6 +93,25 @@ def _at_home(learn: dict) -> dict[str, str]:
             "relative": _pm(rel["summary"]["garl"]["final_normalised_score"])}
 
 
+def _home_sentence(learn: dict, lead: str = "") -> str:
+    """A many-layout result's "At home" sentence (:func:`_at_home`), ``lead`` opening its
+    parenthesis."""
+    h = _at_home(learn)
+    return (f"At home ({lead}greedy {h['greedy']}, random {h['random']}) final λ {h['final']}, "
+            f"`best.pt` {h['best']}, normalised {h['normalised']} (the relative `kaist-like` "
+            f"runs: normalised {h['relative']})")
+
+
+def _on_ucla_beside_relative(table: dict) -> tuple[str, str]:
+    """λ on `ucla-like` of a transfer table's runs and of the relative-scale many-layout
+    `kaist-like` runs, as the docs print them."""
+    import json
+
+    rel = json.loads((ROOT / "benchmarks" / "results" /
+                      "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
+    return tuple(_pm(_row_on(t, "ucla-like")["lambda_transferred"]) for t in (table, rel))
+
+
 def _on_kaist(learn: dict) -> list[float]:
     """Each run's `best.pt` λ on the real campus (``--transfer-maps kaist``), in run order."""
     return [r["transfer"]["kaist"]["efficiency"] for r in learn["runs"]]
@@ -1021,13 +1040,9 @@ def test_transfer_doc_mix_runs_are_the_result():
     text, mean, half = _against_relative_stay(learn)
     assert f"{text} (seed-paired {mean:+.3f} ± {half:.3f} λ, an interval that includes zero)" in doc
     assert abs(mean) < half
-    relt = json.loads((res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
-    ru, mu = (_row_on(tab, "ucla-like")["lambda_transferred"] for tab in (relt, table))
-    assert f"`ucla-like` λ {_pm(mu)} against {_pm(ru)} for the relative runs" in doc
-    h = _at_home(learn)
-    assert (f"At home (greedy {h['greedy']}, random {h['random']}) final λ {h['final']}, "
-            f"`best.pt` {h['best']}, normalised {h['normalised']} (the relative `kaist-like` "
-            f"runs: normalised {h['relative']})") in doc
+    mu, ru = _on_ucla_beside_relative(table)
+    assert f"`ucla-like` λ {mu} against {ru} for the relative runs" in doc
+    assert _home_sentence(learn) in doc
     # Layout 0 of kaist-mix is kaist-like's: the home episodes are the kaist-like runs'.
     rel = json.loads((res / "learn-cpu-trainsh-map-seeds-120-relative.json").read_text())
     assert learn["eval"]["greedy"] == rel["eval"]["greedy"]
@@ -1853,13 +1868,9 @@ def test_transfer_doc_campus_mix_runs_are_the_result():
             f"for many `ucla-like` layouts ({_signed({'mean': m2, 'ci95': h2})} λ); both intervals "
             "include zero") in doc
     assert abs(mean) < half and abs(m2) < h2
-    rel_t = json.loads((res / "transfer-cpu-trainsh-map-seeds-120-relative.json").read_text())
-    mine_u, rel_u = (_row_on(t, "ucla-like")["lambda_transferred"] for t in (table, rel_t))
-    assert f"On `ucla-like` they reach {_pm(mine_u)} (the relative `kaist-like` runs {_pm(rel_u)})" in doc
-    h = _at_home(learn)
-    assert (f"At home (layout 0 is `kaist-like`'s: greedy {h['greedy']}, random {h['random']}) "
-            f"final λ {h['final']}, `best.pt` {h['best']}, normalised {h['normalised']} (the "
-            f"relative `kaist-like` runs: normalised {h['relative']})") in doc
+    mine_u, rel_u = _on_ucla_beside_relative(table)
+    assert f"On `ucla-like` they reach {mine_u} (the relative `kaist-like` runs {rel_u})" in doc
+    assert _home_sentence(learn, "layout 0 is `kaist-like`'s: ") in doc
     # Layout 0 of campus-mix is kaist-like's: the home episodes are the kaist-like runs'.
     assert learn["eval"]["greedy"] == rel["eval"]["greedy"]
     home = learn["summary"]["garl"]["final_normalised_score"]["mean"]
