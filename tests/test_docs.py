@@ -1933,7 +1933,7 @@ def test_transfer_doc_sensor_reach_is_the_maps():
                   for n in ("kaist-ring", "ucla-like-many-relative"))
     best = sum(_relative_stay_on_kaist()) / 3 / ring["lambda_trained_there"]["mean"]
     assert (f"({beyond['`kaist-ring`, layouts 0-9']:.0f} % beyond 120 m) and transfer worst of "
-            f"the three many-layout families ({ring['transfer_score']:.3f}, against {best:.3f} "
+            f"the three families in the table ({ring['transfer_score']:.3f}, against {best:.3f} "
             f"for `kaist-like` and {ucla['transfer_score']:.3f} for `ucla-like` with the same "
             "recipe)") in _flat("docs/transfer.md")
     assert ring["transfer_score"] < min(best, ucla["transfer_score"])
